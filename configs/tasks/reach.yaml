@@ -1,0 +1,12 @@
+# Reach (paper 4.1): move the gripper to a visible goal. panda-gym's goal ranges around the
+# table centre, lifted 5 cm so the goal is never inside the table.
+name: reach
+episode_steps: 50
+success_threshold_m: 0.05
+goal_low: [-0.15, -0.15, 0.05]
+goal_high: [0.15, 0.15, 0.30]
+extraneous:
+  count: 1
+  away_steps: 8
+  back_steps: 8
+  start: [3, 25]

@@ -1,0 +1,129 @@
+"""Typed configuration: YAML files in ``configs/`` validated by pydantic models.
+
+An unknown key or a wrong type is an ``EilError`` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from eil import EilError
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ExtraneousConfig(Strict):
+    """Extraneous segments injected into a demonstration (paper section 4.1.1)."""
+
+    count: int = Field(1, ge=0, le=10)
+    away_steps: int = Field(8, ge=1, le=100)
+    back_steps: int = Field(8, ge=1, le=100)
+    # expert-phase step at which a segment may start, inclusive range
+    start: tuple[int, int] = (5, 30)
+    min_gap: int = Field(3, ge=0)
+
+    @model_validator(mode="after")
+    def _check(self) -> ExtraneousConfig:
+        if self.start[0] < 0 or self.start[0] > self.start[1]:
+            raise ValueError(f"extraneous.start must be 0 <= lo <= hi, got {list(self.start)}")
+        return self
+
+
+class TaskConfig(Strict):
+    """What every task has: episode length, success threshold, action steps, extraneous."""
+
+    name: str
+    episode_steps: int = Field(50, ge=1, le=1000)
+    success_threshold_m: float = Field(0.05, gt=0)
+    centre: tuple[float, float, float] = (0.5, 0.0, 0.0)
+    step_m: dict[Literal["continuous", "discrete"], float] = {"continuous": 0.05, "discrete": 0.02}
+    expert_max_step_m: float = Field(0.03, gt=0)
+    extraneous: ExtraneousConfig = ExtraneousConfig()
+
+
+class ReachConfig(TaskConfig):
+    name: Literal["reach"] = "reach"
+    goal_low: tuple[float, float, float] = (-0.15, -0.15, 0.05)
+    goal_high: tuple[float, float, float] = (0.15, 0.15, 0.30)
+    goal_radius_m: float = 0.025
+
+
+class PushConfig(TaskConfig):
+    name: Literal["push"] = "push"
+    cube_size_m: float = 0.04
+    cube_mass_kg: float = 0.5
+    friction: float = 1.0
+    object_range_m: float = 0.15
+    goal_range_m: float = 0.15
+    min_object_goal_m: float = 0.08
+    push_height_m: float = 0.025
+    push_speed_m: float = 0.012
+    line_tolerance_m: float = 0.02
+
+
+class StirConfig(TaskConfig):
+    name: Literal["stir"] = "stir"
+    bowl_radius_m: float = 0.14
+    bowl_range_m: float = 0.05
+    orbit_radius_m: float = 0.10
+    orbit_height_m: float = 0.04
+    angular_step_rad: float = 0.07
+    entry_tolerance_m: float = 0.02
+    min_swept_rad: float = 1.5
+
+
+TASK_CONFIGS: dict[str, type[TaskConfig]] = {
+    "reach": ReachConfig,
+    "push": PushConfig,
+    "stir": StirConfig,
+}
+
+
+def _format_validation(err: ValidationError, source: str) -> str:
+    first = err.errors()[0]
+    key = ".".join(str(x) for x in first["loc"]) or "<root>"
+    if first["type"] == "extra_forbidden":
+        return f"{source}: unknown key '{key}'"
+    return f"{source}: key '{key}': {first['msg']} (got {first.get('input')!r})"
+
+
+def validate(model: type[BaseModel], data: dict[str, Any], source: str) -> BaseModel:
+    """``model(**data)`` with errors that name ``source`` and the offending key."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        raise EilError(_format_validation(err, source)) from None
+
+
+def read_yaml(path: Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise EilError(f"config file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise EilError(f"{path}: not valid YAML ({err.__class__.__name__})") from None
+    if not isinstance(data, dict):
+        raise EilError(f"{path}: expected a mapping at the top level")
+    return data
+
+
+def load_task_config(name: str, path: Path | None = None) -> TaskConfig:
+    """The task's config from ``path`` or ``configs/tasks/<name>.yaml``."""
+    if name not in TASK_CONFIGS:
+        raise EilError(f"unknown task {name!r} (choose from {', '.join(TASK_CONFIGS)})")
+    if path is None:
+        path = CONFIG_DIR / "tasks" / f"{name}.yaml"
+        data = read_yaml(path) if path.is_file() else {}
+    else:
+        data = read_yaml(path)
+    data.setdefault("name", name)
+    return validate(TASK_CONFIGS[name], data, str(path))

@@ -1,0 +1,28 @@
+"""The hardware abstraction: Robot interface, action spaces, kinematics, safety, registry.
+
+Imports no backend; ``make_robot`` imports one by name when asked.
+"""
+
+from eil.robots.actions import DISCRETE_MOVES, ActionError, ActionSpace, Spec
+from eil.robots.base import Applied, NotConnected, Observation, Robot
+from eil.robots.kinematics import IKError, PandaKinematics
+from eil.robots.registry import available_robots, make_robot, register_backend
+from eil.robots.safety import SafetyLimits, UnsafeCommand
+
+__all__ = [
+    "DISCRETE_MOVES",
+    "ActionError",
+    "ActionSpace",
+    "Applied",
+    "IKError",
+    "NotConnected",
+    "Observation",
+    "PandaKinematics",
+    "Robot",
+    "SafetyLimits",
+    "Spec",
+    "UnsafeCommand",
+    "available_robots",
+    "make_robot",
+    "register_backend",
+]

@@ -1,0 +1,43 @@
+"""A fixed RGB camera on a PyBullet client (TinyRenderer, no shadows, no segmentation)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    eye: tuple[float, float, float] = (1.05, 0.0, 1.05)
+    target: tuple[float, float, float] = (0.48, 0.0, 0.12)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    fov_deg: float = 50.0
+    near: float = 0.05
+    far: float = 3.0
+
+
+class Camera:
+    """Renders (size, size, 3) uint8 images of the scene seen from ``CameraConfig``."""
+
+    def __init__(self, client, size: int = 84, config: CameraConfig | None = None):
+        self.client = client
+        self.size = int(size)
+        self.config = config or CameraConfig()
+        c = self.config
+        self._view = client.computeViewMatrix(c.eye, c.target, c.up)
+        self._proj = client.computeProjectionMatrixFOV(c.fov_deg, 1.0, c.near, c.far)
+
+    def render(self) -> np.ndarray:
+        _, _, rgba, _, _ = self.client.getCameraImage(
+            self.size,
+            self.size,
+            self._view,
+            self._proj,
+            shadow=0,
+            renderer=p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK,
+        )
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(self.size, self.size, 4)
+        return np.ascontiguousarray(rgba[:, :, :3])

@@ -1,0 +1,167 @@
+"""PyBullet Panda backend: one DIRECT BulletClient per instance, no global state."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+from pybullet_utils.bullet_client import BulletClient
+
+from eil import EilError
+from eil.config import TaskConfig, load_task_config
+from eil.robots.actions import ActionSpace
+from eil.robots.base import Observation, Robot
+from eil.robots.kinematics import ARM_JOINTS, DEFAULT_Q, FINGER_JOINTS, TCP_FRAME
+from eil.robots.safety import SafetyLimits
+from eil.sim.camera import Camera, CameraConfig
+from eil.sim.tasks import Task, TaskState, make_task
+from eil.sim.urdf import bullet_urdf
+
+HOME_TCP = (0.45, 0.0, 0.25)
+ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+
+
+class SimRobot(Robot):
+    """Simulated Panda on a table with a task scene and a fixed camera.
+
+    ``render="fast"`` (default) draws collision geometry (~1 ms a frame at 84 px);
+    ``render="visual"`` draws the original meshes (~30 ms a frame).
+    """
+
+    name = "sim"
+
+    def __init__(
+        self,
+        task: str | TaskConfig = "reach",
+        action_space: ActionSpace | None = None,
+        image_size: int = 84,
+        render: str = "fast",
+        camera: CameraConfig | None = None,
+        safety: SafetyLimits | None = None,
+        physics_dt: float = 1 / 500,
+        substeps: int = 20,
+        home_tcp: tuple[float, float, float] = HOME_TCP,
+    ):
+        if render not in ("fast", "visual"):
+            raise EilError(f"render must be 'fast' or 'visual', got {render!r}")
+        self.task_config = task if isinstance(task, TaskConfig) else load_task_config(task)
+        if action_space is None:
+            kind = "continuous"
+            action_space = ActionSpace(kind, self.task_config.step_m[kind])
+        super().__init__(action_space, safety, image_size)
+        self.render_mode = render
+        self.camera_config = camera or CameraConfig()
+        self.physics_dt = physics_dt
+        self.substeps = substeps
+        self.control_dt = physics_dt * substeps
+        self.home_q = self.kinematics.ik(np.array(home_tcp), DEFAULT_Q)
+        self.task: Task = make_task(self.task_config)
+        self.client: BulletClient | None = None
+
+    # ---- lifecycle ---------------------------------------------------------------------
+    def _connect(self) -> None:
+        c = BulletClient(connection_mode=p.DIRECT)
+        self.client = c
+        c.setTimeStep(self.physics_dt)
+        c.setGravity(0, 0, -9.81)
+        table_half = [0.45, 0.5, 0.02]
+        col = c.createCollisionShape(p.GEOM_BOX, halfExtents=table_half)
+        vis = c.createVisualShape(p.GEOM_BOX, halfExtents=table_half, rgbaColor=[0.6, 0.5, 0.4, 1])
+        self.table = c.createMultiBody(0, col, vis, [0.4, 0.0, -0.02])
+        c.changeDynamics(self.table, -1, lateralFriction=0.5)
+        self.panda = c.loadURDF(
+            str(bullet_urdf(self.render_mode == "fast")), [0, 0, 0], [0, 0, 0, 1],
+            useFixedBase=True, flags=p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
+        )
+        names = {c.getJointInfo(self.panda, j)[1].decode(): j for j in range(c.getNumJoints(self.panda))}
+        links = {c.getJointInfo(self.panda, j)[12].decode(): j for j in range(c.getNumJoints(self.panda))}
+        self.arm_ids = [names[n] for n in ARM_JOINTS]
+        self.finger_ids = [names[n] for n in FINGER_JOINTS]
+        self.tcp_link = links[TCP_FRAME]
+        if self.render_mode == "fast":
+            for link in range(-1, c.getNumJoints(self.panda)):
+                shade = 0.25 if link >= self.arm_ids[-1] else 0.9
+                c.changeVisualShape(self.panda, link, rgbaColor=[shade, shade, shade, 1])
+        self.task.build(c)
+        self.camera = Camera(c, self.image_size, self.camera_config)
+        self._set_joints(self.home_q)
+        self._initial_state = c.saveState()
+
+    def _close(self) -> None:
+        if self.client is not None:
+            self.client.disconnect()
+            self.client = None
+
+    def _set_joints(self, q: np.ndarray) -> None:
+        c = self.client
+        for j, v in zip(self.arm_ids, q, strict=True):
+            c.resetJointState(self.panda, j, float(v), 0.0)
+        for j in self.finger_ids:
+            c.resetJointState(self.panda, j, 0.0, 0.0)
+
+    def _reset(self, seed: int | None = None) -> None:
+        """Restore the freshly built world (so history never leaks into an episode),
+        place the task, home the arm."""
+        c = self.client
+        c.restoreState(self._initial_state)
+        rng = np.random.default_rng(seed)
+        self.episode_attrs = self.task.reset(rng)
+        self._set_joints(self.home_q)
+        self._hold(self.home_q)
+        self._steps = 0
+        self._ee = self.kinematics.fk(self.home_q)
+        self._ee_vel = np.zeros(3)
+
+    def reset(self, seed: int | None = None) -> Observation:
+        self._require()
+        self._reset(seed)
+        return self.observe()
+
+    # ---- sensing -----------------------------------------------------------------------
+    def _measured_joints(self) -> np.ndarray:
+        states = self.client.getJointStates(self.panda, self.arm_ids)
+        return np.array([s[0] for s in states], dtype=np.float64)
+
+    def _observe(self) -> Observation:
+        q = self._measured_joints()
+        return Observation(
+            rgb=self.camera.render(),
+            ee_pos=self._ee.astype(np.float32),
+            ee_vel=self._ee_vel.astype(np.float32),
+            joint_pos=q.astype(np.float32),
+            timestamp=self._steps * self.control_dt,
+        )
+
+    def tcp_pose_bullet(self) -> np.ndarray:
+        """PyBullet's own TCP link frame position (for cross-checking Pinocchio FK)."""
+        return np.array(self.client.getLinkState(self.panda, self.tcp_link,
+                                                 computeForwardKinematics=True)[4])
+
+    def task_state(self) -> TaskState:
+        """Privileged state for scripted experts and metrics; never part of an Observation."""
+        self._require()
+        return self.task.state()
+
+    # ---- actuation ---------------------------------------------------------------------
+    def _hold(self, q_target: np.ndarray) -> None:
+        c = self.client
+        c.setJointMotorControlArray(
+            self.panda, self.arm_ids, p.POSITION_CONTROL,
+            targetPositions=q_target.tolist(), forces=ARM_FORCES,
+        )
+        c.setJointMotorControlArray(
+            self.panda, self.finger_ids, p.POSITION_CONTROL,
+            targetPositions=[0.0, 0.0], forces=[20.0, 20.0],
+        )
+
+    def _execute(self, q_target: np.ndarray) -> dict:
+        self._hold(q_target)
+        for _ in range(self.substeps):
+            self.client.stepSimulation()
+        self._steps += 1
+        ee = self.kinematics.fk(self._measured_joints())
+        self._ee_vel = (ee - self._ee) / self.control_dt
+        self._ee = ee
+        return {}
+
+    def state_dict(self) -> dict:
+        return {"steps": self._steps}

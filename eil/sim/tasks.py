@@ -1,0 +1,203 @@
+"""Reach, Push and Stir (paper section 4.1): scene objects, reset distributions, metrics.
+
+Scripted experts live in ``experts.py``; tasks expose the privileged state they need
+(``TaskState``), which a policy never sees.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from eil.config import PushConfig, ReachConfig, StirConfig, TaskConfig
+
+
+@dataclass
+class TaskState:
+    """Privileged task state at one instant (goal, object, orbit)."""
+
+    goal: np.ndarray  # (3,) goal position (Stir: bowl centre at orbit height)
+    object_pos: np.ndarray | None = None  # (3,) Push cube
+    extra: dict = field(default_factory=dict)
+
+
+class Task(ABC):
+    name = "task"
+
+    def __init__(self, config: TaskConfig):
+        self.config = config
+        self.client = None
+        self.goal = np.zeros(3)
+
+    @property
+    def centre(self) -> np.ndarray:
+        return np.array(self.config.centre, dtype=np.float64)
+
+    def _visual_body(self, shape: int, position, rgba, **kw) -> int:
+        c = self.client
+        vis = c.createVisualShape(shape, rgbaColor=rgba, **kw)
+        return c.createMultiBody(baseMass=0, baseVisualShapeIndex=vis, basePosition=position)
+
+    @abstractmethod
+    def build(self, client) -> None:
+        """Create the task's bodies once per simulator."""
+
+    @abstractmethod
+    def reset(self, rng: np.random.Generator) -> dict:
+        """Place goal/objects; returns the per-episode attributes to record."""
+
+    def state(self) -> TaskState:
+        return TaskState(goal=self.goal.copy())
+
+    def object_position(self) -> np.ndarray | None:
+        return None
+
+    @abstractmethod
+    def metrics(self, ee_pos: np.ndarray, object_pos: np.ndarray | None) -> dict:
+        """Episode metrics from trajectories ``ee_pos`` (T, 3) and ``object_pos`` (T, 3)."""
+
+
+class Reach(Task):
+    name = "reach"
+    config: ReachConfig
+
+    def build(self, client) -> None:
+        self.client = client
+        self.marker = self._visual_body(
+            client.GEOM_SPHERE, [0, 0, -1], [0.9, 0.1, 0.1, 1], radius=self.config.goal_radius_m
+        )
+
+    def reset(self, rng):
+        cfg = self.config
+        self.goal = self.centre + rng.uniform(cfg.goal_low, cfg.goal_high)
+        self.client.resetBasePositionAndOrientation(self.marker, self.goal, [0, 0, 0, 1])
+        return {"goal": self.goal.copy()}
+
+    def metrics(self, ee_pos, object_pos):
+        d = np.linalg.norm(ee_pos - self.goal, axis=1)
+        return {
+            "success": bool(d[-1] < self.config.success_threshold_m),
+            "min_distance": float(d.min()),
+            "final_distance": float(d[-1]),
+        }
+
+
+class Push(Task):
+    name = "push"
+    config: PushConfig
+
+    def build(self, client) -> None:
+        self.client = client
+        cfg = self.config
+        h = cfg.cube_size_m / 2
+        col = client.createCollisionShape(client.GEOM_BOX, halfExtents=[h, h, h])
+        vis = client.createVisualShape(client.GEOM_BOX, halfExtents=[h, h, h],
+                                       rgbaColor=[0.1, 0.3, 0.9, 1])
+        self.cube = client.createMultiBody(cfg.cube_mass_kg, col, vis, [0, 0, h])
+        client.changeDynamics(self.cube, -1, lateralFriction=cfg.friction,
+                              spinningFriction=0.001)
+        self.marker = self._visual_body(
+            client.GEOM_CYLINDER, [0, 0, -1], [0.1, 0.8, 0.2, 1], radius=h * 1.2, length=0.002
+        )
+
+    def reset(self, rng):
+        cfg = self.config
+        h = cfg.cube_size_m / 2
+        while True:  # rejection sampling: goal not on top of the object
+            obj = rng.uniform(-cfg.object_range_m, cfg.object_range_m, size=2)
+            goal = rng.uniform(-cfg.goal_range_m, cfg.goal_range_m, size=2)
+            if np.linalg.norm(obj - goal) >= cfg.min_object_goal_m:
+                break
+        self.object_start = self.centre + np.array([obj[0], obj[1], h])
+        self.goal = self.centre + np.array([goal[0], goal[1], h])
+        c = self.client
+        c.resetBasePositionAndOrientation(self.cube, self.object_start, [0, 0, 0, 1])
+        c.resetBaseVelocity(self.cube, [0, 0, 0], [0, 0, 0])
+        c.resetBasePositionAndOrientation(self.marker, self.goal - [0, 0, h - 0.001], [0, 0, 0, 1])
+        return {"goal": self.goal.copy(), "object_start": self.object_start.copy()}
+
+    def object_position(self):
+        pos, _ = self.client.getBasePositionAndOrientation(self.cube)
+        return np.array(pos)
+
+    def state(self):
+        return TaskState(goal=self.goal.copy(), object_pos=self.object_position())
+
+    def metrics(self, ee_pos, object_pos):
+        d = np.linalg.norm(object_pos[:, :2] - self.goal[:2], axis=1)
+        return {
+            "success": bool(d[-1] < self.config.success_threshold_m),
+            "min_distance": float(d.min()),
+            "final_distance": float(d[-1]),
+        }
+
+
+class Stir(Task):
+    """Circle the bowl centre at ``orbit_radius_m``; the metric is the deviation from it."""
+
+    name = "stir"
+    config: StirConfig
+
+    def build(self, client) -> None:
+        self.client = client
+        cfg = self.config
+        self.bowl = self._visual_body(
+            client.GEOM_CYLINDER, [0, 0, -1], [0.85, 0.85, 0.8, 1],
+            radius=cfg.bowl_radius_m, length=0.004,
+        )
+        self.rim = self._visual_body(
+            client.GEOM_CYLINDER, [0, 0, -1], [0.45, 0.3, 0.2, 1],
+            radius=cfg.bowl_radius_m + 0.012, length=0.002,
+        )
+        self.start_angle = 0.0
+
+    def reset(self, rng):
+        cfg = self.config
+        xy = rng.uniform(-cfg.bowl_range_m, cfg.bowl_range_m, size=2)
+        self.goal = self.centre + np.array([xy[0], xy[1], cfg.orbit_height_m])
+        self.start_angle = float(rng.uniform(-np.pi, np.pi))
+        base = np.array([self.goal[0], self.goal[1], 0.0])
+        self.client.resetBasePositionAndOrientation(self.bowl, base + [0, 0, 0.002], [0, 0, 0, 1])
+        self.client.resetBasePositionAndOrientation(self.rim, base + [0, 0, 0.001], [0, 0, 0, 1])
+        return {"goal": self.goal.copy(), "start_angle": self.start_angle}
+
+    def state(self):
+        return TaskState(goal=self.goal.copy(), extra={"start_angle": self.start_angle})
+
+    def orbit_point(self, angle: float) -> np.ndarray:
+        r = self.config.orbit_radius_m
+        return self.goal + np.array([r * np.cos(angle), r * np.sin(angle), 0.0])
+
+    def orbit_deviation(self, ee_pos: np.ndarray) -> np.ndarray:
+        """Distance (T,) of each position to the orbit circle (radial and height error)."""
+        rel = ee_pos - self.goal
+        radial = np.linalg.norm(rel[:, :2], axis=1) - self.config.orbit_radius_m
+        return np.hypot(radial, rel[:, 2])
+
+    def metrics(self, ee_pos, object_pos):
+        cfg = self.config
+        dev = self.orbit_deviation(ee_pos)
+        inside = np.flatnonzero(dev < cfg.entry_tolerance_m)
+        if inside.size == 0:
+            return {"success": False, "deviation": float(dev.mean()), "swept_rad": 0.0,
+                    "min_distance": float(dev.min())}
+        after = slice(int(inside[0]), None)
+        rel = ee_pos[after, :2] - self.goal[:2]
+        angles = np.unwrap(np.arctan2(rel[:, 1], rel[:, 0]))
+        swept = float(angles[-1] - angles[0])  # counter-clockwise is the task direction
+        deviation = float(dev[after].mean())
+        return {
+            "success": bool(deviation < cfg.success_threshold_m and swept >= cfg.min_swept_rad),
+            "deviation": deviation,
+            "swept_rad": swept,
+            "min_distance": float(dev.min()),
+        }
+
+
+TASKS: dict[str, type[Task]] = {"reach": Reach, "push": Push, "stir": Stir}
+
+
+def make_task(config: TaskConfig) -> Task:
+    return TASKS[config.name](config)
