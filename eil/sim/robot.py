@@ -84,7 +84,7 @@ class SimRobot(Robot):
         self.task.build(c)
         self.camera = Camera(c, self.image_size, self.camera_config)
         self._set_joints(self.home_q)
-        self._initial_state = c.saveState()
+        self._fresh = True
 
     def _close(self) -> None:
         if self.client is not None:
@@ -99,10 +99,16 @@ class SimRobot(Robot):
             c.resetJointState(self.panda, j, 0.0, 0.0)
 
     def _reset(self, seed: int | None = None) -> None:
-        """Restore the freshly built world (so history never leaks into an episode),
-        place the task, home the arm."""
-        c = self.client
-        c.restoreState(self._initial_state)
+        """Rebuild the world unless it is fresh, place the task, home the arm.
+
+        PyBullet's saveState/restoreState leaves solver warm-start state behind (episodes
+        then differ by 1e-6 rad after two steps and diverge), so an episode always starts in
+        a new simulator (~15 ms): its content depends on its seed alone.
+        """
+        if not self._fresh:
+            self._close()
+            self._connect()
+        self._fresh = False
         rng = np.random.default_rng(seed)
         self.episode_attrs = self.task.reset(rng)
         self._set_joints(self.home_q)

@@ -1,0 +1,175 @@
+"""Scripted collection on the sim backend: one episode = reset, run the shared control loop
+with the expert (plus injected extraneous segments), record. Parallel over processes; each
+episode's randomness comes from (seed, episode index) alone, so the dataset is the same
+whatever the number of workers."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from eil import EilError
+from eil.config import Strict, TaskConfig, load_task_config
+from eil.data.dataset import DatasetWriter, EpisodeData, check_writable
+from eil.robots.actions import ActionSpace
+from eil.robots.loop import run_episode
+
+
+class CollectConfig(Strict):
+    """Everything that determines a collected dataset (stored in the file's attrs)."""
+
+    robot: Literal["sim"] = "sim"
+    task: TaskConfig
+    episodes: int = Field(40, ge=1, le=100_000)
+    perfect: bool = False
+    action_space: Literal["continuous", "discrete"] = "continuous"
+    step_m: float | None = Field(None, gt=0, le=0.2)
+    image_size: int = Field(84, ge=16, le=1024)
+    render: Literal["fast", "visual"] = "fast"
+    seed: int = Field(0, ge=0)
+
+    @property
+    def space(self) -> ActionSpace:
+        step = self.step_m if self.step_m is not None else self.task.step_m[self.action_space]
+        return ActionSpace(self.action_space, step)
+
+
+def make_config(task: str, task_file: Path | None = None, **kwargs) -> CollectConfig:
+    from eil.config import validate
+
+    return validate(CollectConfig, {"task": load_task_config(task, task_file), **kwargs},
+                    "collect options")
+
+
+def episode_seeds(seed: int, index: int) -> tuple[int, np.random.Generator]:
+    """(scene seed, injection RNG) of episode ``index``: a function of (seed, index) only."""
+    scene, inject = np.random.SeedSequence([seed, index]).spawn(2)
+    return int(scene.generate_state(1)[0]), np.random.default_rng(inject)
+
+
+class EpisodeCollector:
+    """Owns one connected sim robot and its demonstrator; collects episodes by index."""
+
+    def __init__(self, config: CollectConfig):
+        from eil.sim import SimRobot
+        from eil.sim.experts import Demonstrator
+
+        self.config = config
+        self.robot = SimRobot(
+            task=config.task, action_space=config.space, image_size=config.image_size,
+            render=config.render,
+        ).connect()
+        extraneous = None if config.perfect else config.task.extraneous
+        self.demonstrator = Demonstrator(self.robot, extraneous)
+
+    def collect(self, index: int) -> EpisodeData:
+        cfg, robot, dem = self.config, self.robot, self.demonstrator
+        scene_seed, inject_rng = episode_seeds(cfg.seed, index)
+        obs = robot.reset(seed=scene_seed)
+        dem.reset(inject_rng)
+        max_steps = cfg.task.episode_steps + 4 * (
+            cfg.task.extraneous.away_steps + cfg.task.extraneous.back_steps
+        ) * max(1, cfg.task.extraneous.count)
+        log = run_episode(robot, dem, obs, max_steps)
+        if len(log) == 0:
+            raise EilError(f"episode {index}: the expert produced no steps")
+        steps = log.steps
+        ee = np.stack([s.obs.ee_pos for s in steps] + [log.final_obs.ee_pos]).astype(np.float64)
+        objects = dem.object_trace + [robot.task_state().object_pos]
+        object_pos = None if objects[0] is None else np.stack(objects)
+        metrics = robot.task.metrics(ee, object_pos)
+        act_dtype = np.float32 if cfg.action_space == "continuous" else np.int64
+        data = EpisodeData(
+            obs={
+                "rgb": np.stack([s.obs.rgb for s in steps]),
+                "ee_pos": np.stack([s.obs.ee_pos for s in steps]),
+                "ee_vel": np.stack([s.obs.ee_vel for s in steps]),
+                "joint_pos": np.stack([s.obs.joint_pos for s in steps]),
+            },
+            actions=np.array([s.action for s in steps], dtype=act_dtype),
+            extraneous=np.array([s.info["extraneous"] for s in steps], dtype=bool),
+            attrs={"episode": index, "seed": scene_seed, "success": metrics["success"],
+                   "metrics": metrics, **{k: _plain(v) for k, v in robot.episode_attrs.items()}},
+        )
+        if object_pos is not None:
+            data.privileged["object_pos"] = object_pos[:-1].astype(np.float32)
+        return data
+
+    def close(self) -> None:
+        self.robot.close()
+
+
+def _plain(v):
+    return v.tolist() if isinstance(v, np.ndarray) else v
+
+
+_collector: EpisodeCollector | None = None
+
+
+def _init_worker(config: CollectConfig) -> None:
+    global _collector
+    _collector = EpisodeCollector(config)
+
+
+def _collect_in_worker(index: int) -> EpisodeData:
+    return _collector.collect(index)
+
+
+def iter_episodes(config: CollectConfig, workers: int = 1) -> Iterator[EpisodeData]:
+    """Episodes 0..N-1 in order, from ``workers`` processes (1: in this process)."""
+    if workers <= 1:
+        collector = EpisodeCollector(config)
+        try:
+            for i in range(config.episodes):
+                yield collector.collect(i)
+        finally:
+            collector.close()
+        return
+    executor = ProcessPoolExecutor(
+        workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(config,)
+    )
+    try:
+        # map yields in index order, so the file is the same for any number of workers
+        yield from executor.map(_collect_in_worker, range(config.episodes))
+    except BrokenProcessPool:
+        raise EilError("a collection worker died (out of memory or failed to start)") from None
+    finally:
+        executor.shutdown(wait=False, cancel_futures=True)
+        for proc in list((executor._processes or {}).values()):
+            proc.terminate()
+
+
+def collect(
+    config: CollectConfig,
+    out: Path,
+    workers: int = 1,
+    force: bool = False,
+    progress: Callable[[EpisodeData], None] | None = None,
+) -> Path:
+    """Collect ``config.episodes`` demonstrations into the HDF5 file ``out`` (atomically)."""
+    if workers < 1:
+        raise EilError(f"--workers must be at least 1, got {workers}")
+    check_writable(Path(out), force)
+    space = config.space
+    attrs = {
+        "task": config.task.name,
+        "robot": config.robot,
+        "action_space": space.kind,
+        "step_m": space.step_m,
+        "image_size": config.image_size,
+        "perfect": config.perfect,
+        "config": config.model_dump(mode="json"),
+    }
+    with DatasetWriter(Path(out), attrs, force=force) as writer:
+        for episode in iter_episodes(config, workers):
+            writer.add(episode)
+            if progress is not None:
+                progress(episode)
+    return Path(out)
