@@ -67,6 +67,7 @@ class PushConfig(TaskConfig):
     push_height_m: float = 0.025
     push_speed_m: float = 0.012
     line_tolerance_m: float = 0.02
+    discrete_stop_m: float = 0.04
 
 
 class StirConfig(TaskConfig):

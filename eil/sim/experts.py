@@ -50,15 +50,17 @@ class PushExpert(Expert):
     first, kept until it is done), since axis moves cannot follow a diagonal line.
     """
 
-    DONE_M = 0.012
-
     def reset(self):
         self.axis = None
+        # a discrete push moves the cube a whole step at ~0.5 m/s and it slides on after
+        # contact ends: stop that much early
+        cfg = self.task.config
+        self.done_m = 0.012 if self.space.kind == "continuous" else cfg.discrete_stop_m
 
     def _push_direction(self, delta: np.ndarray) -> np.ndarray:
         if self.space.kind == "continuous":
             return delta
-        if self.axis is None or abs(delta[self.axis]) < self.DONE_M:
+        if self.axis is None or abs(delta[self.axis]) < self.done_m:
             self.axis = int(np.argmax(np.abs(delta)))
         return np.where(np.arange(2) == self.axis, delta, 0.0)
 
@@ -68,10 +70,13 @@ class PushExpert(Expert):
         obj = state.object_pos[:2]
         delta = self._push_direction(state.goal[:2] - obj)
         dist = float(np.linalg.norm(delta))
-        if dist < self.DONE_M:  # done: lift clear of the cube
+        rel = ee[:2] - obj
+        if dist < self.done_m:  # done: back off the cube (lifting in contact drags it), lift
+            if ee[2] < cfg.cube_size_m + 0.01 and np.linalg.norm(rel) < half + 0.035:
+                away = rel / max(float(np.linalg.norm(rel)), 1e-6)
+                return np.array([*(away * 0.012), 0.004])
             return np.array([0.0, 0.0, self.max_step])
         u = delta / dist
-        rel = ee[:2] - obj
         along = float(rel @ u)  # negative when the TCP is behind the cube
         lateral = float(np.linalg.norm(rel - along * u))
         h, safe_z = cfg.push_height_m, cfg.cube_size_m + 0.04

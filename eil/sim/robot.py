@@ -16,7 +16,7 @@ from eil.sim.camera import Camera, CameraConfig
 from eil.sim.tasks import Task, TaskState, make_task
 from eil.sim.urdf import bullet_urdf
 
-HOME_TCP = (0.45, 0.0, 0.25)
+HOME_TCP = (0.45, 0.0, 0.18)
 ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 
 

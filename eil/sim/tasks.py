@@ -51,6 +51,7 @@ class Task(ABC):
     def state(self) -> TaskState:
         return TaskState(goal=self.goal.copy())
 
+
     def object_position(self) -> np.ndarray | None:
         return None
 
