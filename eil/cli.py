@@ -118,12 +118,17 @@ def video(
 
 def main() -> None:
     try:
-        app(standalone_mode=False)
+        # non-standalone: typer returns an exit code (130 after Ctrl-C) instead of exiting
+        code = app(standalone_mode=False)
+        if isinstance(code, int) and code != 0:
+            if code == 130:
+                print("interrupted; unfinished outputs were removed", file=sys.stderr)
+            sys.exit(code)
     except EilError as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     except (KeyboardInterrupt, typer.Abort):
-        print("interrupted; nothing was written", file=sys.stderr)
+        print("interrupted; unfinished outputs were removed", file=sys.stderr)
         sys.exit(130)
     except typer.Exit as err:
         sys.exit(err.exit_code)

@@ -6,6 +6,7 @@ whatever the number of workers."""
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from collections.abc import Callable, Iterator
@@ -115,6 +116,8 @@ _collector: EpisodeCollector | None = None
 
 def _init_worker(config: CollectConfig) -> None:
     global _collector
+    # Ctrl-C reaches the whole process group: the parent handles it and stops the workers
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _collector = EpisodeCollector(config)
 
 

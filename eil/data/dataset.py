@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -127,8 +128,11 @@ def check_writable(path: Path, force: bool) -> None:
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir():
         raise DatasetError(f"folder {parent} does not exist")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise DatasetError(f"folder {parent} is not writable")
+    try:  # really try: os.access says yes to root on read-only mounts like /sys
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as err:
+        raise DatasetError(f"folder {parent} is not writable ({err.strerror})") from None
 
 
 def _decode(value):

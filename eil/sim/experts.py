@@ -196,15 +196,20 @@ class Demonstrator:
         d = self.expert.displacement(ee, state)
         return self.space.from_displacement(d), {"extraneous": False}
 
+    SETTLE_STEPS = 4  # extra return steps allowed when the arm lags behind the back leg
+
     def _segment_step(self, ee):
+        """Next action of the current segment: ``away`` steps towards the excursion point,
+        then back to where it left (``back`` steps, plus up to SETTLE_STEPS while the arm
+        is still off by more than a tolerance); None when the segment is over."""
         seg = self.segment
-        tol = self.space.step_m / 2 if self.space.kind == "discrete" else 0.003
+        tol = self.space.step_m / 2 if self.space.kind == "discrete" else 0.004
         if seg["away"] > 0:
             seg["away"] -= 1
             goal, remaining = seg["point"], seg["away"] + 1
-        elif seg["back"] > 0 and np.abs(seg["home"] - ee).max() > tol:
+        elif seg["back"] > -self.SETTLE_STEPS and np.abs(seg["home"] - ee).max() > tol:
             seg["back"] -= 1
-            goal, remaining = seg["home"], seg["back"] + 1
+            goal, remaining = seg["home"], max(seg["back"] + 1, 1)
         else:
             self.segment = None
             return None

@@ -1,0 +1,108 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import pytest
+
+EIL = [sys.executable, "-m", "eil.cli"]
+
+
+def run(*args, cwd=None):
+    return subprocess.run([*EIL, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+def test_collect_info_video(tmp_path):
+    out = tmp_path / "reach.h5"
+    r = run("collect", "--robot", "sim", "--task", "reach", "--episodes", "2", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "extraneous" in r.stdout and out.is_file()
+    r = run("info", str(out), "--json")
+    assert r.returncode == 0 and '"episodes": 2' in r.stdout
+    for name in ("ep.mp4", "ep.png"):
+        r = run("video", str(out), "--episode", "1", "--out", str(tmp_path / name))
+        assert r.returncode == 0, r.stderr
+        assert (tmp_path / name).stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["collect", "--task", "fold"], "unknown task 'fold'"),
+        (["collect", "--robot", "ur5"], "unknown robot 'ur5'"),
+        (["collect", "--episodes", "0"], "--episodes must be at least 1"),
+        (["collect", "--action-space", "joint"], "action_space"),
+        (["collect", "--image-size", "4"], "image_size"),
+    ],
+)
+def test_collect_bad_input_is_one_line(tmp_path, args, message):
+    out = tmp_path / "x.h5"
+    r = run(*args, "--out", str(out))
+    assert r.returncode != 0
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+def test_existing_out_needs_force(tmp_path):
+    out = tmp_path / "x.h5"
+    out.write_text("keep")
+    r = run("collect", "--episodes", "1", "--out", str(out))
+    assert r.returncode != 0 and "already exists" in r.stderr
+    assert out.read_text() == "keep"
+
+
+def test_unwritable_folder(tmp_path):
+    r = run("collect", "--episodes", "1", "--out", str(tmp_path / "no" / "x.h5"))
+    assert r.returncode != 0 and "does not exist" in r.stderr.strip()
+
+
+@pytest.mark.parametrize("kind", ["missing", "text", "foreign"])
+def test_info_rejects_bad_files(tmp_path, kind):
+    path = tmp_path / "f.h5"
+    if kind == "text":
+        path.write_text("not hdf5")
+    elif kind == "foreign":
+        with h5py.File(path, "w") as f:
+            f["x"] = [1, 2, 3]
+    r = run("info", str(path))
+    assert r.returncode != 0
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in r.stderr
+
+
+def _terminal_like():
+    """Own process group, SIGINT at its default (a harness may start us with it ignored)."""
+    os.setsid()
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def test_ctrl_c_leaves_nothing_behind(tmp_path):
+    out = tmp_path / "big.h5"
+    proc = subprocess.Popen(
+        [*EIL, "collect", "--episodes", "400", "--workers", "2", "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_terminal_like,
+    )
+    deadline = time.time() + 120
+    while time.time() < deadline and not any(p.name.startswith(".big.h5.tmp") for p in
+                                             tmp_path.iterdir()):
+        time.sleep(0.2)
+    time.sleep(2.0)  # a few episodes into the temporary file
+    os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the whole process group
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert list(tmp_path.iterdir()) == []  # no target, no temporary file
+    # no orphaned workers keep running
+    time.sleep(0.5)
+    ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
+    assert str(out) not in ps
+
+
+def test_help_lists_commands():
+    r = run("--help")
+    assert r.returncode == 0
+    assert all(c in r.stdout for c in ("collect", "info", "video"))
+    assert os.linesep in r.stdout

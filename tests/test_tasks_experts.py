@@ -1,0 +1,116 @@
+import numpy as np
+import pytest
+
+from eil.data.collect import EpisodeCollector, make_config
+
+TASKS = ["reach", "push", "stir"]
+
+
+@pytest.mark.parametrize("kind", ["continuous", "discrete"])
+@pytest.mark.parametrize("task", TASKS)
+def test_default_extraneous_share_in_paper_range(task, kind):
+    collector = EpisodeCollector(make_config(task, episodes=6, action_space=kind, seed=5))
+    try:
+        episodes = [collector.collect(i) for i in range(6)]
+    finally:
+        collector.close()
+    share = sum(int(e.extraneous.sum()) for e in episodes) / sum(len(e) for e in episodes)
+    assert 0.20 <= share <= 0.35, share
+    for e in episodes:  # one contiguous labelled run per episode (count: 1)
+        runs = np.flatnonzero(np.diff(np.r_[0, e.extraneous.astype(int), 0]) == 1)
+        assert len(runs) == 1
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_labels_cover_exactly_the_injected_segment(task):
+    """Same scene with and without injection: identical until the first labelled frame,
+    different from it on, and the gripper is back where it left when the label ends."""
+    kw = {"episodes": 3, "seed": 11}
+    noisy = EpisodeCollector(make_config(task, **kw))
+    clean = EpisodeCollector(make_config(task, perfect=True, **kw))
+    try:
+        for i in range(3):
+            a, b = noisy.collect(i), clean.collect(i)
+            assert not b.extraneous.any()
+            idx = np.flatnonzero(a.extraneous)
+            start, end = int(idx[0]), int(idx[-1]) + 1
+            assert end - start == len(idx)  # contiguous
+            np.testing.assert_array_equal(a.obs["rgb"][: start + 1], b.obs["rgb"][: start + 1])
+            np.testing.assert_array_equal(a.actions[:start], b.actions[:start])
+            assert not np.allclose(a.actions[start], b.actions[start])
+            pos = a.obs["ee_pos"]
+            away = np.linalg.norm(pos[start:end] - pos[start], axis=1).max()
+            assert away > 0.05  # it really left
+            back = pos[end] if end < len(pos) else None
+            assert back is not None and np.linalg.norm(back - pos[start]) < 0.01
+    finally:
+        noisy.close()
+        clean.close()
+
+
+@pytest.mark.parametrize("kind", ["continuous", "discrete"])
+@pytest.mark.parametrize("task", TASKS)
+def test_expert_succeeds_quick(task, kind):
+    collector = EpisodeCollector(make_config(task, episodes=5, perfect=True, action_space=kind))
+    try:
+        wins = sum(collector.collect(i).attrs["success"] for i in range(5))
+    finally:
+        collector.close()
+    assert wins >= 4
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["continuous", "discrete"])
+@pytest.mark.parametrize("task", TASKS)
+def test_expert_succeeds_98_of_100(task, kind):
+    from eil.data.collect import iter_episodes
+
+    config = make_config(task, episodes=100, perfect=True, action_space=kind)
+    wins = sum(ep.attrs["success"] for ep in iter_episodes(config, workers=2))
+    assert wins >= 98, wins
+
+
+def test_stir_metric_rewards_orbiting_not_sitting():
+    from eil.config import load_task_config
+    from eil.sim.tasks import Stir
+
+    task = Stir(load_task_config("stir"))
+    task.goal = np.array([0.5, 0.0, 0.04])
+    angles = np.linspace(0, 3.0, 50)
+    orbit = np.stack([0.5 + 0.1 * np.cos(angles), 0.1 * np.sin(angles), np.full(50, 0.04)], 1)
+    good = task.metrics(orbit, None)
+    assert good["success"] and good["deviation"] < 1e-9 and good["swept_rad"] == pytest.approx(3.0)
+    still = task.metrics(np.repeat(orbit[:1], 50, axis=0), None)
+    assert not still["success"] and still["swept_rad"] == 0.0
+    far = task.metrics(orbit + [0, 0, 0.2], None)
+    assert not far["success"]
+
+
+def test_reach_and_push_metrics():
+    from eil.config import load_task_config
+    from eil.sim.tasks import Push, Reach
+
+    reach = Reach(load_task_config("reach"))
+    reach.goal = np.zeros(3)
+    traj = np.array([[0.3, 0, 0], [0.01, 0, 0], [0.04, 0, 0]])
+    m = reach.metrics(traj, None)
+    assert m["success"] and m["min_distance"] == pytest.approx(0.01)
+    push = Push(load_task_config("push"))
+    push.goal = np.zeros(3)
+    m = push.metrics(np.zeros((3, 3)), np.array([[0.2, 0, 0], [0.03, 0, 0.1], [0.06, 0, 0]]))
+    assert not m["success"] and m["min_distance"] == pytest.approx(0.03)
+
+
+def test_task_config_errors_name_the_key(tmp_path):
+    from eil import EilError
+    from eil.config import load_task_config
+
+    bad = tmp_path / "reach.yaml"
+    bad.write_text("episode_stepz: 10\n")
+    with pytest.raises(EilError, match="unknown key 'episode_stepz'"):
+        load_task_config("reach", bad)
+    bad.write_text("episode_steps: many\n")
+    with pytest.raises(EilError, match="key 'episode_steps'"):
+        load_task_config("reach", bad)
+    with pytest.raises(EilError, match="unknown task"):
+        load_task_config("fold")
