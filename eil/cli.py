@@ -15,8 +15,11 @@ import typer
 from eil import EilError
 
 app = typer.Typer(
-    add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-    rich_markup_mode=None, help="Extraneousness-Aware Imitation Learning (EIL).",
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    help="Extraneousness-Aware Imitation Learning (EIL).",
 )
 
 
@@ -54,12 +57,18 @@ def collect(
         raise EilError(f"--workers must be at least 1, got {workers}")
     check_writable(out, force)
     config = make_config(
-        task, task_config, episodes=episodes, perfect=perfect, action_space=action_space,
-        step_m=step_m, image_size=image_size, render=render, seed=seed,
+        task,
+        task_config,
+        episodes=episodes,
+        perfect=perfect,
+        action_space=action_space,
+        step_m=step_m,
+        image_size=image_size,
+        render=render,
+        seed=seed,
     )
     with tqdm(total=episodes, unit="ep", desc=f"collect {task}", file=sys.stderr) as bar:
-        run_collect(config, out, workers=workers, force=force,
-                    progress=lambda ep: bar.update(1))
+        run_collect(config, out, workers=workers, force=force, progress=lambda ep: bar.update(1))
     with Dataset(out) as ds:
         _print_summary(ds.summary())
 

@@ -18,8 +18,14 @@ def test_continuous_rejects_malformed(bad):
 
 def test_discrete_moves_are_axis_steps():
     space = ActionSpace("discrete", 0.02)
-    expected = {"front": [1, 0, 0], "back": [-1, 0, 0], "left": [0, 1, 0],
-                "right": [0, -1, 0], "up": [0, 0, 1], "down": [0, 0, -1]}
+    expected = {
+        "front": [1, 0, 0],
+        "back": [-1, 0, 0],
+        "left": [0, 1, 0],
+        "right": [0, -1, 0],
+        "up": [0, 0, 1],
+        "down": [0, 0, -1],
+    }
     for i, name in enumerate(DISCRETE_MOVES):
         np.testing.assert_allclose(space.to_displacement(i), np.array(expected[name]) * 0.02)
         np.testing.assert_allclose(space.to_displacement(name), np.array(expected[name]) * 0.02)

@@ -83,11 +83,15 @@ def test_ctrl_c_leaves_nothing_behind(tmp_path):
     out = tmp_path / "big.h5"
     proc = subprocess.Popen(
         [*EIL, "collect", "--episodes", "400", "--workers", "2", "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_terminal_like,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_terminal_like,
     )
     deadline = time.time() + 120
-    while time.time() < deadline and not any(p.name.startswith(".big.h5.tmp") for p in
-                                             tmp_path.iterdir()):
+    while time.time() < deadline and not any(
+        p.name.startswith(".big.h5.tmp") for p in tmp_path.iterdir()
+    ):
         time.sleep(0.2)
     time.sleep(2.0)  # a few episodes into the temporary file
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the whole process group

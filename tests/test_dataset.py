@@ -11,8 +11,10 @@ from eil.data.dataset import Dataset, DatasetError, DatasetWriter, EpisodeData
 def _episode(t=5, seed=0):
     rng = np.random.default_rng(seed)
     return EpisodeData(
-        obs={"rgb": rng.integers(0, 255, (t, 8, 8, 3), dtype=np.uint8),
-             "ee_pos": rng.normal(size=(t, 3)).astype(np.float32)},
+        obs={
+            "rgb": rng.integers(0, 255, (t, 8, 8, 3), dtype=np.uint8),
+            "ee_pos": rng.normal(size=(t, 3)).astype(np.float32),
+        },
         actions=rng.normal(size=(t, 3)).astype(np.float32),
         extraneous=np.arange(t) % 2 == 0,
         attrs={"seed": seed, "success": True, "goal": [1.0, 2.0, 3.0], "metrics": {"a": 1}},

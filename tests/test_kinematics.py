@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from eil.robots import IKError, PandaKinematics, SafetyLimits
-from eil.robots.kinematics import R_DOWN
+from eil.robots.kinematics import DEFAULT_Q, R_DOWN
 from eil.sim import SimRobot
 
 
@@ -27,7 +27,7 @@ def test_fk_matches_pybullet_tcp(kin):
 def test_ik_reaches_random_workspace_targets(kin):
     rng = np.random.default_rng(2)
     limits = SafetyLimits()
-    home = kin.ik(np.array([0.45, 0.0, 0.18]), np.zeros(7) + [0, -0.785, 0, -2.356, 0, 1.571, 0.785])
+    home = kin.ik(np.array([0.45, 0.0, 0.18]), DEFAULT_Q)
     for _ in range(200):
         target = rng.uniform(limits.workspace_low, limits.workspace_high)
         q = kin.ik(target, home)

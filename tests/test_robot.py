@@ -13,8 +13,9 @@ from eil.robots.registry import UnknownRobot
 
 
 def test_specs_readable_before_connect():
-    robot = make_robot("sim", task="push", image_size=64,
-                       action_space=ActionSpace("discrete", 0.02))
+    robot = make_robot(
+        "sim", task="push", image_size=64, action_space=ActionSpace("discrete", 0.02)
+    )
     assert not robot.connected
     assert robot.observation_spec["rgb"].shape == (64, 64, 3)
     assert robot.observation_spec["joint_pos"].shape == (7,)
@@ -83,8 +84,9 @@ def test_joint_jump_refused(sim_robot):
     sim_robot.reset(seed=0)
     q = sim_robot._measured_joints()
     with pytest.raises(UnsafeCommand):
-        sim_robot.safety.check_joint_target(q, q + 1.0, sim_robot.kinematics.lower - 9,
-                                            sim_robot.kinematics.upper + 9)
+        sim_robot.safety.check_joint_target(
+            q, q + 1.0, sim_robot.kinematics.lower - 9, sim_robot.kinematics.upper + 9
+        )
 
 
 def test_two_sims_side_by_side_are_independent():
@@ -103,3 +105,19 @@ def test_render_modes_and_image_size():
         assert robot.reset(seed=0).rgb.shape == (48, 48, 3)
     with pytest.raises(Exception, match="render"):
         make_robot("sim", render="raytrace")
+
+
+def test_fast_render_composite_equals_full_render():
+    """The table is drawn once and composited behind each frame: same pixels as drawing it."""
+    from eil.sim.camera import Camera
+    from eil.sim.robot import TABLE_RGBA
+
+    with make_robot("sim", task="push") as robot:
+        robot.reset(seed=3)
+        for i in range(8):
+            robot.act([0.3, 0.5, -0.6] if i < 4 else [-0.5, -0.4, 0.2])
+            fast = robot.camera.render()
+            robot.client.changeVisualShape(robot.table, -1, rgbaColor=TABLE_RGBA)
+            full = Camera(robot.client, robot.image_size, robot.camera_config).render()
+            robot.client.changeVisualShape(robot.table, -1, rgbaColor=[0, 0, 0, 0])
+            np.testing.assert_array_equal(fast, full)

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Literal
 
@@ -45,8 +45,9 @@ class CollectConfig(Strict):
 def make_config(task: str, task_file: Path | None = None, **kwargs) -> CollectConfig:
     from eil.config import validate
 
-    return validate(CollectConfig, {"task": load_task_config(task, task_file), **kwargs},
-                    "collect options")
+    return validate(
+        CollectConfig, {"task": load_task_config(task, task_file), **kwargs}, "collect options"
+    )
 
 
 def episode_seeds(seed: int, index: int) -> tuple[int, np.random.Generator]:
@@ -64,7 +65,9 @@ class EpisodeCollector:
 
         self.config = config
         self.robot = SimRobot(
-            task=config.task, action_space=config.space, image_size=config.image_size,
+            task=config.task,
+            action_space=config.space,
+            image_size=config.image_size,
             render=config.render,
         ).connect()
         extraneous = None if config.perfect else config.task.extraneous
@@ -96,8 +99,13 @@ class EpisodeCollector:
             },
             actions=np.array([s.action for s in steps], dtype=act_dtype),
             extraneous=np.array([s.info["extraneous"] for s in steps], dtype=bool),
-            attrs={"episode": index, "seed": scene_seed, "success": metrics["success"],
-                   "metrics": metrics, **{k: _plain(v) for k, v in robot.episode_attrs.items()}},
+            attrs={
+                "episode": index,
+                "seed": scene_seed,
+                "success": metrics["success"],
+                "metrics": metrics,
+                **{k: _plain(v) for k, v in robot.episode_attrs.items()},
+            },
         )
         if object_pos is not None:
             data.privileged["object_pos"] = object_pos[:-1].astype(np.float32)

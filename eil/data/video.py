@@ -13,12 +13,14 @@ from eil import EilError
 RED = np.array([220, 30, 30], dtype=np.uint8)
 
 
-def mark_frames(rgb: np.ndarray, extraneous: np.ndarray, scale: int = 4,
-                border: int = 3) -> np.ndarray:
+def mark_frames(
+    rgb: np.ndarray, extraneous: np.ndarray, scale: int = 4, border: int = 3
+) -> np.ndarray:
     """(T, H, W, 3) frames upscaled by ``scale`` with a red border on extraneous ones."""
     frames = rgb.repeat(scale, axis=1).repeat(scale, axis=2)
-    frames = np.pad(frames, ((0, 0), (border, border), (border, border), (0, 0)),
-                    constant_values=255)
+    frames = np.pad(
+        frames, ((0, 0), (border, border), (border, border), (0, 0)), constant_values=255
+    )
     b = border
     for i in np.flatnonzero(np.asarray(extraneous, dtype=bool)):
         f = frames[i]  # a view: the edits land in ``frames``
@@ -33,12 +35,13 @@ def contact_sheet(frames: np.ndarray, columns: int = 10) -> np.ndarray:
     sheet = np.full((rows * h, columns * w, 3), 255, dtype=np.uint8)
     for i, f in enumerate(frames):
         r, c = divmod(i, columns)
-        sheet[r * h:(r + 1) * h, c * w:(c + 1) * w] = f
+        sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = f
     return sheet
 
 
-def write_episode_video(rgb: np.ndarray, extraneous: np.ndarray, out: Path, fps: int = 10,
-                        scale: int = 4) -> Path:
+def write_episode_video(
+    rgb: np.ndarray, extraneous: np.ndarray, out: Path, fps: int = 10, scale: int = 4
+) -> Path:
     """MP4 (or GIF) when ``out`` ends in .mp4/.gif, a contact sheet when it ends in .png."""
     out = Path(out)
     suffix = out.suffix.lower()
@@ -47,8 +50,11 @@ def write_episode_video(rgb: np.ndarray, extraneous: np.ndarray, out: Path, fps:
     elif suffix in (".mp4", ".gif"):
         frames = mark_frames(rgb, extraneous, scale=scale)
         if suffix == ".mp4":  # H.264 wants even sizes
-            frames = np.pad(frames, ((0, 0), (0, frames.shape[1] % 2), (0, frames.shape[2] % 2),
-                                     (0, 0)), constant_values=255)
+            frames = np.pad(
+                frames,
+                ((0, 0), (0, frames.shape[1] % 2), (0, frames.shape[2] % 2), (0, 0)),
+                constant_values=255,
+            )
             _write_mp4(out, frames, fps)
         else:
             iio.imwrite(out, frames, duration=1000 / fps, loop=0)

@@ -7,6 +7,7 @@ implement how to connect, observe and execute a joint target.
 
 from __future__ import annotations
 
+import contextlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
@@ -103,10 +104,8 @@ class Robot(ABC):
         self.close()
 
     def __del__(self):  # a dropped robot must not keep a simulator or a socket open
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     def _require(self) -> None:
         if not self._connected:

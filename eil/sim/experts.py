@@ -31,7 +31,7 @@ class Expert(ABC):
         self.space = space
         self.max_step = min(task.config.expert_max_step_m, space.step_m)
 
-    def reset(self) -> None:
+    def reset(self) -> None:  # noqa: B027 - optional hook, most experts are stateless
         """Forget per-episode progress."""
 
     @abstractmethod
@@ -118,15 +118,22 @@ def make_expert(task: Task, space: ActionSpace) -> Expert:
     return EXPERTS[type(task)](task, space)
 
 
-def excursion_point(task: Task, ee: np.ndarray, rng: np.random.Generator, reach_m: float,
-                    low: np.ndarray, high: np.ndarray) -> np.ndarray:
+def excursion_point(
+    task: Task,
+    ee: np.ndarray,
+    rng: np.random.Generator,
+    reach_m: float,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> np.ndarray:
     """Where an extraneous segment goes: away from the expert's path (Reach/Push) or out of
     the bowl towards a random point (Stir); inside the workspace box with a 2 cm margin."""
     if isinstance(task, Stir):
         angle = rng.uniform(-np.pi, np.pi)
         radius = task.config.bowl_radius_m + rng.uniform(0.05, 0.12)
-        point = task.goal + np.array([radius * np.cos(angle), radius * np.sin(angle),
-                                      rng.uniform(0.08, 0.2)])
+        point = task.goal + np.array(
+            [radius * np.cos(angle), radius * np.sin(angle), rng.uniform(0.08, 0.2)]
+        )
     else:
         direction = rng.normal(size=3)
         direction[2] = abs(direction[2]) + (1.5 if isinstance(task, Push) else 0.2)
@@ -184,8 +191,12 @@ class Demonstrator:
             cfg = self.extraneous
             reach = cfg.away_steps * self.expert.max_step
             point = excursion_point(self.task, ee, self.rng, reach, self.low, self.high)
-            self.segment = {"home": ee.copy(), "point": point, "away": cfg.away_steps,
-                            "back": cfg.back_steps}
+            self.segment = {
+                "home": ee.copy(),
+                "point": point,
+                "away": cfg.away_steps,
+                "back": cfg.back_steps,
+            }
         if self.segment is not None:
             action = self._segment_step(ee)
             if action is not None:

@@ -20,6 +20,19 @@ HOME_TCP = (0.45, 0.0, 0.18)
 ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 
 
+TABLE_HALF_EXTENTS = (0.45, 0.5, 0.02)
+TABLE_CENTRE = (0.4, 0.0, -0.02)  # top surface at z = 0, the robot base on it
+TABLE_RGBA = (0.6, 0.5, 0.4, 1.0)
+
+
+def add_table(client) -> int:
+    col = client.createCollisionShape(p.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS)
+    vis = client.createVisualShape(p.GEOM_BOX, halfExtents=TABLE_HALF_EXTENTS, rgbaColor=TABLE_RGBA)
+    table = client.createMultiBody(0, col, vis, TABLE_CENTRE)
+    client.changeDynamics(table, -1, lateralFriction=0.5)
+    return table
+
+
 class SimRobot(Robot):
     """Simulated Panda on a table with a task scene and a fixed camera.
 
@@ -56,6 +69,7 @@ class SimRobot(Robot):
         self.home_q = self.kinematics.ik(np.array(home_tcp), DEFAULT_Q)
         self.task: Task = make_task(self.task_config)
         self.client: BulletClient | None = None
+        self._background: np.ndarray | None = None
 
     # ---- lifecycle ---------------------------------------------------------------------
     def _connect(self) -> None:
@@ -63,17 +77,18 @@ class SimRobot(Robot):
         self.client = c
         c.setTimeStep(self.physics_dt)
         c.setGravity(0, 0, -9.81)
-        table_half = [0.45, 0.5, 0.02]
-        col = c.createCollisionShape(p.GEOM_BOX, halfExtents=table_half)
-        vis = c.createVisualShape(p.GEOM_BOX, halfExtents=table_half, rgbaColor=[0.6, 0.5, 0.4, 1])
-        self.table = c.createMultiBody(0, col, vis, [0.4, 0.0, -0.02])
-        c.changeDynamics(self.table, -1, lateralFriction=0.5)
+        self.table = add_table(c)
+        # No self-collision: joint limits and gripper-down IK keep the links apart inside
+        # the workspace box, and self-collision checks cost 40 % of a control step.
         self.panda = c.loadURDF(
-            str(bullet_urdf(self.render_mode == "fast")), [0, 0, 0], [0, 0, 0, 1],
-            useFixedBase=True, flags=p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
+            str(bullet_urdf(self.render_mode == "fast")),
+            [0, 0, 0],
+            [0, 0, 0, 1],
+            useFixedBase=True,
         )
-        names = {c.getJointInfo(self.panda, j)[1].decode(): j for j in range(c.getNumJoints(self.panda))}
-        links = {c.getJointInfo(self.panda, j)[12].decode(): j for j in range(c.getNumJoints(self.panda))}
+        infos = [c.getJointInfo(self.panda, j) for j in range(c.getNumJoints(self.panda))]
+        names = {info[1].decode(): j for j, info in enumerate(infos)}
+        links = {info[12].decode(): j for j, info in enumerate(infos)}
         self.arm_ids = [names[n] for n in ARM_JOINTS]
         self.finger_ids = [names[n] for n in FINGER_JOINTS]
         self.tcp_link = links[TCP_FRAME]
@@ -82,9 +97,24 @@ class SimRobot(Robot):
                 shade = 0.25 if link >= self.arm_ids[-1] else 0.9
                 c.changeVisualShape(self.panda, link, rgbaColor=[shade, shade, shade, 1])
         self.task.build(c)
-        self.camera = Camera(c, self.image_size, self.camera_config)
+        background = None
+        if self.render_mode == "fast":  # draw the table once, not every frame
+            background = self._table_image()
+            c.changeVisualShape(self.table, -1, rgbaColor=[0, 0, 0, 0])
+        self.camera = Camera(c, self.image_size, self.camera_config, background)
         self._set_joints(self.home_q)
         self._fresh = True
+
+    def _table_image(self) -> np.ndarray:
+        """The table alone, from the task camera (rendered once per simulator build)."""
+        if self._background is None:
+            solo = BulletClient(connection_mode=p.DIRECT)
+            try:
+                add_table(solo)
+                self._background, _ = Camera(solo, self.image_size, self.camera_config)._render()
+            finally:
+                solo.disconnect()
+        return self._background
 
     def _close(self) -> None:
         if self.client is not None:
@@ -139,8 +169,9 @@ class SimRobot(Robot):
 
     def tcp_pose_bullet(self) -> np.ndarray:
         """PyBullet's own TCP link frame position (for cross-checking Pinocchio FK)."""
-        return np.array(self.client.getLinkState(self.panda, self.tcp_link,
-                                                 computeForwardKinematics=True)[4])
+        return np.array(
+            self.client.getLinkState(self.panda, self.tcp_link, computeForwardKinematics=True)[4]
+        )
 
     def task_state(self) -> TaskState:
         """Privileged state for scripted experts and metrics; never part of an Observation."""
@@ -151,12 +182,18 @@ class SimRobot(Robot):
     def _hold(self, q_target: np.ndarray) -> None:
         c = self.client
         c.setJointMotorControlArray(
-            self.panda, self.arm_ids, p.POSITION_CONTROL,
-            targetPositions=q_target.tolist(), forces=ARM_FORCES,
+            self.panda,
+            self.arm_ids,
+            p.POSITION_CONTROL,
+            targetPositions=q_target.tolist(),
+            forces=ARM_FORCES,
         )
         c.setJointMotorControlArray(
-            self.panda, self.finger_ids, p.POSITION_CONTROL,
-            targetPositions=[0.0, 0.0], forces=[20.0, 20.0],
+            self.panda,
+            self.finger_ids,
+            p.POSITION_CONTROL,
+            targetPositions=[0.0, 0.0],
+            forces=[20.0, 20.0],
         )
 
     def _execute(self, q_target: np.ndarray) -> dict:

@@ -51,7 +51,6 @@ class Task(ABC):
     def state(self) -> TaskState:
         return TaskState(goal=self.goal.copy())
 
-
     def object_position(self) -> np.ndarray | None:
         return None
 
@@ -94,11 +93,11 @@ class Push(Task):
         cfg = self.config
         h = cfg.cube_size_m / 2
         col = client.createCollisionShape(client.GEOM_BOX, halfExtents=[h, h, h])
-        vis = client.createVisualShape(client.GEOM_BOX, halfExtents=[h, h, h],
-                                       rgbaColor=[0.1, 0.3, 0.9, 1])
+        vis = client.createVisualShape(
+            client.GEOM_BOX, halfExtents=[h, h, h], rgbaColor=[0.1, 0.3, 0.9, 1]
+        )
         self.cube = client.createMultiBody(cfg.cube_mass_kg, col, vis, [0, 0, h])
-        client.changeDynamics(self.cube, -1, lateralFriction=cfg.friction,
-                              spinningFriction=0.001)
+        client.changeDynamics(self.cube, -1, lateralFriction=cfg.friction, spinningFriction=0.001)
         self.marker = self._visual_body(
             client.GEOM_CYLINDER, [0, 0, -1], [0.1, 0.8, 0.2, 1], radius=h * 1.2, length=0.002
         )
@@ -145,12 +144,18 @@ class Stir(Task):
         self.client = client
         cfg = self.config
         self.bowl = self._visual_body(
-            client.GEOM_CYLINDER, [0, 0, -1], [0.85, 0.85, 0.8, 1],
-            radius=cfg.bowl_radius_m, length=0.004,
+            client.GEOM_CYLINDER,
+            [0, 0, -1],
+            [0.85, 0.85, 0.8, 1],
+            radius=cfg.bowl_radius_m,
+            length=0.004,
         )
         self.rim = self._visual_body(
-            client.GEOM_CYLINDER, [0, 0, -1], [0.45, 0.3, 0.2, 1],
-            radius=cfg.bowl_radius_m + 0.012, length=0.002,
+            client.GEOM_CYLINDER,
+            [0, 0, -1],
+            [0.45, 0.3, 0.2, 1],
+            radius=cfg.bowl_radius_m + 0.012,
+            length=0.002,
         )
         self.start_angle = 0.0
 
@@ -182,8 +187,12 @@ class Stir(Task):
         dev = self.orbit_deviation(ee_pos)
         inside = np.flatnonzero(dev < cfg.entry_tolerance_m)
         if inside.size == 0:
-            return {"success": False, "deviation": float(dev.mean()), "swept_rad": 0.0,
-                    "min_distance": float(dev.min())}
+            return {
+                "success": False,
+                "deviation": float(dev.mean()),
+                "swept_rad": 0.0,
+                "min_distance": float(dev.min()),
+            }
         after = slice(int(inside[0]), None)
         rel = ee_pos[after, :2] - self.goal[:2]
         angles = np.unwrap(np.arctan2(rel[:, 1], rel[:, 0]))
