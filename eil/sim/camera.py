@@ -5,7 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
+
+from eil.sim.quiet import quiet_stdout
+
+with quiet_stdout():
+    import pybullet as p
 
 
 @dataclass(frozen=True)

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
-from pybullet_utils.bullet_client import BulletClient
+
+from eil.sim.quiet import quiet_stdout
+
+with quiet_stdout():
+    import pybullet as p
+    from pybullet_utils.bullet_client import BulletClient
 
 from eil import EilError
 from eil.config import TaskConfig, load_task_config
@@ -73,7 +77,8 @@ class SimRobot(Robot):
 
     # ---- lifecycle ---------------------------------------------------------------------
     def _connect(self) -> None:
-        c = BulletClient(connection_mode=p.DIRECT)
+        with quiet_stdout():
+            c = BulletClient(connection_mode=p.DIRECT)
         self.client = c
         c.setTimeStep(self.physics_dt)
         c.setGravity(0, 0, -9.81)
@@ -108,7 +113,8 @@ class SimRobot(Robot):
     def _table_image(self) -> np.ndarray:
         """The table alone, from the task camera (rendered once per simulator build)."""
         if self._background is None:
-            solo = BulletClient(connection_mode=p.DIRECT)
+            with quiet_stdout():
+                solo = BulletClient(connection_mode=p.DIRECT)
             try:
                 add_table(solo)
                 self._background, _ = Camera(solo, self.image_size, self.camera_config)._render()
