@@ -2,6 +2,7 @@
 # Success: mean deviation from the orbit after entering it < success_threshold_m, and at
 # least min_swept_rad of the orbit covered.
 name: stir
+step_m: {continuous: 0.05, discrete: 0.025}
 episode_steps: 50
 success_threshold_m: 0.05
 orbit_radius_m: 0.10

@@ -203,14 +203,17 @@ class SimRobot(Robot):
         )
 
     def _execute(self, q_target: np.ndarray) -> dict:
-        self._hold(q_target)
-        for _ in range(self.substeps):
+        """Track a straight joint-space ramp to ``q_target`` over one control period.
+
+        Like a real arm's motion generator (and unlike a step change of the position target,
+        which makes the arm jerk at 25 Hz and kick objects it touches).
+        """
+        q_start = self._measured_joints()
+        for k in range(1, self.substeps + 1):
+            self._hold(q_start + (q_target - q_start) * (k / self.substeps))
             self.client.stepSimulation()
         self._steps += 1
         ee = self.kinematics.fk(self._measured_joints())
         self._ee_vel = (ee - self._ee) / self.control_dt
         self._ee = ee
         return {}
-
-    def state_dict(self) -> dict:
-        return {"steps": self._steps}
