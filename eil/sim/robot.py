@@ -149,6 +149,7 @@ class SimRobot(Robot):
         self.episode_attrs = self.task.reset(rng)
         self._set_joints(self.home_q)
         self._hold(self.home_q)
+        self._hold_fingers()
         self._steps = 0
         self._ee = self.kinematics.fk(self.home_q)
         self._ee_vel = np.zeros(3)
@@ -186,15 +187,17 @@ class SimRobot(Robot):
 
     # ---- actuation ---------------------------------------------------------------------
     def _hold(self, q_target: np.ndarray) -> None:
-        c = self.client
-        c.setJointMotorControlArray(
+        """Position targets for the arm (the fingers stay closed, set in ``_hold_fingers``)."""
+        self.client.setJointMotorControlArray(
             self.panda,
             self.arm_ids,
             p.POSITION_CONTROL,
             targetPositions=q_target.tolist(),
             forces=ARM_FORCES,
         )
-        c.setJointMotorControlArray(
+
+    def _hold_fingers(self) -> None:
+        self.client.setJointMotorControlArray(
             self.panda,
             self.finger_ids,
             p.POSITION_CONTROL,
