@@ -1,0 +1,67 @@
+"""Encode every frame of a dataset with a trained encoder: one (T_i, D) array per demo."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from eil import EilError
+from eil.data.dataset import checksum
+from eil.embed import checkpoint
+from eil.embed.data import check_compatible, dataset_spec, load_demos
+
+
+def load_checked(run: Path, dataset: Path, device: str = "cpu") -> tuple:
+    """The encoder of ``run``, after checking it fits ``dataset`` (actions, image size)."""
+    model, blob = checkpoint.load_model(run, device)
+    where = f"encoder {blob['path']}"
+    check_compatible(model.config, Path(dataset), dataset_spec(dataset), where)
+    return model, blob
+
+
+@torch.no_grad()
+def encode(
+    run: Path,
+    dataset: Path,
+    batch: int = 256,
+    device: str = "cpu",
+    on_demo: Callable[[int], None] | None = None,
+    loaded: tuple | None = None,
+) -> list[np.ndarray]:
+    """Embeddings of every frame of ``dataset`` with the encoder of ``run``
+    (``loaded``: the result of ``load_checked`` when the caller already has it)."""
+    model, blob = loaded or load_checked(run, dataset, device)
+    cfg = model.config
+    mean, std = blob["state_mean"], blob["state_std"]
+    out = []
+    for i, demo in enumerate(load_demos(Path(dataset), cfg.uses_action)):
+        parts = []
+        for s in range(0, len(demo), batch):
+            idx = slice(s, s + batch)
+            actions = demo.actions[idx].to(device) if cfg.uses_action else None
+            states = ((demo.states[idx] - mean) / std).to(device)
+            parts.append(model(demo.rgb[idx].to(device), actions, states).cpu())
+        out.append(torch.cat(parts).numpy().astype(np.float32))
+        if on_demo is not None:
+            on_demo(i)
+    return out
+
+
+def save_embeddings(path: Path, embeddings: list[np.ndarray], dataset: Path, encoder: str) -> Path:
+    """``demo_<i>`` arrays plus the dataset's path and checksum (written atomically)."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise EilError(f"{path}: embeddings are written as .npz")
+    tmp = path.with_name(f".{path.stem}.tmp.npz")
+    np.savez(
+        tmp,
+        **{f"demo_{i}": e for i, e in enumerate(embeddings)},
+        dataset_path=str(dataset),
+        dataset_sha256=checksum(dataset),
+        encoder=encoder,
+    )
+    tmp.replace(path)
+    return path

@@ -1,0 +1,141 @@
+"""Frame encoders (paper 3.2.2): psi_I (image), psi_A (action), psi_S (gripper state) and the
+MLP psi_E that maps their concatenation to a D-dimensional embedding."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import torch
+from pydantic import Field
+from torch import nn
+
+from eil import EilError
+from eil.config import Strict
+
+Inputs = Literal["image", "image-action", "image-action-state"]
+
+
+class EncoderConfig(Strict):
+    """Architecture of an embedding network; stored in every checkpoint."""
+
+    inputs: Inputs = "image-action"
+    backbone: Literal["conv", "resnet18"] = "conv"
+    action_space: Literal["continuous", "discrete"] = "continuous"
+    n_moves: int = 6
+    image_size: int = Field(84, ge=16, le=1024)
+    embed_dim: int = Field(32, ge=2, le=1024)
+    action_dim: int = 32
+    state_dim: int = 32
+    hidden_dim: int = 256
+
+    @property
+    def uses_action(self) -> bool:
+        return self.inputs in ("image-action", "image-action-state")
+
+    @property
+    def uses_state(self) -> bool:
+        return self.inputs == "image-action-state"
+
+
+class ConvBackbone(nn.Module):
+    """A light conv net (4 strided convs, GroupNorm) that trains fast on CPU: 128 features."""
+
+    out_dim = 128
+
+    def __init__(self):
+        super().__init__()
+
+        def block(cin, cout, k):
+            return [nn.Conv2d(cin, cout, k, 2, k // 2), nn.GroupNorm(8, cout), nn.ReLU()]
+
+        self.net = nn.Sequential(
+            *block(3, 32, 5),
+            *block(32, 64, 3),
+            *block(64, 64, 3),
+            *block(64, 128, 3),
+            nn.AdaptiveAvgPool2d(1),
+            nn.Flatten(),
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+def resnet18_backbone(weights: Path | None = None) -> nn.Module:
+    """torchvision ResNet-18 without its classifier (512 features), random init unless a
+    local ``weights`` state-dict file is given (nothing is downloaded)."""
+    import torchvision
+
+    net = torchvision.models.resnet18(weights=None)
+    if weights is not None:
+        try:
+            state = torch.load(weights, map_location="cpu", weights_only=True)
+        except (OSError, RuntimeError) as err:
+            raise EilError(f"cannot read ResNet-18 weights {weights}: {err}") from None
+        missing, _ = net.load_state_dict(state, strict=False)
+        if any(not k.startswith("fc.") for k in missing):
+            raise EilError(f"{weights}: not ResNet-18 weights (missing {missing[:3]})")
+    net.fc = nn.Identity()
+    net.out_dim = 512
+    return net
+
+
+class ActionEncoder(nn.Module):
+    """psi_A: continuous actions are L2-normalised then Linear+ReLU; discrete moves get a
+    learned embedding."""
+
+    def __init__(self, config: EncoderConfig):
+        super().__init__()
+        self.discrete = config.action_space == "discrete"
+        if self.discrete:
+            self.embed = nn.Embedding(config.n_moves, config.action_dim)
+        else:
+            self.linear = nn.Linear(3, config.action_dim)
+
+    def forward(self, a: torch.Tensor) -> torch.Tensor:
+        if self.discrete:
+            return self.embed(a.long())
+        a = a / a.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        return torch.relu(self.linear(a))
+
+
+class Embedder(nn.Module):
+    """(image, action, state) frames -> (N, D) embeddings."""
+
+    def __init__(self, config: EncoderConfig, backbone_weights: Path | None = None):
+        super().__init__()
+        self.config = config
+        self.image = (
+            ConvBackbone() if config.backbone == "conv" else resnet18_backbone(backbone_weights)
+        )
+        width = self.image.out_dim
+        if config.uses_action:
+            self.action = ActionEncoder(config)
+            width += config.action_dim
+        if config.uses_state:
+            self.state = nn.Sequential(nn.Linear(6, config.state_dim), nn.ReLU())
+            width += config.state_dim
+        self.head = nn.Sequential(
+            nn.Linear(width, config.hidden_dim),
+            nn.ReLU(),
+            nn.Linear(config.hidden_dim, config.embed_dim),
+        )
+
+    @staticmethod
+    def prepare_images(rgb: torch.Tensor) -> torch.Tensor:
+        """(N, H, W, 3) uint8 -> (N, 3, H, W) float in [-0.5, 0.5]."""
+        return rgb.permute(0, 3, 1, 2).float().div(255.0).sub(0.5)
+
+    def forward(
+        self,
+        rgb: torch.Tensor,
+        actions: torch.Tensor | None = None,
+        states: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        parts = [self.image(self.prepare_images(rgb))]
+        if self.config.uses_action:
+            parts.append(self.action(actions))
+        if self.config.uses_state:
+            parts.append(self.state(states))
+        return self.head(torch.cat(parts, dim=-1))

@@ -1,0 +1,275 @@
+"""Embedding training (TCC or the TCN baseline) with validation, checkpoints and resume."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from pydantic import Field
+
+from eil import EilError
+from eil.config import Strict
+from eil.data.dataset import checksum
+from eil.embed import checkpoint
+from eil.embed.data import Demo, check_compatible, dataset_spec, load_demos, state_stats
+from eil.embed.encoders import Embedder, EncoderConfig, Inputs
+from eil.embed.metrics import alignment_metrics
+from eil.embed.tcc import tcc_loss, tcn_loss
+from eil.runs import RunDir
+
+
+class EmbedTrainConfig(Strict):
+    data: Path
+    val_data: Path | None = None
+    val_demos: int = Field(4, ge=0)  # held out of ``data`` when no ``val_data`` is given
+    inputs: Inputs = "image-action"
+    loss: Literal["tcc", "tcn"] = "tcc"
+    tcc_kind: Literal["regression", "classification"] = "regression"
+    backbone: Literal["conv", "resnet18"] = "conv"
+    backbone_weights: Path | None = None
+    embed_dim: int = Field(32, ge=2)
+    steps: int = Field(1500, ge=1)
+    batch_videos: int = Field(4, ge=2)
+    frames: int = Field(20, ge=4)
+    lr: float = Field(3e-4, gt=0)
+    temperature: float = Field(0.1, gt=0)
+    variance_lambda: float = Field(1e-3, ge=0)
+    tcn_positive_window: int = Field(2, ge=1)
+    tcn_negative_gap: int = Field(6, ge=2)
+    tcn_margin: float = Field(0.2, gt=0)
+    seed: int = 0
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    eval_every: int = Field(250, ge=1)
+    checkpoint_every: int = Field(500, ge=1)
+
+
+def resolve_device(name: str) -> str:
+    if name == "cuda" and not torch.cuda.is_available():
+        raise EilError("--device cuda: no CUDA device is available")
+    return (
+        "cuda"
+        if name == "auto" and torch.cuda.is_available()
+        else ("cpu" if name == "auto" else name)
+    )
+
+
+class Trainer:
+    def __init__(self, cfg: EmbedTrainConfig, run: RunDir):
+        self.cfg, self.run = cfg, run
+        spec = dataset_spec(cfg.data)
+        self.encoder_config = EncoderConfig(
+            inputs=cfg.inputs,
+            backbone=cfg.backbone,
+            action_space=spec["action_space"],
+            image_size=spec["image_size"],
+            embed_dim=cfg.embed_dim,
+        )
+        need = self.encoder_config.uses_action
+        n = spec["episodes"]
+        if cfg.val_data is not None:
+            check_compatible(
+                self.encoder_config, cfg.val_data, dataset_spec(cfg.val_data), "training data"
+            )
+            self.train = load_demos(cfg.data, need)
+            self.val = load_demos(cfg.val_data, need)
+        else:
+            k = min(cfg.val_demos, n - 2)
+            self.train = load_demos(cfg.data, need, list(range(n - k)))
+            self.val = load_demos(cfg.data, need, list(range(n - k, n))) if k > 0 else []
+        if len(self.train) < 2:
+            raise EilError(f"{cfg.data}: needs at least 2 training demos, got {len(self.train)}")
+        self.device = resolve_device(cfg.device)
+        torch.manual_seed(cfg.seed)
+        self.model = Embedder(self.encoder_config, cfg.backbone_weights).to(self.device)
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.mean, self.std = state_stats(self.train)
+        self.step = 0
+        self.data_meta = {"path": str(cfg.data), "sha256": checksum(cfg.data), **spec}
+
+    # ---- batches ------------------------------------------------------------------------
+    def _frames(self, demo: Demo, idx: torch.Tensor) -> torch.Tensor:
+        d = self.device
+        rgb = demo.rgb[idx].to(d)
+        actions = demo.actions[idx].to(d) if self.encoder_config.uses_action else None
+        states = ((demo.states[idx] - self.mean) / self.std).to(d)
+        return self.model(rgb, actions, states)
+
+    def _tcc_batch(self) -> torch.Tensor:
+        cfg, g = self.cfg, self.gen
+        chosen = torch.randperm(len(self.train), generator=g)[: cfg.batch_videos]
+        f = min(cfg.frames, min(len(self.train[i]) for i in chosen))
+        embs, times = [], []
+        for i in chosen.tolist():
+            demo = self.train[i]
+            idx = torch.randperm(len(demo), generator=g)[:f].sort().values
+            embs.append(self._frames(demo, idx))
+            times.append(idx.float() / len(demo))
+        return tcc_loss(
+            torch.stack(embs),
+            torch.stack(times).to(self.device),
+            cfg.temperature,
+            cfg.variance_lambda,
+            cfg.tcc_kind,
+        )
+
+    def _tcn_batch(self) -> torch.Tensor:
+        cfg, g = self.cfg, self.gen
+        chosen = torch.randperm(len(self.train), generator=g)[: cfg.batch_videos]
+        losses = []
+        for i in chosen.tolist():
+            demo = self.train[i]
+            t = len(demo)
+            a = torch.randint(0, t, (cfg.frames // 2,), generator=g)
+            off = torch.randint(1, cfg.tcn_positive_window + 1, a.shape, generator=g)
+            sign = torch.where(torch.rand(a.shape, generator=g) < 0.5, -1, 1)
+            p = (a + sign * off).clamp(0, t - 1)
+            far = (torch.arange(t)[None, :] - a[:, None]).abs() >= cfg.tcn_negative_gap
+            far[far.sum(1) == 0] = True  # a very short demo: any frame will do
+            n = torch.multinomial(far.float(), 1, generator=g)[:, 0]
+            e = self._frames(demo, torch.cat([a, p, n]))
+            ea, ep, en = e.split(len(a))
+            losses.append(tcn_loss(ea, ep, en, cfg.tcn_margin))
+        return torch.stack(losses).mean()
+
+    # ---- evaluation ---------------------------------------------------------------------
+    @torch.no_grad()
+    def embed_demo(self, demo: Demo) -> np.ndarray:
+        self.model.eval()
+        out = [
+            self._frames(demo, torch.arange(s, min(s + 256, len(demo))))
+            for s in range(0, len(demo), 256)
+        ]
+        self.model.train()
+        return torch.cat(out).cpu().numpy()
+
+    def validate(self) -> dict:
+        """Alignment metrics on the held-out demos, task frames only (labels, if any,
+        are used here for evaluation and nowhere in training)."""
+        if len(self.val) < 2:
+            return {}
+        embs = []
+        for demo in self.val:
+            e = self.embed_demo(demo)
+            embs.append(e if demo.extraneous is None else e[~demo.extraneous])
+        return alignment_metrics(embs)
+
+    # ---- loop ---------------------------------------------------------------------------
+    def save(self, name: str) -> Path:
+        return checkpoint.save(
+            self.run.file(name),
+            model=self.model,
+            step=self.step,
+            train_config=self.cfg.model_dump(mode="json"),
+            state_mean=self.mean,
+            state_std=self.std,
+            data=self.data_meta,
+            optimizer=self.opt,
+            generator=self.gen,
+        )
+
+    def resume_from(self, path: Path) -> None:
+        blob = checkpoint.load_blob(path)
+        self.model.load_state_dict(blob["model"])
+        self.opt.load_state_dict(blob["optimizer"])
+        self.gen.set_state(blob["generator"])
+        self.step = blob["step"]
+
+    def fit(self, on_step: Callable[[int, float], None] | None = None) -> dict:
+        cfg = self.cfg
+        batch = self._tcc_batch if cfg.loss == "tcc" else self._tcn_batch
+        history = (
+            self.run.read_json("history.json")
+            if self.run.file("history.json").exists()
+            else {"loss": [], "val": []}
+        )
+        self.model.train()
+        t0, start = time.perf_counter(), self.step
+        while self.step < cfg.steps:
+            loss = batch()
+            self.opt.zero_grad()
+            loss.backward()
+            self.opt.step()
+            self.step += 1
+            value = loss.item()
+            history["loss"].append([self.step, value])
+            if on_step is not None:
+                on_step(self.step, value)
+            if self.step % cfg.eval_every == 0 or self.step == cfg.steps:
+                val = self.validate()
+                history["val"].append({"step": self.step, **val})
+                self.run.log(f"step {self.step} loss {value:.4f} val {val}")
+            if self.step % cfg.checkpoint_every == 0 or self.step == cfg.steps:
+                self.save(f"checkpoint_{self.step:06d}.pt")
+                self.run.write_json("history.json", history)
+        self.save("encoder.pt")
+        self.run.write_json("history.json", history)
+        elapsed = time.perf_counter() - t0
+        frames = (self.step - start) * cfg.batch_videos * cfg.frames
+        final = history["val"][-1] if history["val"] else {}
+        metrics = {
+            "steps": self.step,
+            "final_loss": history["loss"][-1][1],
+            "val": final,
+            "train_seconds": elapsed,
+            "frames_per_s": frames / elapsed if elapsed > 0 else None,
+            "train_demos": len(self.train),
+            "val_demos": len(self.val),
+        }
+        self.run.write_json("metrics.json", metrics)
+        plot_history(history, self.run.file("loss.png"))
+        return metrics
+
+
+def plot_history(history: dict, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    steps, losses = zip(*history["loss"], strict=True) if history["loss"] else ((), ())
+    axes[0].plot(steps, losses, lw=0.8)
+    axes[0].set(xlabel="step", ylabel="loss", title="training loss")
+    val = [v for v in history["val"] if "kendall_tau" in v]
+    if val:
+        axes[1].plot([v["step"] for v in val], [v["kendall_tau"] for v in val], label="tau")
+        axes[1].plot(
+            [v["step"] for v in val],
+            [v["cycle_consistency"] for v in val],
+            label="cycle consistency",
+        )
+        axes[1].legend()
+    axes[1].set(xlabel="step", ylim=(-0.05, 1.05), title="validation (held-out demos)")
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+
+
+def train(
+    cfg: EmbedTrainConfig,
+    out: Path,
+    *,
+    force: bool = False,
+    resume: bool = False,
+    on_step: Callable[[int, float], None] | None = None,
+) -> dict:
+    """Train an encoder into the run folder ``out``; returns its metrics."""
+    run = RunDir(out, force=force, resume=resume)
+    if resume:
+        saved = EmbedTrainConfig.model_validate(run.read_json("config.json"))
+        cfg = saved.model_copy(update={"steps": max(cfg.steps, saved.steps)})
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    trainer = Trainer(cfg, run)
+    if resume:
+        ckpts = sorted(run.path.glob("checkpoint_*.pt"))
+        if not ckpts:
+            raise EilError(f"--resume: no checkpoint in {run.path}")
+        trainer.resume_from(ckpts[-1])
+        run.log(f"resumed from {ckpts[-1].name} at step {trainer.step}")
+    run.write_json("config.json", cfg.model_dump(mode="json"))
+    return trainer.fit(on_step)

@@ -1,0 +1,198 @@
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from eil import EilError  # noqa: E402
+from eil.data.collect import collect, make_config  # noqa: E402
+from eil.embed.encoders import Embedder, EncoderConfig  # noqa: E402
+from eil.embed.train import EmbedTrainConfig, train  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("embed")
+    paths = {}
+    for name, kw in {
+        "cont": {"task": "reach"},
+        "disc": {"task": "reach", "action_space": "discrete"},
+        "big": {"task": "reach", "image_size": 48},
+    }.items():
+        cfg = make_config(kw.pop("task"), episodes=4, image_size=kw.pop("image_size", 32), **kw)
+        paths[name] = collect(cfg, root / f"{name}.h5")
+    return paths
+
+
+def _cfg(path, **kw):
+    base = {
+        "data": path,
+        "val_demos": 2,
+        "steps": 6,
+        "batch_videos": 2,
+        "frames": 6,
+        "eval_every": 3,
+        "checkpoint_every": 3,
+    }
+    return EmbedTrainConfig(**(base | kw))
+
+
+@pytest.mark.parametrize("inputs", ["image", "image-action", "image-action-state"])
+@pytest.mark.parametrize("space", ["continuous", "discrete"])
+def test_gradients_reach_every_branch(inputs, space):
+    cfg = EncoderConfig(inputs=inputs, action_space=space, image_size=32)
+    model = Embedder(cfg)
+    n = 5
+    rgb = torch.randint(0, 255, (n, 32, 32, 3), dtype=torch.uint8)
+    actions = torch.randn(n, 3) if space == "continuous" else torch.randint(0, 6, (n,))
+    model(rgb, actions, torch.randn(n, 6)).pow(2).sum().backward()
+    branches = {"image": model.image, "head": model.head}
+    if cfg.uses_action:
+        branches["action"] = model.action
+    if cfg.uses_state:
+        branches["state"] = model.state
+    for name, module in branches.items():
+        grads = [p.grad for p in module.parameters()]
+        assert all(g is not None for g in grads), name
+        assert sum(float(g.abs().sum()) for g in grads) > 0, name
+    assert not hasattr(model, "action") or cfg.uses_action
+
+
+def test_action_branch_changes_embeddings():
+    torch.manual_seed(0)
+    model = Embedder(EncoderConfig(inputs="image-action", image_size=32)).eval()
+    rgb = torch.randint(0, 255, (1, 32, 32, 3), dtype=torch.uint8).repeat(2, 1, 1, 1)
+    actions = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    e = model(rgb, actions)
+    assert not torch.allclose(e[0], e[1])
+
+
+def test_training_is_deterministic_and_resumable(data, tmp_path):
+    m1 = train(_cfg(data["cont"]), tmp_path / "a")
+    train(_cfg(data["cont"]), tmp_path / "b")
+    a = torch.load(tmp_path / "a" / "encoder.pt", weights_only=True)
+    b = torch.load(tmp_path / "b" / "encoder.pt", weights_only=True)
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+    assert m1["steps"] == 6 and set(m1["val"]) >= {"cycle_consistency", "kendall_tau"}
+    for name in ("config.json", "metrics.json", "log.txt", "loss.png", "checkpoint_000003.pt"):
+        assert (tmp_path / "a" / name).exists(), name
+    # resume a 3-step run to 6 steps: the same weights as the straight 6-step run
+    train(_cfg(data["cont"], steps=3), tmp_path / "c")
+    train(_cfg(data["cont"], steps=6), tmp_path / "c", resume=True)
+    c = torch.load(tmp_path / "c" / "encoder.pt", weights_only=True)
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], c["model"][k]), k
+
+
+def test_tcn_and_resnet_train(data, tmp_path):
+    m = train(_cfg(data["cont"], loss="tcn", steps=2), tmp_path / "tcn")
+    assert np.isfinite(m["final_loss"])
+    m = train(_cfg(data["cont"], backbone="resnet18", steps=1, frames=4), tmp_path / "rn")
+    assert np.isfinite(m["final_loss"])
+
+
+def test_encode_shapes_and_file(data, tmp_path):
+    from eil.embed import encode
+    from eil.embed.encode import save_embeddings
+
+    train(_cfg(data["cont"]), tmp_path / "run")
+    embs = encode(tmp_path / "run", data["cont"])
+    with h5py.File(data["cont"]) as f:
+        lengths = [f[f"data/demo_{i}/actions"].shape[0] for i in range(4)]
+    assert [e.shape for e in embs] == [(t, 32) for t in lengths]
+    assert all(e.dtype == np.float32 for e in embs)
+    out = save_embeddings(tmp_path / "e.npz", embs, data["cont"], "run")
+    z = np.load(out)
+    assert len(str(z["dataset_sha256"])) == 64 and z["demo_3"].shape == embs[3].shape
+
+
+def test_encode_refuses_mismatches(data, tmp_path):
+    from eil.embed import encode
+
+    train(_cfg(data["disc"]), tmp_path / "disc")
+    with pytest.raises(EilError, match="continuous actions, but the encoder"):
+        encode(tmp_path / "disc", data["cont"])
+    train(_cfg(data["cont"]), tmp_path / "cont")
+    with pytest.raises(EilError, match="images are 48 px"):
+        encode(tmp_path / "cont", data["big"])
+    with pytest.raises(EilError, match="not found"):
+        encode(tmp_path / "nowhere", data["cont"])
+    blob = (tmp_path / "cont" / "encoder.pt").read_bytes()
+    (tmp_path / "trunc.pt").write_bytes(blob[: len(blob) // 2])
+    with pytest.raises(EilError, match="truncated or corrupt"):
+        encode(tmp_path / "trunc.pt", data["cont"])
+
+
+def test_image_action_needs_actions(data, tmp_path):
+    import shutil
+
+    bare = tmp_path / "bare.h5"
+    shutil.copy(data["cont"], bare)
+    with h5py.File(bare, "a") as f:
+        del f["data/demo_1/actions"]
+    with pytest.raises(EilError, match="demo_1 has no actions"):
+        train(_cfg(bare), tmp_path / "r")
+    train(_cfg(bare, inputs="image", val_demos=0, steps=1), tmp_path / "img")
+
+
+def test_cli_errors_are_one_line(data, tmp_path):
+    def run(*args):
+        return subprocess.run(
+            [sys.executable, "-m", "eil.cli", *args], capture_output=True, text=True, timeout=300
+        )
+
+    r = run(
+        "embed",
+        "encode",
+        "--encoder",
+        str(tmp_path / "none"),
+        "--data",
+        str(data["cont"]),
+        "--out",
+        str(tmp_path / "e.npz"),
+    )
+    assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1
+    assert "not found" in r.stderr and not (tmp_path / "e.npz").exists()
+    r = run(
+        "embed",
+        "train",
+        "--data",
+        str(data["cont"]),
+        "--inputs",
+        "pixels",
+        "--out",
+        str(tmp_path / "x"),
+    )
+    assert r.returncode != 0 and "inputs" in r.stderr.strip().splitlines()[-1]
+    r = run(
+        "embed",
+        "train",
+        "--data",
+        str(data["cont"]),
+        "--steps",
+        "2",
+        "--frames",
+        "6",
+        "--batch-videos",
+        "2",
+        "--val-demos",
+        "2",
+        "--out",
+        str(tmp_path / "ok"),
+    )
+    assert r.returncode == 0, r.stderr
+    r = run(
+        "embed",
+        "encode",
+        "--encoder",
+        str(tmp_path / "ok"),
+        "--data",
+        str(data["cont"]),
+        "--out",
+        str(tmp_path / "e.npz"),
+    )
+    assert r.returncode == 0 and (tmp_path / "e.npz").exists()
