@@ -54,6 +54,7 @@ class ReachConfig(TaskConfig):
     goal_low: tuple[float, float, float] = (-0.15, -0.15, 0.05)
     goal_high: tuple[float, float, float] = (0.15, 0.15, 0.30)
     goal_radius_m: float = 0.025
+    arrive_fraction: float = Field(0.85, gt=0, le=1)
 
 
 class PushConfig(TaskConfig):

@@ -38,24 +38,36 @@ class EncoderConfig(Strict):
         return self.inputs == "image-action-state"
 
 
+class SpatialSoftmax(nn.Module):
+    """(N, C, H, W) feature maps -> (N, 2C) expected image coordinates of each channel
+    (Levine et al. 2016): keeps *where* things are, which global pooling throws away."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n, c, h, w = x.shape
+        attn = torch.softmax(x.flatten(2), dim=-1).view(n, c, h, w)
+        ys = torch.linspace(-1, 1, h, device=x.device, dtype=x.dtype)
+        xs = torch.linspace(-1, 1, w, device=x.device, dtype=x.dtype)
+        return torch.cat([(attn.sum(2) * xs).sum(-1), (attn.sum(3) * ys).sum(-1)], dim=1)
+
+
 class ConvBackbone(nn.Module):
-    """A light conv net (4 strided convs, GroupNorm) that trains fast on CPU: 128 features."""
+    """A light conv net (strided convs, GroupNorm) with a spatial-softmax head that trains
+    fast on CPU: 128 features (x, y of 64 learned keypoints)."""
 
     out_dim = 128
 
     def __init__(self):
         super().__init__()
 
-        def block(cin, cout, k):
-            return [nn.Conv2d(cin, cout, k, 2, k // 2), nn.GroupNorm(8, cout), nn.ReLU()]
+        def block(cin, cout, k, stride):
+            return [nn.Conv2d(cin, cout, k, stride, k // 2), nn.GroupNorm(8, cout), nn.ReLU()]
 
         self.net = nn.Sequential(
-            *block(3, 32, 5),
-            *block(32, 64, 3),
-            *block(64, 64, 3),
-            *block(64, 128, 3),
-            nn.AdaptiveAvgPool2d(1),
-            nn.Flatten(),
+            *block(3, 32, 5, 2),
+            *block(32, 64, 3, 2),
+            *block(64, 64, 3, 1),
+            nn.Conv2d(64, 64, 3, 1, 1),
+            SpatialSoftmax(),
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

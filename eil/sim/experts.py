@@ -39,8 +39,21 @@ class Expert(ABC):
 
 
 class ReachExpert(Expert):
+    """Paced: arrives at ``arrive_fraction`` of the episode rather than as fast as it can, so
+    frames keep telling task progress apart (a demo that idles at the goal for 40 of its 50
+    steps has nothing to align). Discrete moves cannot be paced and go straight there."""
+
+    def reset(self):
+        self.steps = 0
+
     def displacement(self, ee, state):
-        return _limit(state.goal - ee, self.max_step)
+        cfg = self.task.config
+        self.steps += 1
+        left = max(1, round(cfg.arrive_fraction * cfg.episode_steps) - self.steps + 1)
+        step = state.goal - ee
+        if self.space.kind == "continuous":
+            step = step / left
+        return _limit(step, self.max_step)
 
 
 class PushExpert(Expert):
