@@ -78,10 +78,7 @@ class EpisodeCollector:
         scene_seed, inject_rng = episode_seeds(cfg.seed, index)
         obs = robot.reset(seed=scene_seed)
         dem.reset(inject_rng)
-        max_steps = cfg.task.episode_steps + 4 * (
-            cfg.task.extraneous.away_steps + cfg.task.extraneous.back_steps
-        ) * max(1, cfg.task.extraneous.count)
-        log = run_episode(robot, dem, obs, max_steps)
+        log = run_episode(robot, dem, obs, dem.max_steps)
         if len(log) == 0:
             raise EilError(f"episode {index}: the expert produced no steps")
         steps = log.steps

@@ -111,10 +111,11 @@ class Robot(ABC):
         if not self._connected:
             raise NotConnected(f"{self.name} robot is not connected; call connect() first")
 
-    def reset(self) -> Observation:
-        """Move to the home pose; returns the first observation."""
+    def reset(self, seed: int | None = None) -> Observation:
+        """Move to the home pose (a sim also re-samples its task scene from ``seed``);
+        returns the first observation."""
         self._require()
-        self._reset()
+        self._reset(seed)
         return self.observe()
 
     def observe(self) -> Observation:
@@ -142,7 +143,7 @@ class Robot(ABC):
     def _close(self) -> None: ...
 
     @abstractmethod
-    def _reset(self) -> None: ...
+    def _reset(self, seed: int | None) -> None: ...
 
     @abstractmethod
     def _observe(self) -> Observation: ...

@@ -173,6 +173,16 @@ class Demonstrator:
         self.low = np.array(robot.safety.workspace_low)
         self.high = np.array(robot.safety.workspace_high)
 
+    @property
+    def max_steps(self) -> int:
+        """Upper bound on an episode's length (expert steps plus every segment)."""
+        cfg = self.extraneous
+        if cfg is None:
+            return self.episode_steps
+        return self.episode_steps + cfg.count * (
+            cfg.away_steps + cfg.back_steps + self.SETTLE_STEPS
+        )
+
     def reset(self, rng: np.random.Generator) -> None:
         self.rng = rng
         self.expert.reset()

@@ -154,11 +154,6 @@ class SimRobot(Robot):
         self._ee = self.kinematics.fk(self.home_q)
         self._ee_vel = np.zeros(3)
 
-    def reset(self, seed: int | None = None) -> Observation:
-        self._require()
-        self._reset(seed)
-        return self.observe()
-
     # ---- sensing -----------------------------------------------------------------------
     def _measured_joints(self) -> np.ndarray:
         states = self.client.getJointStates(self.panda, self.arm_ids)
