@@ -62,8 +62,8 @@ class PushConfig(TaskConfig):
     cube_size_m: float = 0.04
     cube_mass_kg: float = 0.5
     friction: float = 1.0
-    object_range_m: float = 0.15
-    goal_range_m: float = 0.15
+    object_range_m: float = 0.12
+    goal_range_m: float = 0.12
     min_object_goal_m: float = 0.08
     push_height_m: float = 0.025
     push_speed_m: float = 0.012

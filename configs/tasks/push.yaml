@@ -1,10 +1,12 @@
-# Push (paper 4.1): push a 4 cm cube to a goal on the table (panda-gym's +-0.15 m ranges).
+# Push (paper 4.1): push a 4 cm cube to a goal on the table. Ranges are +-0.12 m (panda-gym
+# uses +-0.15): the pusher stands 5 cm behind the cube, and with +-0.15 a cube that slides a
+# few cm past a goal near the workspace edge (x = 0.30 m) can no longer be pushed back.
 name: push
 step_m: {continuous: 0.05, discrete: 0.03}
 episode_steps: 60
 success_threshold_m: 0.05
-object_range_m: 0.15
-goal_range_m: 0.15
+object_range_m: 0.12
+goal_range_m: 0.12
 extraneous:
   count: 1
   away_steps: 10
