@@ -54,6 +54,14 @@ class Task(ABC):
     def object_position(self) -> np.ndarray | None:
         return None
 
+    def _distance_metrics(self, d: np.ndarray) -> dict:
+        """Goal-reaching metrics from distances (T,): success at the end, minimum, final."""
+        return {
+            "success": bool(d[-1] < self.config.success_threshold_m),
+            "min_distance": float(d.min()),
+            "final_distance": float(d[-1]),
+        }
+
     @abstractmethod
     def metrics(self, ee_pos: np.ndarray, object_pos: np.ndarray | None) -> dict:
         """Episode metrics from trajectories ``ee_pos`` (T, 3) and ``object_pos`` (T, 3)."""
@@ -76,12 +84,7 @@ class Reach(Task):
         return {"goal": self.goal.copy()}
 
     def metrics(self, ee_pos, object_pos):
-        d = np.linalg.norm(ee_pos - self.goal, axis=1)
-        return {
-            "success": bool(d[-1] < self.config.success_threshold_m),
-            "min_distance": float(d.min()),
-            "final_distance": float(d[-1]),
-        }
+        return self._distance_metrics(np.linalg.norm(ee_pos - self.goal, axis=1))
 
 
 class Push(Task):
@@ -126,12 +129,7 @@ class Push(Task):
         return TaskState(goal=self.goal.copy(), object_pos=self.object_position())
 
     def metrics(self, ee_pos, object_pos):
-        d = np.linalg.norm(object_pos[:, :2] - self.goal[:2], axis=1)
-        return {
-            "success": bool(d[-1] < self.config.success_threshold_m),
-            "min_distance": float(d.min()),
-            "final_distance": float(d[-1]),
-        }
+        return self._distance_metrics(np.linalg.norm(object_pos[:, :2] - self.goal[:2], axis=1))
 
 
 class Stir(Task):
