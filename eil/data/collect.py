@@ -18,7 +18,7 @@ from pydantic import Field
 
 from eil import EilError
 from eil.config import Strict, TaskConfig, load_task_config
-from eil.data.dataset import DatasetWriter, EpisodeData, check_writable
+from eil.data.dataset import DatasetWriter, EpisodeData
 from eil.robots.actions import ActionSpace
 from eil.robots.loop import run_episode
 
@@ -150,6 +150,8 @@ def iter_episodes(config: CollectConfig, workers: int = 1) -> Iterator[EpisodeDa
         raise EilError("a collection worker died (out of memory or failed to start)") from None
     finally:
         executor.shutdown(wait=False, cancel_futures=True)
+        # shutdown() lets running episodes finish; after Ctrl-C or an error, stop them now
+        # (private attribute: ProcessPoolExecutor has no public terminate before 3.14)
         for proc in list((executor._processes or {}).values()):
             proc.terminate()
 
@@ -164,7 +166,6 @@ def collect(
     """Collect ``config.episodes`` demonstrations into the HDF5 file ``out`` (atomically)."""
     if workers < 1:
         raise EilError(f"--workers must be at least 1, got {workers}")
-    check_writable(Path(out), force)
     space = config.space
     attrs = {
         "task": config.task.name,

@@ -156,7 +156,11 @@ class Episode:
         self.index = index
 
     def __len__(self) -> int:
-        return int(self._g["actions"].shape[0])
+        return int(self._g["obs"]["rgb"].shape[0])
+
+    def has(self, name: str) -> bool:
+        """Whether the demo holds ``name`` (e.g. "actions", "extraneous")."""
+        return name in self._g
 
     @property
     def attrs(self) -> dict:

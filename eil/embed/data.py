@@ -51,17 +51,16 @@ def load_demos(path: Path, need_actions: bool, indices: list[int] | None = None)
     with Dataset(path) as ds:
         for i in indices if indices is not None else range(len(ds)):
             ep = ds[i]
-            group = ep._g
-            if need_actions and "actions" not in group:
+            if need_actions and not ep.has("actions"):
                 raise EilError(f"{path}: demo_{i} has no actions (needed by these inputs)")
-            actions = torch.from_numpy(ep.actions) if "actions" in group else None
+            actions = torch.from_numpy(ep.actions) if ep.has("actions") else None
             states = np.concatenate([ep.obs("ee_pos"), ep.obs("ee_vel")], axis=1)
             demos.append(
                 Demo(
                     rgb=torch.from_numpy(ep.rgb[()]),
                     actions=actions,
                     states=torch.from_numpy(states.astype(np.float32)),
-                    extraneous=ep.extraneous if "extraneous" in group else None,
+                    extraneous=ep.extraneous if ep.has("extraneous") else None,
                 )
             )
     return demos
