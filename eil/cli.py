@@ -91,17 +91,70 @@ def _print_summary(s: dict) -> None:
 @app.command()
 def info(
     path: Path = typer.Argument(..., help="dataset (.h5)"),
+    selection: Path = typer.Option(None, help="a selection.npz of this dataset: score it"),
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
-    """Summarise a dataset: episodes, frames, extraneous share, expert success, spaces."""
+    """Summarise a dataset: episodes, frames, extraneous share, expert success, spaces;
+    with --selection, how well that selection removes the labelled extraneous frames."""
     from eil.data.dataset import Dataset
 
     with Dataset(path) as ds:
         s = ds.summary()
+        labels = [ds[i].extraneous if ds[i].has("extraneous") else None for i in range(len(ds))]
+    if selection is not None:
+        from eil.align.files import load_selection
+        from eil.align.metrics import format_table, selection_metrics
+
+        if any(lab is None for lab in labels):
+            raise EilError(f"{path}: has no extraneous labels to score --selection against")
+        s["selection"] = selection_metrics(load_selection(selection, path), labels)
     if as_json:
         print(json.dumps(s))
-    else:
-        _print_summary(s)
+        return
+    _print_summary(s)
+    if selection is not None:
+        print()
+        print(format_table({selection.parent.name or str(selection): s["selection"]["overall"]}))
+
+
+@app.command()
+def align(
+    data: Path = typer.Option(..., "--data", help="dataset (.h5)"),
+    out: Path = typer.Option(..., "--out", help="run folder"),
+    method: str = typer.Option("uva", help="uva (no reference), nn or dtw (with --reference)"),
+    embeddings: Path = typer.Option(None, help="embeddings of --data (.npz, eil embed encode)"),
+    encoder: Path = typer.Option(None, help="encoder run: embed --data (and a .h5 reference)"),
+    reference: Path = typer.Option(None, help="perfect reference demos (.h5 or .npz)"),
+    reference_episode: int = typer.Option(0, help="which demo of --reference"),
+    reference_stat: str = typer.Option("mean", help="UVA: mean or median virtual reference"),
+    lookahead: int = typer.Option(None, help="UVA: frames selection may look ahead (all)"),
+    stop_ratio: float = typer.Option(3.0, help="UVA: end a walk this far off (<=0: never)"),
+    max_voters: int = typer.Option(64, help="UVA: demos proposing each round (<=0: all)"),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Keep the frames the demos agree on, drop the extraneous ones (selection.npz)."""
+    from eil.align.stage import align as run_align
+    from eil.align.stage import report_table
+
+    options = {
+        "reference": reference_stat,
+        "lookahead": lookahead,
+        "stop_ratio": stop_ratio if stop_ratio > 0 else None,
+        "max_voters": max_voters if max_voters > 0 else None,
+    }
+    report = run_align(
+        data,
+        out,
+        method,
+        embeddings=embeddings,
+        encoder=encoder,
+        reference=reference,
+        reference_episode=reference_episode,
+        force=force,
+        options=options if method == "uva" else None,
+    )
+    print(report_table(report))
+    print(f"wrote {out}/selection.npz, report.json, alignment.png")
 
 
 @app.command()

@@ -25,6 +25,7 @@ def save(
     data: dict,
     optimizer=None,
     generator: torch.Generator | None = None,
+    extra: dict | None = None,
 ) -> Path:
     """Write atomically (temporary file + rename), so a crash never leaves half a file."""
     blob = {
@@ -42,6 +43,7 @@ def save(
         blob["optimizer"] = optimizer.state_dict()
     if generator is not None:
         blob["generator"] = generator.get_state()
+    blob.update(extra or {})
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     torch.save(blob, tmp)

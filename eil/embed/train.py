@@ -41,6 +41,8 @@ class EmbedTrainConfig(Strict):
     tcn_positive_window: int = Field(2, ge=1)
     tcn_negative_gap: int = Field(6, ge=2)
     tcn_margin: float = Field(0.2, gt=0)
+    augment_shift: int = Field(0, ge=0)  # random image shift of up to this many pixels
+    progress_weight: float = Field(0.0, ge=0)  # auxiliary: regress frame index / demo length
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
     eval_every: int = Field(250, ge=1)
@@ -85,16 +87,26 @@ class Trainer:
         self.device = resolve_device(cfg.device)
         torch.manual_seed(cfg.seed)
         self.model = Embedder(self.encoder_config, cfg.backbone_weights).to(self.device)
-        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
+        # optional self-supervised auxiliary: a linear read-out of each frame's position in
+        # its own demo (index / length; no labels), which gives TCC a progress axis to start from
+        self.progress_head = (
+            torch.nn.Linear(cfg.embed_dim, 1).to(self.device) if cfg.progress_weight > 0 else None
+        )
+        params = list(self.model.parameters())
+        if self.progress_head is not None:
+            params += list(self.progress_head.parameters())
+        self.opt = torch.optim.Adam(params, lr=cfg.lr)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         self.mean, self.std = state_stats(self.train)
         self.step = 0
         self.data_meta = {"path": str(cfg.data), "sha256": checksum(cfg.data), **spec}
 
     # ---- batches ------------------------------------------------------------------------
-    def _frames(self, demo: Demo, idx: torch.Tensor) -> torch.Tensor:
+    def _frames(self, demo: Demo, idx: torch.Tensor, augment: bool = True) -> torch.Tensor:
         d = self.device
         rgb = demo.rgb[idx].to(d)
+        if augment and self.cfg.augment_shift > 0:
+            rgb = random_shift(rgb, self.cfg.augment_shift, self.gen)
         actions = demo.actions[idx].to(d) if self.encoder_config.uses_action else None
         states = ((demo.states[idx] - self.mean) / self.std).to(d)
         return self.model(rgb, actions, states)
@@ -109,13 +121,12 @@ class Trainer:
             idx = torch.randperm(len(demo), generator=g)[:f].sort().values
             embs.append(self._frames(demo, idx))
             times.append(idx.float() / len(demo))
-        return tcc_loss(
-            torch.stack(embs),
-            torch.stack(times).to(self.device),
-            cfg.temperature,
-            cfg.variance_lambda,
-            cfg.tcc_kind,
-        )
+        embs, times = torch.stack(embs), torch.stack(times).to(self.device)
+        loss = tcc_loss(embs, times, cfg.temperature, cfg.variance_lambda, cfg.tcc_kind)
+        if self.progress_head is not None:
+            pred = self.progress_head(embs).squeeze(-1)
+            loss = loss + cfg.progress_weight * torch.nn.functional.mse_loss(pred, times)
+        return loss
 
     def _tcn_batch(self) -> torch.Tensor:
         cfg, g = self.cfg, self.gen
@@ -141,7 +152,7 @@ class Trainer:
     def embed_demo(self, demo: Demo) -> np.ndarray:
         self.model.eval()
         out = [
-            self._frames(demo, torch.arange(s, min(s + 256, len(demo))))
+            self._frames(demo, torch.arange(s, min(s + 256, len(demo))), augment=False)
             for s in range(0, len(demo), 256)
         ]
         self.model.train()
@@ -170,11 +181,14 @@ class Trainer:
             data=self.data_meta,
             optimizer=self.opt,
             generator=self.gen,
+            extra={"progress_head": self.progress_head.state_dict()} if self.progress_head else None,
         )
 
     def resume_from(self, path: Path) -> None:
         blob = checkpoint.load_blob(path)
         self.model.load_state_dict(blob["model"])
+        if self.progress_head is not None:
+            self.progress_head.load_state_dict(blob["progress_head"])
         self.opt.load_state_dict(blob["optimizer"])
         self.gen.set_state(blob["generator"])
         self.step = blob["step"]
@@ -223,6 +237,18 @@ class Trainer:
         self.run.write_json("metrics.json", metrics)
         plot_history(history, self.run.file("loss.png"))
         return metrics
+
+
+def random_shift(rgb: torch.Tensor, pad: int, gen: torch.Generator) -> torch.Tensor:
+    """(N, H, W, 3) images, each shifted by up to ``pad`` pixels (edge-padded, then cropped
+    back to H x W at a random offset): the augmentation of DrQ (Kostrikov et al. 2020)."""
+    n, h, w, _ = rgb.shape
+    padded = torch.nn.functional.pad(rgb.permute(0, 3, 1, 2).float(), (pad,) * 4, "replicate")
+    dy, dx = torch.randint(0, 2 * pad + 1, (2, n), generator=gen)
+    rows = (torch.arange(h)[None, :] + dy[:, None]).to(rgb.device)  # (N, H)
+    cols = (torch.arange(w)[None, :] + dx[:, None]).to(rgb.device)  # (N, W)
+    out = padded[torch.arange(n)[:, None, None], :, rows[:, :, None], cols[:, None, :]]
+    return out.to(rgb.dtype)  # (N, H, W, 3)
 
 
 def plot_history(history: dict, out: Path) -> None:

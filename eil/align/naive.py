@@ -1,0 +1,90 @@
+"""UVA written as plain loops, one demo and one voter at a time: the benchmark's baseline and
+the tests' cross-check of the vectorised :func:`eil.align.uva.uva_alignment` (same options,
+same choices, same result)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from eil.align.uva import _keep_on_the_way
+
+
+def _nearest(frames: np.ndarray, x: np.ndarray, start: int = 0, stop: int | None = None):
+    """(index, squared distance) of the frame of ``frames[start:stop]`` nearest ``x``."""
+    best, best_d = -1, np.inf
+    for j in range(start, len(frames) if stop is None else min(stop, len(frames))):
+        d = float(((frames[j] - x) ** 2).sum())
+        if d < best_d:
+            best, best_d = j, d
+    return best, best_d
+
+
+def uva_loop(
+    embeddings: list[np.ndarray],
+    *,
+    reference: str = "mean",
+    lookahead: int | None = None,
+    gap_ratio: float = 2.0,
+    stop_ratio: float | None = 3.0,
+    max_voters: int | None = 64,
+    wait: bool = True,
+    seed: int = 0,
+) -> list[np.ndarray]:
+    e = [np.asarray(x, np.float32) for x in embeddings]
+    k = len(e)
+    voters = list(range(k))
+    if max_voters is not None and max_voters < k:
+        voters = sorted(np.random.default_rng(seed).choice(k, max_voters, replace=False))
+    cur = [0] * k
+    active = [len(x) > 1 for x in e]
+    selected = [[0] for _ in range(k)]
+    accepted: list[list[float]] = []
+    while any(active):
+        votes = [dict() for _ in range(k)]
+        for v in voters:
+            for j in range(k):
+                if j != v:
+                    f, _ = _nearest(e[j], e[v][cur[v]])
+                    votes[j][f] = votes[j].get(f, 0) + 1
+        winners = []
+        for j in range(k):
+            if active[j] and votes[j]:
+                top = max(votes[j].values())
+                winners.append(e[j][min(f for f, c in votes[j].items() if c == top)])
+        if not winners:
+            break
+        ref = np.mean(winners, axis=0) if reference == "mean" else np.median(winners, axis=0)
+        for strict in (False, True) if wait else (True,):
+            picks = {}
+            for j in range(k):
+                if not active[j]:
+                    continue
+                start = cur[j] + 1 if strict else cur[j]
+                stop = None if lookahead is None else cur[j] + lookahead + 1
+                f, d = _nearest(e[j], ref, start, stop)
+                if f > cur[j]:
+                    picks[j] = (f, np.sqrt(max(d, 0.0)))
+            if picks:
+                break
+        if stop_ratio is not None and picks:
+            recent = [d for row in accepted[-64:] for d in row] + [d for _, d in picks.values()]
+            limit = stop_ratio * np.median(recent)
+            for j in [j for j, (_, d) in picks.items() if d > limit]:
+                del picks[j]
+                active[j] = False
+        accepted.append([d for _, d in picks.values()])
+        for j, (f, _) in picks.items():
+            selected[j].append(f)
+            cur[j] = f
+        for j in range(k):
+            active[j] = active[j] and cur[j] < len(e[j]) - 1
+    flat = [d for row in accepted for d in row]
+    scale = float(np.median(flat)) if flat else 0.0
+    keep = []
+    for j in range(k):
+        mask = np.zeros(len(e[j]), bool)
+        mask[selected[j]] = True
+        if gap_ratio > 0:
+            _keep_on_the_way(e[j], np.array(selected[j]), gap_ratio * scale, mask)
+        keep.append(mask)
+    return keep

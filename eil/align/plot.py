@@ -1,0 +1,59 @@
+"""Alignment curves in the style of the paper's figure: per demo, frame index against
+reference progress; extraneous frames shaded red, kept frames solid, dropped ones dashed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from eil.align.uva import Alignment
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) of every run of True in ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+
+
+def plot_alignment(
+    alignment: Alignment,
+    out: Path,
+    extraneous: list[np.ndarray | None] | None = None,
+    max_demos: int = 12,
+    title: str = "",
+) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = min(len(alignment.keep), max_demos)
+    cols = min(n, 4)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    for i, ax in enumerate(axes.flat):
+        if i >= n:
+            ax.axis("off")
+            continue
+        keep, steps, frames = alignment.keep[i], alignment.steps[i], alignment.frames[i]
+        labels = extraneous[i] if extraneous is not None else None
+        if labels is not None:
+            for a, b in _runs(labels):
+                ax.axhspan(a - 0.5, b - 0.5, color="tab:red", alpha=0.2, lw=0)
+        # the matched path: solid where it moves to a neighbouring kept frame, dashed where
+        # it jumps over frames that were dropped
+        for (s0, f0), (s1, f1) in zip(zip(steps, frames), zip(steps[1:], frames[1:]), strict=False):
+            gap = keep[min(f0, f1) + 1 : max(f0, f1)]
+            style = "--" if (~gap).any() else "-"
+            ax.plot([s0, s1], [f0, f1], style, color="tab:blue", lw=1.2)
+        ax.set_title(f"demo {i}: kept {keep.sum()}/{len(keep)}", fontsize=9)
+        ax.set_xlabel("reference progress", fontsize=8)
+        ax.set_ylabel("frame", fontsize=8)
+        ax.tick_params(labelsize=7)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return Path(out)

@@ -1,0 +1,111 @@
+"""The align stage: embeddings (given or encoded) -> keep masks, metrics, pictures, in a run
+folder. Used by ``eil align`` and ``eil run``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from eil import EilError
+from eil.align.files import load_embeddings, save_selection
+from eil.align.metrics import format_table, selection_metrics
+from eil.align.plot import plot_alignment
+from eil.align.reference import dtw_alignment, nn_alignment
+from eil.align.uva import uva_alignment
+from eil.data.dataset import Dataset
+from eil.runs import RunDir
+
+METHODS = ("uva", "nn", "dtw")
+
+
+def _embed(data: Path, embeddings: Path | None, encoder: Path | None) -> list[np.ndarray]:
+    if embeddings is not None:
+        return load_embeddings(embeddings, data)
+    if encoder is None:
+        raise EilError("give --embeddings or --encoder")
+    from eil.embed.encode import encode
+
+    return encode(encoder, data)
+
+
+def reference_embedding(reference: Path, episode: int, encoder: Path | None) -> np.ndarray:
+    """Embeddings of one reference demo: from an embeddings .npz, or a dataset (.h5) encoded
+    with ``encoder``."""
+    reference = Path(reference)
+    if reference.suffix == ".npz":
+        demos = load_embeddings(reference)
+    else:
+        with Dataset(reference) as ds:
+            n = len(ds)
+        if not 0 <= episode < n:
+            raise EilError(f"--reference-episode {episode}: {reference} has episodes 0..{n - 1}")
+        if encoder is None:
+            raise EilError("a .h5 --reference needs --encoder to embed it")
+        from eil.embed.encode import encode
+
+        demos = encode(encoder, reference)
+    if not 0 <= episode < len(demos):
+        raise EilError(f"--reference-episode {episode}: {reference} has episodes 0..{len(demos) - 1}")
+    return demos[episode]
+
+
+def align(
+    data: Path,
+    out: Path,
+    method: str = "uva",
+    *,
+    embeddings: Path | None = None,
+    encoder: Path | None = None,
+    reference: Path | None = None,
+    reference_episode: int = 0,
+    force: bool = False,
+    options: dict | None = None,
+) -> dict:
+    """Align ``data`` and write selection.npz, report.json, alignment.png into ``out``."""
+    if method not in METHODS:
+        raise EilError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method != "uva" and reference is None:
+        raise EilError(f"--method {method} needs a perfect --reference demo")
+    if method == "uva" and reference is not None:
+        raise EilError("--method uva uses no reference; drop --reference")
+    data = Path(data)
+    embs = _embed(data, embeddings, encoder)
+    if method == "uva":
+        alignment = uva_alignment(embs, **(options or {}))
+    else:
+        ref = reference_embedding(reference, reference_episode, encoder)
+        alignment = (nn_alignment if method == "nn" else dtw_alignment)(embs, ref)
+    run = RunDir(out, force=force)
+    with Dataset(data) as ds:
+        labels = [ds[i].extraneous if ds[i].has("extraneous") else None for i in range(len(ds))]
+    report = {
+        "method": method,
+        "options": options or {},
+        "data": str(data),
+        "embeddings": str(embeddings) if embeddings else None,
+        "encoder": str(encoder) if encoder else None,
+        "reference": str(reference) if reference else None,
+        "reference_episode": reference_episode if reference else None,
+        "demos": len(embs),
+        "kept_frames": int(sum(k.sum() for k in alignment.keep)),
+        "frames": int(sum(len(k) for k in alignment.keep)),
+    }
+    if all(lab is not None for lab in labels):
+        report["metrics"] = selection_metrics(alignment.keep, labels)
+    save_selection(run.file("selection.npz"), alignment.keep, data, method)
+    run.write_json("report.json", report)
+    plot_alignment(
+        alignment,
+        run.file("alignment.png"),
+        labels if "metrics" in report else None,
+        title=f"{method.upper()} on {data.name}",
+    )
+    run.log(f"aligned {data} with {method}: kept {report['kept_frames']}/{report['frames']}")
+    return report
+
+
+def report_table(report: dict) -> str:
+    if "metrics" not in report:
+        return f"kept {report['kept_frames']} of {report['frames']} frames (dataset has no labels)"
+    return format_table({report["method"]: report["metrics"]["overall"]})

@@ -1,0 +1,56 @@
+"""Synthetic embeddings for testing and benchmarking alignment: demos that follow one shared
+progress curve (with noise and their own pace) and may carry an off-path excursion."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def progress_curve(dim: int, seed: int = 0):
+    """A smooth curve p in [0, 1] -> R^dim (random Fourier features), ~unit speed overall."""
+    rng = np.random.default_rng(seed)
+    freq = rng.uniform(0.5, 2.0, dim)
+    phase = rng.uniform(0, 2 * np.pi, dim)
+
+    def curve(p: np.ndarray) -> np.ndarray:
+        return np.sin(np.pi * freq * p[:, None] + phase) / np.sqrt(dim)
+
+    return curve
+
+
+def synthetic_demos(
+    k: int,
+    length: int = 60,
+    dim: int = 32,
+    *,
+    excursion: int = 16,
+    where: str = "middle",
+    noise: float = 0.01,
+    length_jitter: float = 0.15,
+    seed: int = 0,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """``k`` demos of about ``length`` task frames (+- ``length_jitter``) and, if
+    ``excursion`` > 0, one excursion of that many frames at the start, middle, end or a
+    random place (``where``): the embedding leaves the curve along a random direction and
+    comes back. Returns (embeddings, extraneous labels)."""
+    rng = np.random.default_rng(seed + 1)
+    curve = progress_curve(dim, seed)
+    embs, labels = [], []
+    for _ in range(k):
+        n = max(2, int(round(length * rng.uniform(1 - length_jitter, 1 + length_jitter))))
+        task = curve(np.linspace(0, 1, n))
+        label = np.zeros(n, bool)
+        if excursion > 0:
+            at = {"start": 0, "end": n, "middle": n // 2}.get(where)
+            if at is None:
+                at = int(rng.integers(1, n))
+            direction = rng.normal(size=dim)
+            direction /= np.linalg.norm(direction)
+            bump = np.sin(np.linspace(0, np.pi, excursion + 2)[1:-1])[:, None]
+            base = task[min(at, n - 1)]
+            away = base + 0.8 * bump * direction  # ~0.8 off the curve at its farthest
+            task = np.concatenate([task[:at], away, task[at:]])
+            label = np.concatenate([label[:at], np.ones(excursion, bool), label[at:]])
+        embs.append((task + noise * rng.normal(size=task.shape)).astype(np.float32))
+        labels.append(label)
+    return embs, labels

@@ -1,0 +1,249 @@
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from eil import EilError
+from eil.align import dtw, nn, uva, uva_alignment
+from eil.align.metrics import selection_metrics
+from eil.align.naive import uva_loop
+from eil.align.reference import dtw_path
+from eil.align.synthetic import synthetic_demos
+
+
+def _scores(keep, labels):
+    m = selection_metrics(keep, labels)["overall"]
+    return m["recall"], m["task_kept"]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("where", ["middle", "random"])
+def test_uva_drops_excursions_and_keeps_the_task(seed, where):
+    embs, labels = synthetic_demos(20, where=where, seed=seed)
+    recall, kept = _scores(uva(embs), labels)
+    assert recall >= 0.9 and kept >= 0.9, (recall, kept)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_uva_keeps_clean_demos(seed):
+    embs, labels = synthetic_demos(20, excursion=0, seed=seed)
+    keep = uva(embs)
+    assert np.mean(np.concatenate(keep)) >= 0.95
+
+
+def test_uva_with_very_different_lengths():
+    embs, labels = synthetic_demos(20, where="random", length_jitter=0.5, seed=3)
+    assert max(map(len, embs)) > 2 * min(map(len, embs)) - 16
+    recall, kept = _scores(uva(embs), labels)
+    assert recall >= 0.85 and kept >= 0.85, (recall, kept)
+
+
+@pytest.mark.parametrize("where", ["start", "end"])
+def test_uva_excursions_at_the_edges(where):
+    embs, labels = synthetic_demos(20, where=where, seed=4)
+    recall, kept = _scores(uva(embs), labels)
+    # the first frame is always a voting frame, so a start excursion keeps at least one frame
+    assert recall >= 0.8 and kept >= 0.9, (recall, kept)
+
+
+def test_uva_with_two_demos():
+    embs, labels = synthetic_demos(2, where="middle", seed=5)
+    recall, kept = _scores(uva(embs), labels)
+    assert recall >= 0.75 and kept >= 0.9, (recall, kept)
+
+
+def test_uva_single_demo_is_a_clear_error():
+    embs, _ = synthetic_demos(1)
+    with pytest.raises(EilError, match="at least two demos"):
+        uva(embs)
+
+
+def test_uva_path_is_causal_and_masks_have_demo_shapes():
+    embs, _ = synthetic_demos(8, where="random", seed=6)
+    a = uva_alignment(embs)
+    for e, keep, steps, frames in zip(embs, a.keep, a.steps, a.frames, strict=True):
+        assert keep.shape == (len(e),) and keep.dtype == bool
+        assert (np.diff(frames) > 0).all() and (np.diff(steps) > 0).all()
+        assert keep[frames].all()
+
+
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"wait": False}, {"max_voters": 4}, {"lookahead": 6, "reference": "median"},
+     {"stop_ratio": None, "gap_ratio": 0}],
+)
+def test_vectorised_uva_matches_the_plain_loop(options):
+    embs, _ = synthetic_demos(9, length=25, where="random", seed=7)
+    for a, b in zip(uva(embs, **options), uva_loop(embs, **options), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_without_waiting_a_short_demo_loses_its_end():
+    """Why ``wait`` is on by default: the paper's literal walk pushes a demo that is shorter
+    than the rest ahead of the reference, and the stop rule then ends it early."""
+    embs, labels = synthetic_demos(20, excursion=0, seed=0)
+    assert np.mean(np.concatenate(uva(embs, wait=False))) < np.mean(np.concatenate(uva(embs)))
+
+
+def test_bad_embeddings_are_refused():
+    embs, _ = synthetic_demos(3)
+    embs[1][4, 2] = np.nan
+    with pytest.raises(EilError, match="demo_1 contains NaN"):
+        uva(embs)
+    with pytest.raises(EilError, match="demo_0 has shape"):
+        uva([np.zeros((0, 4)), np.zeros((3, 4))])
+    with pytest.raises(EilError, match="no demos"):
+        uva([])
+
+
+def test_nn_and_dtw_with_a_clean_reference():
+    embs, labels = synthetic_demos(10, where="random", seed=8)
+    ref = synthetic_demos(1, excursion=0, seed=8)[0][0]
+    for method in (nn, dtw):
+        recall, kept = _scores(method(embs, ref), labels)
+        assert recall >= 0.8, (method.__name__, recall)
+        assert kept >= 0.6, (method.__name__, kept)
+    with pytest.raises(EilError, match="width"):
+        nn(embs, ref[:, :5])
+
+
+def test_dtw_path_is_the_optimal_monotone_path():
+    cost = np.array([[0, 5, 5, 5], [5, 0, 0, 5], [5, 5, 5, 0]], float)
+    rows, cols = dtw_path(cost)
+    assert list(zip(rows, cols)) == [(0, 0), (1, 1), (1, 2), (2, 3)]
+    rng = np.random.default_rng(0)
+    for _ in range(5):  # against a brute-force recursion on small random matrices
+        c = rng.random((4, 5))
+        rows, cols = dtw_path(c)
+        assert (np.diff(rows) >= 0).all() and (np.diff(cols) >= 0).all()
+        assert c[rows, cols].sum() == pytest.approx(_brute_dtw(c))
+
+
+def _brute_dtw(c):
+    from functools import cache
+
+    @cache
+    def best(i, j):
+        if i == 0 and j == 0:
+            return c[0, 0]
+        options = [best(a, b) for a, b in ((i - 1, j - 1), (i - 1, j), (i, j - 1)) if a >= 0 and b >= 0]
+        return c[i, j] + min(options)
+
+    return best(c.shape[0] - 1, c.shape[1] - 1)
+
+
+def test_selection_metrics_by_hand():
+    keep = [np.array([1, 1, 0, 0, 1, 1], bool)]
+    extra = [np.array([0, 0, 1, 1, 1, 0], bool)]
+    m = selection_metrics(keep, extra)["overall"]
+    assert m["extraneous_share_before"] == pytest.approx(3 / 6)
+    assert m["extraneous_share_after"] == pytest.approx(1 / 4)
+    assert m["task_kept"] == pytest.approx(1.0)
+    assert m["precision"] == pytest.approx(1.0) and m["recall"] == pytest.approx(2 / 3)
+    assert m["f1"] == pytest.approx(0.8)
+
+
+# ---- the CLI, on a small real dataset with synthetic embeddings ---------------------------
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    from eil.data.collect import collect, make_config
+
+    root = tmp_path_factory.mktemp("align")
+    cfg = make_config("reach", episodes=4, image_size=16)
+    return collect(cfg, root / "d.h5")
+
+
+def _embeddings_for(dataset, path, corrupt=None):
+    from eil.data.dataset import Dataset, checksum
+
+    with Dataset(dataset) as ds:
+        lengths = [len(ds[i]) for i in range(len(ds))]
+        labels = [ds[i].extraneous for i in range(len(ds))]
+    rng = np.random.default_rng(0)
+    arrays = {}
+    for i, (n, lab) in enumerate(zip(lengths, labels, strict=True)):
+        t = np.cumsum(~lab) / max(1, (~lab).sum())  # task progress, flat during excursions
+        e = np.stack([np.sin(3 * t), np.cos(3 * t), t], 1) + 0.01 * rng.normal(size=(n, 3))
+        e[lab] += np.array([0.0, 0.0, 2.0])  # excursions leave the path
+        arrays[f"demo_{i}"] = e.astype(np.float32)
+    sha = checksum(dataset)
+    if corrupt == "count":
+        arrays.pop(f"demo_{len(lengths) - 1}")
+    elif corrupt == "length":
+        arrays["demo_0"] = arrays["demo_0"][:-1]
+    elif corrupt == "nan":
+        arrays["demo_1"][0, 0] = np.nan
+    elif corrupt == "checksum":
+        sha = "0" * 64
+    np.savez(path, **arrays, dataset_path=str(dataset), dataset_sha256=sha, encoder="test")
+    return path
+
+
+def _eil(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "eil.cli", *map(str, args)], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path):
+    emb = _embeddings_for(dataset, tmp_path / "e.npz")
+    r = _eil("align", "--data", dataset, "--embeddings", emb, "--out", tmp_path / "run")
+    assert r.returncode == 0, r.stderr
+    assert "| uva |" in r.stdout
+    for name in ("selection.npz", "report.json", "alignment.png"):
+        assert (tmp_path / "run" / name).stat().st_size > 0
+    import json
+
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    overall = report["metrics"]["overall"]
+    assert overall["recall"] >= 0.8 and overall["task_kept"] >= 0.9, overall
+    r = _eil("info", dataset, "--selection", tmp_path / "run" / "selection.npz")
+    assert r.returncode == 0 and "task frames kept" in r.stdout
+    # nn with a reference given as embeddings
+    r = _eil(
+        "align", "--data", dataset, "--embeddings", emb, "--method", "nn",
+        "--reference", emb, "--reference-episode", "0", "--out", tmp_path / "nn",
+    )
+    assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize(
+    "corrupt,message",
+    [("count", "3 demos, but"), ("length", "demo_0 has"), ("nan", "NaN"),
+     ("checksum", "another dataset")],
+)
+def test_align_cli_refuses_mismatched_embeddings(dataset, tmp_path, corrupt, message):
+    emb = _embeddings_for(dataset, tmp_path / "e.npz", corrupt)
+    r = _eil("align", "--data", dataset, "--embeddings", emb, "--out", tmp_path / "run")
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
+
+
+def test_align_cli_reference_errors(dataset, tmp_path):
+    emb = _embeddings_for(dataset, tmp_path / "e.npz")
+    r = _eil("align", "--data", dataset, "--embeddings", emb, "--method", "nn", "--out", tmp_path / "a")
+    assert r.returncode == 2 and "needs a perfect --reference" in r.stderr
+    r = _eil(
+        "align", "--data", dataset, "--embeddings", emb, "--method", "dtw",
+        "--reference", emb, "--reference-episode", "9", "--out", tmp_path / "b",
+    )
+    assert r.returncode == 2 and "--reference-episode 9" in r.stderr
+    r = _eil(
+        "align", "--data", dataset, "--embeddings", emb, "--method", "dtw",
+        "--reference", dataset, "--reference-episode", "9", "--out", tmp_path / "c",
+    )
+    assert r.returncode == 2 and "--reference-episode 9" in r.stderr
+
+
+def test_selection_of_another_dataset_is_refused(dataset, tmp_path):
+    from eil.align.files import load_selection, save_selection
+    from eil.data.collect import collect, make_config
+
+    other = collect(make_config("reach", episodes=4, image_size=16, seed=9), tmp_path / "o.h5")
+    sel = save_selection(tmp_path / "s.npz", [np.ones(3, bool)] * 4, other, "uva")
+    with pytest.raises(EilError, match="another dataset"):
+        load_selection(sel, dataset)
