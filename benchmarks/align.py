@@ -16,8 +16,6 @@ import argparse
 import json
 import time
 
-import numpy as np
-
 from eil.align import uva_alignment
 from eil.align.naive import uva_loop
 from eil.align.synthetic import synthetic_demos
@@ -57,7 +55,11 @@ def main() -> None:
     rounds0 = int(max(s[-1] for s in a.steps))
     big = next((r for r in table if (r["K"], r["T"]) == (1000, 100)), None)
     v0 = min(VOTERS, k0)
-    scale = (1000 * VOTERS * 100) / (k0 * v0 * t0) * ((big or {"rounds": 2 * rounds0})["rounds"] / rounds0)
+    scale = (
+        (1000 * VOTERS * 100)
+        / (k0 * v0 * t0)
+        * ((big or {"rounds": 2 * rounds0})["rounds"] / rounds0)
+    )
     result = {
         "uva_s_k1000_t100": big["seconds"] if big else None,
         "baseline_s_k1000_t100": round(base_secs * scale, 1),

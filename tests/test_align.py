@@ -70,8 +70,13 @@ def test_uva_path_is_causal_and_masks_have_demo_shapes():
 
 @pytest.mark.parametrize(
     "options",
-    [{}, {"wait": False}, {"max_voters": 4}, {"lookahead": 6, "reference": "median"},
-     {"stop_ratio": None, "gap_ratio": 0}],
+    [
+        {},
+        {"wait": False},
+        {"max_voters": 4},
+        {"lookahead": 6, "reference": "median"},
+        {"stop_ratio": None, "gap_ratio": 0},
+    ],
 )
 def test_vectorised_uva_matches_the_plain_loop(options):
     embs, _ = synthetic_demos(9, length=25, where="random", seed=7)
@@ -111,7 +116,7 @@ def test_nn_and_dtw_with_a_clean_reference():
 def test_dtw_path_is_the_optimal_monotone_path():
     cost = np.array([[0, 5, 5, 5], [5, 0, 0, 5], [5, 5, 5, 0]], float)
     rows, cols = dtw_path(cost)
-    assert list(zip(rows, cols)) == [(0, 0), (1, 1), (1, 2), (2, 3)]
+    assert list(zip(rows, cols, strict=True)) == [(0, 0), (1, 1), (1, 2), (2, 3)]
     rng = np.random.default_rng(0)
     for _ in range(5):  # against a brute-force recursion on small random matrices
         c = rng.random((4, 5))
@@ -127,7 +132,9 @@ def _brute_dtw(c):
     def best(i, j):
         if i == 0 and j == 0:
             return c[0, 0]
-        options = [best(a, b) for a, b in ((i - 1, j - 1), (i - 1, j), (i, j - 1)) if a >= 0 and b >= 0]
+        options = [
+            best(a, b) for a, b in ((i - 1, j - 1), (i - 1, j), (i, j - 1)) if a >= 0 and b >= 0
+        ]
         return c[i, j] + min(options)
 
     return best(c.shape[0] - 1, c.shape[1] - 1)
@@ -184,7 +191,10 @@ def _embeddings_for(dataset, path, corrupt=None):
 
 def _eil(*args):
     return subprocess.run(
-        [sys.executable, "-m", "eil.cli", *map(str, args)], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "eil.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
 
 
@@ -204,16 +214,31 @@ def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path):
     assert r.returncode == 0 and "task frames kept" in r.stdout
     # nn with a reference given as embeddings
     r = _eil(
-        "align", "--data", dataset, "--embeddings", emb, "--method", "nn",
-        "--reference", emb, "--reference-episode", "0", "--out", tmp_path / "nn",
+        "align",
+        "--data",
+        dataset,
+        "--embeddings",
+        emb,
+        "--method",
+        "nn",
+        "--reference",
+        emb,
+        "--reference-episode",
+        "0",
+        "--out",
+        tmp_path / "nn",
     )
     assert r.returncode == 0, r.stderr
 
 
 @pytest.mark.parametrize(
     "corrupt,message",
-    [("count", "3 demos, but"), ("length", "demo_0 has"), ("nan", "NaN"),
-     ("checksum", "another dataset")],
+    [
+        ("count", "3 demos, but"),
+        ("length", "demo_0 has"),
+        ("nan", "NaN"),
+        ("checksum", "another dataset"),
+    ],
 )
 def test_align_cli_refuses_mismatched_embeddings(dataset, tmp_path, corrupt, message):
     emb = _embeddings_for(dataset, tmp_path / "e.npz", corrupt)
@@ -225,16 +250,40 @@ def test_align_cli_refuses_mismatched_embeddings(dataset, tmp_path, corrupt, mes
 
 def test_align_cli_reference_errors(dataset, tmp_path):
     emb = _embeddings_for(dataset, tmp_path / "e.npz")
-    r = _eil("align", "--data", dataset, "--embeddings", emb, "--method", "nn", "--out", tmp_path / "a")
+    r = _eil(
+        "align", "--data", dataset, "--embeddings", emb, "--method", "nn", "--out", tmp_path / "a"
+    )
     assert r.returncode == 2 and "needs a perfect --reference" in r.stderr
     r = _eil(
-        "align", "--data", dataset, "--embeddings", emb, "--method", "dtw",
-        "--reference", emb, "--reference-episode", "9", "--out", tmp_path / "b",
+        "align",
+        "--data",
+        dataset,
+        "--embeddings",
+        emb,
+        "--method",
+        "dtw",
+        "--reference",
+        emb,
+        "--reference-episode",
+        "9",
+        "--out",
+        tmp_path / "b",
     )
     assert r.returncode == 2 and "--reference-episode 9" in r.stderr
     r = _eil(
-        "align", "--data", dataset, "--embeddings", emb, "--method", "dtw",
-        "--reference", dataset, "--reference-episode", "9", "--out", tmp_path / "c",
+        "align",
+        "--data",
+        dataset,
+        "--embeddings",
+        emb,
+        "--method",
+        "dtw",
+        "--reference",
+        dataset,
+        "--reference-episode",
+        "9",
+        "--out",
+        tmp_path / "c",
     )
     assert r.returncode == 2 and "--reference-episode 9" in r.stderr
 

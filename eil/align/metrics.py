@@ -59,12 +59,18 @@ def selection_metrics(keep: list[np.ndarray], extraneous: list[np.ndarray]) -> d
 
 def format_table(rows: dict[str, dict]) -> str:
     """Markdown table of overall metrics, one row per named selection."""
-    head = "| method | frames | extraneous | extraneous share | task frames kept | precision | recall | F1 |"
-    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    cols = ["method", "frames", "extraneous", "extraneous share", "task frames kept"]
+    cols += ["precision", "recall", "F1"]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for name, m in rows.items():
-        lines.append(
-            f"| {name} | {m['frames']} -> {m['kept']} | {m['extraneous']} -> {m['kept_extraneous']}"
-            f" | {100 * m['extraneous_share_before']:.1f} % -> {100 * m['extraneous_share_after']:.1f} %"
-            f" | {100 * m['task_kept']:.1f} % | {m['precision']:.3f} | {m['recall']:.3f} | {m['f1']:.3f} |"
-        )
+        before, after = m["extraneous_share_before"], m["extraneous_share_after"]
+        cells = [
+            name,
+            f"{m['frames']} -> {m['kept']}",
+            f"{m['extraneous']} -> {m['kept_extraneous']}",
+            f"{100 * before:.1f} % -> {100 * after:.1f} %",
+            f"{100 * m['task_kept']:.1f} %",
+            *(f"{m[key]:.3f}" for key in ("precision", "recall", "f1")),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -43,7 +43,8 @@ def plot_alignment(
                 ax.axhspan(a - 0.5, b - 0.5, color="tab:red", alpha=0.2, lw=0)
         # the matched path: solid where it moves to a neighbouring kept frame, dashed where
         # it jumps over frames that were dropped
-        for (s0, f0), (s1, f1) in zip(zip(steps, frames), zip(steps[1:], frames[1:]), strict=False):
+        for j in range(len(frames) - 1):
+            (s0, f0), (s1, f1) = (steps[j], frames[j]), (steps[j + 1], frames[j + 1])
             gap = keep[min(f0, f1) + 1 : max(f0, f1)]
             style = "--" if (~gap).any() else "-"
             ax.plot([s0, s1], [f0, f1], style, color="tab:blue", lw=1.2)

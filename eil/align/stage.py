@@ -46,7 +46,9 @@ def reference_embedding(reference: Path, episode: int, encoder: Path | None) -> 
 
         demos = encode(encoder, reference)
     if not 0 <= episode < len(demos):
-        raise EilError(f"--reference-episode {episode}: {reference} has episodes 0..{len(demos) - 1}")
+        raise EilError(
+            f"--reference-episode {episode}: {reference} has episodes 0..{len(demos) - 1}"
+        )
     return demos[episode]
 
 

@@ -69,7 +69,9 @@ def check_embeddings(embeddings: list[np.ndarray], what: str = "embeddings") -> 
         if e.ndim != 2 or e.shape[0] == 0:
             raise EilError(f"{what}: demo_{i} has shape {e.shape}, expected (T>0, D)")
         if e.shape[1] != np.asarray(embeddings[0]).shape[1]:
-            raise EilError(f"{what}: demo_{i} has width {e.shape[1]}, demo_0 has {embeddings[0].shape[1]}")
+            raise EilError(
+                f"{what}: demo_{i} has width {e.shape[1]}, demo_0 has {embeddings[0].shape[1]}"
+            )
         if not np.isfinite(e).all():
             raise EilError(f"{what}: demo_{i} contains NaN or inf")
         out.append(e)
@@ -100,7 +102,9 @@ def uva_alignment(
     """UVA with its matched paths; see the module docstring for the options."""
     embeddings = check_embeddings(embeddings)
     if len(embeddings) < 2:
-        raise EilError("UVA needs at least two demos to vote (got one); use nn or dtw with a reference")
+        raise EilError(
+            "UVA needs at least two demos to vote (got one); use nn or dtw with a reference"
+        )
     if lookahead is not None and lookahead < 1:
         raise EilError(f"UVA lookahead must be at least 1 frame, got {lookahead}")
     if reference not in ("mean", "median"):

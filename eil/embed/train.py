@@ -181,7 +181,9 @@ class Trainer:
             data=self.data_meta,
             optimizer=self.opt,
             generator=self.gen,
-            extra={"progress_head": self.progress_head.state_dict()} if self.progress_head else None,
+            extra={"progress_head": self.progress_head.state_dict()}
+            if self.progress_head
+            else None,
         )
 
     def resume_from(self, path: Path) -> None:
