@@ -3,12 +3,12 @@ normalisation, step; loaded with ``weights_only=True`` (no arbitrary code)."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import torch
 
-from eil import EilError, __version__
+from eil import __version__
+from eil import checkpoint as files
 from eil.embed.encoders import Embedder, EncoderConfig
 
 FORMAT = "eil-encoder/1"
@@ -27,7 +27,7 @@ def save(
     generator: torch.Generator | None = None,
     extra: dict | None = None,
 ) -> Path:
-    """Write atomically (temporary file + rename), so a crash never leaves half a file."""
+    """Write atomically (a crash never leaves half a file)."""
     blob = {
         "format": FORMAT,
         "eil_version": __version__,
@@ -44,27 +44,11 @@ def save(
     if generator is not None:
         blob["generator"] = generator.get_state()
     blob.update(extra or {})
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    torch.save(blob, tmp)
-    os.replace(tmp, path)
-    return path
+    return files.write(path, blob)
 
 
 def load_blob(path: Path) -> dict:
-    path = Path(path)
-    if path.is_dir():
-        path = path / "encoder.pt"
-    if not path.is_file():
-        raise EilError(f"encoder checkpoint not found: {path}")
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # truncated zip, pickle garbage, wrong file type
-        raise EilError(f"{path}: truncated or corrupt checkpoint ({type(err).__name__})") from None
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        raise EilError(f"{path}: not an eil encoder checkpoint")
-    blob["path"] = str(path)
-    return blob
+    return files.read(path, FORMAT, "encoder", "encoder.pt")
 
 
 def load_model(path: Path, device: str = "cpu") -> tuple[Embedder, dict]:
