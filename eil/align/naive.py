@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from eil.align.uva import _keep_on_the_way
+from eil.align.uva import _keep_on_the_way, step_scale
 
 
 def _nearest(frames: np.ndarray, x: np.ndarray, start: int = 0, stop: int | None = None):
@@ -24,7 +24,7 @@ def uva_loop(
     *,
     reference: str = "mean",
     lookahead: int | None = None,
-    gap_ratio: float = 2.0,
+    gap_ratio: float = 1.0,
     stop_ratio: float | None = 3.0,
     max_voters: int | None = 64,
     wait: bool = True,
@@ -36,6 +36,7 @@ def uva_loop(
     if max_voters is not None and max_voters < k:
         voters = sorted(np.random.default_rng(seed).choice(k, max_voters, replace=False))
     cur = [0] * k
+    floor = step_scale(e)
     active = [len(x) > 1 for x in e]
     selected = [[0] for _ in range(k)]
     accepted: list[list[float]] = []
@@ -68,7 +69,7 @@ def uva_loop(
                 break
         if stop_ratio is not None and picks:
             recent = [d for row in accepted[-64:] for d in row] + [d for _, d in picks.values()]
-            limit = stop_ratio * np.median(recent)
+            limit = stop_ratio * max(float(np.median(recent)), floor)
             for j in [j for j, (_, d) in picks.items() if d > limit]:
                 del picks[j]
                 active[j] = False
@@ -79,7 +80,7 @@ def uva_loop(
         for j in range(k):
             active[j] = active[j] and cur[j] < len(e[j]) - 1
     flat = [d for row in accepted for d in row]
-    scale = float(np.median(flat)) if flat else 0.0
+    scale = max(float(np.median(flat)) if flat else 0.0, floor)
     keep = []
     for j in range(k):
         mask = np.zeros(len(e[j]), bool)

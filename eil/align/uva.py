@@ -16,13 +16,12 @@ Choices the paper leaves open, as options (defaults in brackets):
 - ``reference``: mean or median of the winning frames [mean, as the paper].
 - ``lookahead``: how many frames ahead selection may look [None: to the end of the demo].
 - ``gap_ratio``: a frame that a selection jumps over is kept when it lies on the way, within
-  ``gap_ratio`` x the median selection distance of the straight segment between the two
-  selected frames' embeddings [2.0; 0: never]. All demos advance one round at a time, so a
+  ``gap_ratio`` x the distance scale of the straight segment between the two
+  selected frames' embeddings [1.0; 0: never]. All demos advance one round at a time, so a
   demo slower than the others skips frames each round; those are task frames and lie on the
   way, while an extraneous stretch leaves it and is dropped.
 - ``stop_ratio``: a demo's walk ends (its remaining frames are dropped) when its best next
-  frame is farther from the reference than ``stop_ratio`` x the median distance of all
-  selections so far [3.0; None: every walk runs to the demo's last frame]. This is what ends a
+  frame is farther from the reference than ``stop_ratio`` x the distance scale [3.0; None: every walk runs to the demo's last frame]. This is what ends a
   walk at an extraneous tail instead of walking through it.
 - ``wait``: a demo whose current frame is nearer the reference than any later one stays
   there for the round [True; False: every demo moves every round, as the paper words it].
@@ -32,6 +31,11 @@ Choices the paper leaves open, as options (defaults in brackets):
 - ``max_voters``: at most this many demos (a fixed random subset, ``seed``) propose in each
   round [64; None: all]. Votes then cost O(max_voters x K x T) a round instead of
   O(K^2 x T): with K = 1000 demos, 64 voters still give each demo 64 votes.
+
+The distance scale of both rules is the median distance of the selections to their reference
+(the stop rule: of the last 64 rounds), but at least the median distance between consecutive
+frames: with near-exact matches the selection median is ~0 and would otherwise stop every
+walk at the first bump and drop every frame of a curved path that a jump skips.
 
 Finished demos keep voting from their last frame (they stand for "task done") but no longer
 move or take part in the reference. A single demo cannot vote: UVA needs at least two.
@@ -93,7 +97,7 @@ def uva_alignment(
     *,
     reference: Literal["mean", "median"] = "mean",
     lookahead: int | None = None,
-    gap_ratio: float = 2.0,
+    gap_ratio: float = 1.0,
     stop_ratio: float | None = 3.0,
     max_voters: int | None = 64,
     wait: bool = True,
@@ -119,6 +123,7 @@ def uva_alignment(
         voters = np.sort(np.random.default_rng(seed).choice(k, max_voters, replace=False))
     own = voters[:, None] == rows[None, :]  # (V, K): a demo does not vote for itself
     frame_ids = np.arange(t)[None, :]
+    floor = step_scale(embeddings)
 
     cur = np.zeros(k, dtype=np.int64)
     nn = np.zeros((len(voters), k), dtype=np.int64)  # (V, K) standing proposals
@@ -159,7 +164,7 @@ def uva_alignment(
         best = np.sqrt(np.maximum(masked[rows, nxt], 0.0))
         if stop_ratio is not None and moving.any():
             seen = np.concatenate([*accepted[-64:], best[moving]])  # recent rounds suffice
-            stopped = moving & (best > stop_ratio * np.median(seen))
+            stopped = moving & (best > stop_ratio * max(float(np.median(seen)), floor))
             active &= ~stopped
             moving &= ~stopped
         accepted.append(best[moving])
@@ -169,7 +174,7 @@ def uva_alignment(
         active &= cur < lengths - 1
 
     distances = np.concatenate(accepted) if accepted else np.zeros(0)
-    scale = float(np.median(distances)) if len(distances) else 0.0
+    scale = max(float(np.median(distances)) if len(distances) else 0.0, floor)
     keep, steps, frames, dists = [], [], [], []
     for i in range(k):
         p = np.array(path[i])
@@ -183,6 +188,12 @@ def uva_alignment(
         frames.append(f)
         dists.append(p[:, 2])
     return Alignment(keep, steps, frames, dists)
+
+
+def step_scale(embeddings: list[np.ndarray]) -> float:
+    """Median distance between consecutive frames: the floor of the stop rule's scale."""
+    steps = [np.linalg.norm(np.diff(e, axis=0), axis=1) for e in embeddings if len(e) > 1]
+    return float(np.median(np.concatenate(steps))) if steps else 0.0
 
 
 def _keep_on_the_way(e: np.ndarray, selected: np.ndarray, tol: float, mask: np.ndarray) -> None:

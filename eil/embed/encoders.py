@@ -38,6 +38,20 @@ class EncoderConfig(Strict):
         return self.inputs == "image-action-state"
 
 
+def prepare_images(rgb: torch.Tensor) -> torch.Tensor:
+    """(N, H, W, 3) uint8 -> (N, 3, H, W) float in [-0.5, 0.5]."""
+    return rgb.permute(0, 3, 1, 2).float().div(255.0).sub(0.5)
+
+
+def image_backbone(name: str, weights: Path | None = None) -> nn.Module:
+    """``conv`` (light, fast on CPU) or ``resnet18`` (torchvision); both have ``out_dim``."""
+    if name == "conv":
+        return ConvBackbone()
+    if name == "resnet18":
+        return resnet18_backbone(weights)
+    raise EilError(f"unknown backbone {name!r} (choose conv or resnet18)")
+
+
 class SpatialSoftmax(nn.Module):
     """(N, C, H, W) feature maps -> (N, 2C) expected image coordinates of each channel
     (Levine et al. 2016): keeps *where* things are, which global pooling throws away."""
@@ -118,9 +132,7 @@ class Embedder(nn.Module):
     def __init__(self, config: EncoderConfig, backbone_weights: Path | None = None):
         super().__init__()
         self.config = config
-        self.image = (
-            ConvBackbone() if config.backbone == "conv" else resnet18_backbone(backbone_weights)
-        )
+        self.image = image_backbone(config.backbone, backbone_weights)
         width = self.image.out_dim
         if config.uses_action:
             self.action = ActionEncoder(config)
@@ -134,18 +146,13 @@ class Embedder(nn.Module):
             nn.Linear(config.hidden_dim, config.embed_dim),
         )
 
-    @staticmethod
-    def prepare_images(rgb: torch.Tensor) -> torch.Tensor:
-        """(N, H, W, 3) uint8 -> (N, 3, H, W) float in [-0.5, 0.5]."""
-        return rgb.permute(0, 3, 1, 2).float().div(255.0).sub(0.5)
-
     def forward(
         self,
         rgb: torch.Tensor,
         actions: torch.Tensor | None = None,
         states: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        parts = [self.image(self.prepare_images(rgb))]
+        parts = [self.image(prepare_images(rgb))]
         if self.config.uses_action:
             parts.append(self.action(actions))
         if self.config.uses_state:

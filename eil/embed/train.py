@@ -20,6 +20,7 @@ from eil.embed.encoders import Embedder, EncoderConfig, Inputs
 from eil.embed.metrics import alignment_metrics
 from eil.embed.tcc import tcc_loss, tcn_loss
 from eil.runs import RunDir
+from eil.training import plot_history, resolve_device
 
 
 class EmbedTrainConfig(Strict):
@@ -47,16 +48,6 @@ class EmbedTrainConfig(Strict):
     device: Literal["auto", "cpu", "cuda"] = "auto"
     eval_every: int = Field(250, ge=1)
     checkpoint_every: int = Field(500, ge=1)
-
-
-def resolve_device(name: str) -> str:
-    if name == "cuda" and not torch.cuda.is_available():
-        raise EilError("--device cuda: no CUDA device is available")
-    return (
-        "cuda"
-        if name == "auto" and torch.cuda.is_available()
-        else ("cpu" if name == "auto" else name)
-    )
 
 
 class Trainer:
@@ -237,7 +228,12 @@ class Trainer:
             "val_demos": len(self.val),
         }
         self.run.write_json("metrics.json", metrics)
-        plot_history(history, self.run.file("loss.png"))
+        plot_history(
+            history,
+            self.run.file("loss.png"),
+            {"tau": "kendall_tau", "cycle consistency": "cycle_consistency"},
+            ylim=(-0.05, 1.05),
+        )
         return metrics
 
 
@@ -251,31 +247,6 @@ def random_shift(rgb: torch.Tensor, pad: int, gen: torch.Generator) -> torch.Ten
     cols = (torch.arange(w)[None, :] + dx[:, None]).to(rgb.device)  # (N, W)
     out = padded[torch.arange(n)[:, None, None], :, rows[:, :, None], cols[:, None, :]]
     return out.to(rgb.dtype)  # (N, H, W, 3)
-
-
-def plot_history(history: dict, out: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
-    steps, losses = zip(*history["loss"], strict=True) if history["loss"] else ((), ())
-    axes[0].plot(steps, losses, lw=0.8)
-    axes[0].set(xlabel="step", ylabel="loss", title="training loss")
-    val = [v for v in history["val"] if "kendall_tau" in v]
-    if val:
-        axes[1].plot([v["step"] for v in val], [v["kendall_tau"] for v in val], label="tau")
-        axes[1].plot(
-            [v["step"] for v in val],
-            [v["cycle_consistency"] for v in val],
-            label="cycle consistency",
-        )
-        axes[1].legend()
-    axes[1].set(xlabel="step", ylim=(-0.05, 1.05), title="validation (held-out demos)")
-    fig.tight_layout()
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
 
 
 def train(

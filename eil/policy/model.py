@@ -1,0 +1,63 @@
+"""The visuomotor policy (paper 3.2.4): an image backbone (ResNet-18 as the paper; a light
+conv net for quick CPU runs), optionally the gripper state (position and velocity, never the
+goal or the object), and a head: three continuous action components trained with L2, or
+logits over the six discrete moves trained with cross-entropy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import torch
+from pydantic import Field
+from torch import nn
+
+from eil.config import Strict
+from eil.embed.encoders import image_backbone, prepare_images
+from eil.robots.actions import DISCRETE_MOVES
+
+
+class PolicyConfig(Strict):
+    """Architecture of a policy network; stored in every policy checkpoint."""
+
+    backbone: Literal["resnet18", "conv"] = "resnet18"
+    action_space: Literal["continuous", "discrete"] = "continuous"
+    image_size: int = Field(84, ge=16, le=1024)
+    use_state: bool = False
+    hidden_dim: int = Field(256, ge=8)
+    state_dim: int = Field(64, ge=1)
+
+    @property
+    def n_outputs(self) -> int:
+        return 3 if self.action_space == "continuous" else len(DISCRETE_MOVES)
+
+
+class PolicyNet(nn.Module):
+    """(N, H, W, 3) uint8 images (+ (N, 6) normalised states) -> (N, 3) actions in [-1, 1]
+    or (N, 6) move logits."""
+
+    def __init__(self, config: PolicyConfig, backbone_weights: Path | None = None):
+        super().__init__()
+        self.config = config
+        self.image = image_backbone(config.backbone, backbone_weights)
+        width = self.image.out_dim
+        if config.use_state:
+            self.state = nn.Sequential(nn.Linear(6, config.state_dim), nn.ReLU())
+            width += config.state_dim
+        self.head = nn.Sequential(
+            nn.Linear(width, config.hidden_dim),
+            nn.ReLU(),
+            nn.Linear(config.hidden_dim, config.n_outputs),
+        )
+
+    def forward(self, rgb: torch.Tensor, states: torch.Tensor | None = None) -> torch.Tensor:
+        parts = [self.image(prepare_images(rgb))]
+        if self.config.use_state:
+            parts.append(self.state(states))
+        out = self.head(torch.cat(parts, dim=-1))
+        return torch.tanh(out) if self.config.action_space == "continuous" else out
+
+    def loss(self, out: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        if self.config.action_space == "continuous":
+            return (out - actions).pow(2).sum(-1).mean()
+        return nn.functional.cross_entropy(out, actions.long())

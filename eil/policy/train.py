@@ -1,0 +1,237 @@
+"""Behaviour cloning: on all frames (BC), on a selection (EIL) or on perfect demos (Oracle).
+Held-out demos for validation, best and last checkpoints, resume, deterministic on CPU, and
+data-parallel under torchrun."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from pydantic import Field
+
+from eil import EilError
+from eil import checkpoint as files
+from eil import distributed as dist
+from eil.config import Strict
+from eil.data.dataset import Dataset, checksum
+from eil.policy.augment import augment
+from eil.policy.data import Frames, load_frames
+from eil.policy.model import PolicyConfig, PolicyNet
+from eil.runs import RunDir
+from eil.training import plot_history, resolve_device
+
+FORMAT = "eil-policy/1"
+
+
+class BCTrainConfig(Strict):
+    data: Path
+    selection: Path | None = None
+    val_demos: int = Field(4, ge=0)
+    backbone: Literal["resnet18", "conv"] = "resnet18"
+    backbone_weights: Path | None = None
+    use_state: bool = False
+    epochs: int = Field(20, ge=1)
+    batch_size: int = Field(32, ge=1)
+    lr: float = Field(3e-4, gt=0)
+    weight_decay: float = Field(1e-4, ge=0)
+    augment: bool = True
+    seed: int = 0
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+
+
+def save_policy(path: Path, *, model: PolicyNet, blob: dict) -> Path:
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    return files.write(
+        path, {"format": FORMAT, "policy_config": model.config.model_dump(), "model": state, **blob}
+    )
+
+
+def load_policy(path: Path, device: str = "cpu") -> tuple[PolicyNet, dict]:
+    """A trained policy from a run folder (its best.pt) or a .pt file."""
+    blob = files.read(path, FORMAT, "policy", "best.pt")
+    model = PolicyNet(PolicyConfig.model_validate(blob["policy_config"]))
+    model.load_state_dict(blob["model"])
+    return model.to(device).eval(), blob
+
+
+class BCTrainer:
+    def __init__(self, cfg: BCTrainConfig, run: RunDir | None, world: dist.World):
+        self.cfg, self.run, self.world = cfg, run, world
+        with Dataset(cfg.data) as ds:
+            n, attrs = len(ds), ds.attrs
+        k = min(cfg.val_demos, n - 1)
+        selection = None
+        if cfg.selection is not None:
+            from eil.align.files import load_selection
+
+            selection = load_selection(cfg.selection, cfg.data)
+        self.train = load_frames(cfg.data, list(range(n - k)), selection)
+        self.val = load_frames(cfg.data, list(range(n - k, n)), selection) if k > 0 else None
+        self.config = PolicyConfig(
+            backbone=cfg.backbone,
+            action_space=attrs["action_space"],
+            image_size=attrs["image_size"],
+            use_state=cfg.use_state,
+        )
+        self.device = dist.device_for(world, resolve_device(cfg.device))
+        torch.manual_seed(cfg.seed)
+        self.model = PolicyNet(self.config, cfg.backbone_weights).to(self.device)
+        self.ddp = dist.wrap(self.model, world)
+        self.opt = torch.optim.AdamW(
+            self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay
+        )
+        self.gen = torch.Generator().manual_seed(cfg.seed)  # same on every rank: same shuffles
+        self.aug_gen = torch.Generator().manual_seed(cfg.seed * 1000 + world.rank)
+        self.mean = self.train.states.mean(0)
+        self.std = self.train.states.std(0).clamp_min(1e-6)
+        self.epoch = 0
+        self.best = float("inf")
+        self.meta = {
+            "data": {
+                "path": str(cfg.data),
+                "sha256": checksum(cfg.data),
+                "task": attrs.get("task"),
+            },
+            "selection": str(cfg.selection) if cfg.selection else None,
+            "task": attrs.get("task"),
+            "train_frames": len(self.train),
+        }
+
+    def _batch(self, frames: Frames, idx: torch.Tensor, train: bool):
+        rgb = frames.rgb[idx]
+        if train and self.cfg.augment:
+            rgb = augment(rgb, self.aug_gen)
+        states = ((frames.states[idx] - self.mean) / self.std).to(self.device)
+        return rgb.to(self.device), states, frames.actions[idx].to(self.device)
+
+    @torch.no_grad()
+    def validate(self) -> dict:
+        if self.val is None:
+            return {}
+        self.model.eval()
+        losses, correct, n = [], 0, 0
+        for s in range(0, len(self.val), 256):
+            idx = torch.arange(s, min(s + 256, len(self.val)))
+            rgb, states, actions = self._batch(self.val, idx, train=False)
+            out = self.model(rgb, states)
+            losses.append(self.model.loss(out, actions).item() * len(idx))
+            if self.config.action_space == "discrete":
+                correct += int((out.argmax(-1) == actions).sum())
+            n += len(idx)
+        self.model.train()
+        res = {"val_loss": sum(losses) / n}
+        if self.config.action_space == "discrete":
+            res["val_accuracy"] = correct / n
+        return res
+
+    def _blob(self) -> dict:
+        return {
+            "train_config": self.cfg.model_dump(mode="json"),
+            "state_mean": self.mean,
+            "state_std": self.std,
+            "epoch": self.epoch,
+            "best_val": self.best,
+            "optimizer": self.opt.state_dict(),
+            "generator": self.gen.get_state(),
+            "aug_generator": self.aug_gen.get_state(),
+            **self.meta,
+        }
+
+    def resume_from(self, path: Path) -> None:
+        blob = files.read(path, FORMAT, "policy", "last.pt")
+        self.model.load_state_dict(blob["model"])
+        self.opt.load_state_dict(blob["optimizer"])
+        self.gen.set_state(blob["generator"])
+        self.aug_gen.set_state(blob["aug_generator"])
+        self.epoch, self.best = blob["epoch"], blob["best_val"]
+
+    def fit(self, on_batch: Callable[[int, int, float], None] | None = None) -> dict:
+        cfg, run, world = self.cfg, self.run, self.world
+        history = {"loss": [], "val": []}
+        if run is not None and run.file("history.json").exists():
+            history = run.read_json("history.json")
+        self.model.train()
+        t0, images = time.perf_counter(), 0
+        per_epoch = -(-len(self.train) // cfg.batch_size)
+        while self.epoch < cfg.epochs:
+            perm = torch.randperm(len(self.train), generator=self.gen)
+            mine = perm[world.rank :: world.size]  # each rank its share of the epoch
+            losses = []
+            for b, s in enumerate(range(0, len(mine), cfg.batch_size)):
+                rgb, states, actions = self._batch(self.train, mine[s : s + cfg.batch_size], True)
+                loss = self.model.loss(self.ddp(rgb, states), actions)
+                self.opt.zero_grad()
+                loss.backward()
+                self.opt.step()
+                losses.append(loss.item())
+                images += len(rgb) * world.size
+                if on_batch is not None:
+                    on_batch(self.epoch, b, losses[-1])
+            self.epoch += 1
+            train_loss = dist.mean(float(np.mean(losses)) if losses else float("nan"), world)
+            val = self.validate()
+            history["loss"].append([self.epoch * per_epoch, train_loss])
+            history["val"].append({"step": self.epoch * per_epoch, "epoch": self.epoch, **val})
+            score = val.get("val_loss", train_loss)
+            improved = score < self.best
+            self.best = min(self.best, score)
+            if run is not None:
+                run.log(f"epoch {self.epoch} train_loss {train_loss:.4f} {val}")
+                if improved:
+                    save_policy(run.file("best.pt"), model=self.model, blob=self._blob())
+                save_policy(run.file("last.pt"), model=self.model, blob=self._blob())
+                run.write_json("history.json", history)
+        elapsed = time.perf_counter() - t0
+        final = history["val"][-1] if history["val"] else {}
+        metrics = {
+            "epochs": self.epoch,
+            "train_frames": len(self.train),
+            "val_frames": len(self.val) if self.val is not None else 0,
+            "final_train_loss": history["loss"][-1][1] if history["loss"] else None,
+            "final": final,
+            "best_val": self.best,
+            "train_seconds": elapsed,
+            "images_per_s": images / elapsed if elapsed > 0 and images else None,
+            "world_size": world.size,
+        }
+        if run is not None:
+            run.write_json("metrics.json", metrics)
+            curves = {"val loss": "val_loss", "val accuracy": "val_accuracy"}
+            plot_history(history, run.file("loss.png"), curves)
+        return metrics
+
+
+def train_policy(
+    cfg: BCTrainConfig,
+    out: Path,
+    *,
+    force: bool = False,
+    resume: bool = False,
+    on_batch: Callable[[int, int, float], None] | None = None,
+) -> dict:
+    """Train a policy into the run folder ``out`` (rank 0 only writes it)."""
+    world = dist.init(resolve_device(cfg.device))
+    try:
+        run = RunDir(out, force=force, resume=resume) if world.main else None
+        dist.barrier(world)
+        if resume:
+            saved = BCTrainConfig.model_validate(RunDir(out, resume=True).read_json("config.json"))
+            cfg = saved.model_copy(update={"epochs": max(cfg.epochs, saved.epochs)})
+        torch.use_deterministic_algorithms(True, warn_only=True)
+        trainer = BCTrainer(cfg, run, world)
+        if resume:
+            last = Path(out) / "last.pt"
+            if not last.exists():
+                raise EilError(f"--resume: no last.pt in {out}")
+            trainer.resume_from(last)
+            if run is not None:
+                run.log(f"resumed from last.pt at epoch {trainer.epoch}")
+        if run is not None:
+            run.write_json("config.json", cfg.model_dump(mode="json"))
+        return trainer.fit(on_batch)
+    finally:
+        dist.shutdown(world)
