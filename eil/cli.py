@@ -274,6 +274,121 @@ def embed_encode(
     print(f"wrote {out}: {len(embs)} demos, D = {embs[0].shape[1]}")
 
 
+@app.command()
+def train(
+    data: Path = typer.Option(..., "--data", help="dataset (.h5) to imitate"),
+    out: Path = typer.Option(..., "--out", help="run folder"),
+    selection: Path = typer.Option(None, help="selection.npz: train on the kept frames (EIL)"),
+    use_state: bool = typer.Option(False, "--use-state", help="also feed gripper pos/vel"),
+    backbone: str = typer.Option("resnet18", help="resnet18 (paper) or conv (quick CPU runs)"),
+    backbone_weights: Path = typer.Option(None, help="local ResNet-18 state dict"),
+    epochs: int = typer.Option(20),
+    batch_size: int = typer.Option(32),
+    lr: float = typer.Option(3e-4),
+    val_demos: int = typer.Option(4, help="demos held out for validation"),
+    augment: bool = typer.Option(True, "--augment/--no-augment", help="crop + colour jitter"),
+    seed: int = typer.Option(0),
+    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    force: bool = typer.Option(False, "--force"),
+    resume: bool = typer.Option(False, "--resume"),
+) -> None:
+    """Behaviour cloning: all frames (BC), a selection (EIL) or perfect demos (Oracle)."""
+    from tqdm import tqdm
+
+    from eil.config import validate
+    from eil.policy.train import BCTrainConfig, train_policy
+
+    cfg = validate(
+        BCTrainConfig,
+        {
+            "data": data,
+            "selection": selection,
+            "use_state": use_state,
+            "backbone": backbone,
+            "backbone_weights": backbone_weights,
+            "epochs": epochs,
+            "batch_size": batch_size,
+            "lr": lr,
+            "val_demos": val_demos,
+            "augment": augment,
+            "seed": seed,
+            "device": device,
+        },
+        "train options",
+    )
+    with tqdm(unit="batch", desc="train", file=sys.stderr) as bar:
+
+        def on_batch(epoch, b, loss):
+            bar.set_postfix(epoch=epoch + 1, loss=f"{loss:.4f}", refresh=False)
+            bar.update(1)
+
+        m = train_policy(cfg, out, force=force, resume=resume, on_batch=on_batch)
+    final = m["final"]
+    print(
+        f"trained {m['epochs']} epochs on {m['train_frames']} frames in {m['train_seconds']:.0f} s"
+        f" ({m['images_per_s']:.0f} images/s); val {final}; wrote {out}/best.pt, last.pt"
+    )
+
+
+@app.command("eval")
+def eval_(
+    out: Path = typer.Option(..., "--out", help="run folder"),
+    robot: str = typer.Option("sim", help="evaluation runs on the sim"),
+    task: str = typer.Option("reach"),
+    policy: str = typer.Option(..., help="policy run folder or .pt, or 'random'"),
+    episodes: int = typer.Option(50),
+    seeds: int = typer.Option(3),
+    videos: int = typer.Option(0, help="rollout videos to write (seed 0)"),
+    action_space: str = typer.Option(None, help="for --policy random: continuous or discrete"),
+    image_size: int = typer.Option(84, help="for --policy random"),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Success rate and minimum distance over seeds x episodes on the sim."""
+    from tqdm import tqdm
+
+    from eil.config import validate
+    from eil.policy.evaluate import EvalConfig, evaluate, format_results
+
+    if robot != "sim":
+        raise EilError(f"eil eval runs on --robot sim (use eil deploy for {robot!r})")
+    if policy == "random" and action_space is None:
+        action_space = "continuous"
+    cfg = validate(
+        EvalConfig,
+        {
+            "task": task,
+            "policy": policy,
+            "episodes": episodes,
+            "seeds": seeds,
+            "videos": videos,
+            "action_space": action_space if policy == "random" else None,
+            "image_size": image_size,
+        },
+        "eval options",
+    )
+    with tqdm(total=episodes * seeds, unit="ep", desc=f"eval {task}", file=sys.stderr) as bar:
+        report = evaluate(cfg, out, force=force, on_episode=lambda i: bar.update(1))
+    print(format_results({policy: report}))
+
+
+@app.command("run")
+def run_pipeline(
+    out: Path = typer.Option(..., "--out", help="run folder (stages reused on rerun)"),
+    task: str = typer.Option("reach", help="reach, push or stir"),
+    profile: str = typer.Option("quick", help="quick (this CPU), paper (GPU), tiny, or a YAML"),
+    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    force: bool = typer.Option(False, "--force", help="start over"),
+) -> None:
+    """The whole pipeline: collect, embed, align (UVA), train EIL/BC/Oracle, evaluate."""
+    from eil.pipeline import Pipeline, load_profile
+
+    prof = load_profile(profile)
+    result = Pipeline(task, prof, out, force=force, device=device).run()
+    print()
+    print(result["table"])
+    print(f"wrote {out}/results.md, results.json")
+
+
 def main() -> None:
     try:
         # non-standalone: typer returns an exit code (130 after Ctrl-C) instead of exiting

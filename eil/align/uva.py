@@ -21,8 +21,9 @@ Choices the paper leaves open, as options (defaults in brackets):
   demo slower than the others skips frames each round; those are task frames and lie on the
   way, while an extraneous stretch leaves it and is dropped.
 - ``stop_ratio``: a demo's walk ends (its remaining frames are dropped) when its best next
-  frame is farther from the reference than ``stop_ratio`` x the distance scale [3.0; None: every walk runs to the demo's last frame]. This is what ends a
-  walk at an extraneous tail instead of walking through it.
+  frame is farther from the reference than ``stop_ratio`` x the distance scale [3.0; None:
+  every walk runs to the demo's last frame]. This is what ends a walk at an extraneous tail
+  instead of walking through it.
 - ``wait``: a demo whose current frame is nearer the reference than any later one stays
   there for the round [True; False: every demo moves every round, as the paper words it].
   Without waiting, a demo with fewer frames than the others is pushed ahead of the reference

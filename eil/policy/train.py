@@ -98,6 +98,7 @@ class BCTrainer:
             },
             "selection": str(cfg.selection) if cfg.selection else None,
             "task": attrs.get("task"),
+            "step_m": float(attrs["step_m"]),
             "train_frames": len(self.train),
         }
 
@@ -216,22 +217,23 @@ def train_policy(
     """Train a policy into the run folder ``out`` (rank 0 only writes it)."""
     world = dist.init(resolve_device(cfg.device))
     try:
-        run = RunDir(out, force=force, resume=resume) if world.main else None
-        dist.barrier(world)
         if resume:
             saved = BCTrainConfig.model_validate(RunDir(out, resume=True).read_json("config.json"))
             cfg = saved.model_copy(update={"epochs": max(cfg.epochs, saved.epochs)})
         torch.use_deterministic_algorithms(True, warn_only=True)
-        trainer = BCTrainer(cfg, run, world)
+        trainer = BCTrainer(cfg, None, world)  # bad data fails here, before any folder exists
+        if world.main:
+            trainer.run = RunDir(out, force=force, resume=resume)
+        dist.barrier(world)
         if resume:
             last = Path(out) / "last.pt"
             if not last.exists():
                 raise EilError(f"--resume: no last.pt in {out}")
             trainer.resume_from(last)
-            if run is not None:
-                run.log(f"resumed from last.pt at epoch {trainer.epoch}")
-        if run is not None:
-            run.write_json("config.json", cfg.model_dump(mode="json"))
+            if trainer.run is not None:
+                trainer.run.log(f"resumed from last.pt at epoch {trainer.epoch}")
+        if trainer.run is not None:
+            trainer.run.write_json("config.json", cfg.model_dump(mode="json"))
         return trainer.fit(on_batch)
     finally:
         dist.shutdown(world)

@@ -1,0 +1,25 @@
+# tiny: a smoke test of every stage and artifact in about a minute (tests use it).
+name: tiny
+collect:
+  episodes: 4
+  perfect_episodes: 3
+  heldout_episodes: 2
+  image_size: 32
+  action_space: continuous
+  workers: 1
+embed:
+  backbone: conv
+  steps: 4
+  batch_videos: 2
+  frames: 6
+  eval_every: 2
+  checkpoint_every: 2
+align: {}
+policy:
+  backbone: conv
+  epochs: 1
+  val_demos: 1
+eval:
+  episodes: 2
+  seeds: 2
+  videos: 1

@@ -1,0 +1,262 @@
+"""``eil run``: the whole EIL pipeline for one task, stage by stage, in one run folder.
+
+    data/extraneous.h5   demos with extraneous segments (what EIL and BC learn from)
+    data/perfect.h5      perfect demos (what the Oracle learns from)
+    data/heldout.h5      perfect demos the encoder is validated on
+    embed/               encoder run (TCC)            embeddings.npz: every frame embedded
+    align/               UVA selection, report, alignment.png
+    policies/{eil,bc,oracle}/   policy runs           eval/{eil,bc,oracle,random}/  reports
+    results.md, results.json    the table in the paper's format
+
+A stage whose outputs exist is reused on a rerun (so an interrupted run continues where it
+stopped); ``force`` starts over. Profiles (``configs/profiles/*.yaml``) size every stage.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import Field
+
+from eil import EilError
+from eil.config import CONFIG_DIR, Strict, validate
+
+
+class CollectStage(Strict):
+    episodes: int = Field(40, ge=2)
+    perfect_episodes: int = Field(40, ge=2)
+    heldout_episodes: int = Field(16, ge=2)
+    image_size: int = Field(84, ge=16)
+    action_space: str = "continuous"
+    workers: int = Field(2, ge=1)
+
+
+class Profile(Strict):
+    name: str
+    collect: CollectStage = CollectStage()
+    embed: dict[str, Any] = {}  # EmbedTrainConfig fields (data / out are the pipeline's)
+    align: dict[str, Any] = {}  # uva options
+    policy: dict[str, Any] = {}  # BCTrainConfig fields
+    eval: dict[str, Any] = {}  # EvalConfig fields: episodes, seeds, videos
+
+
+def load_profile(name_or_path: str) -> Profile:
+    path = Path(name_or_path)
+    if not path.suffix:
+        path = CONFIG_DIR / "profiles" / f"{name_or_path}.yaml"
+    if not path.is_file():
+        known = sorted(p.stem for p in (CONFIG_DIR / "profiles").glob("*.yaml"))
+        raise EilError(f"unknown profile {name_or_path!r} (known: {', '.join(known)})")
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise EilError(f"{path}: not valid YAML ({err})") from None
+    return validate(Profile, raw, str(path))
+
+
+METHODS = {"random": "Random", "bc": "BC", "eil": "EIL", "oracle": "Oracle"}
+
+
+def _done(path: Path) -> bool:
+    return path.exists()
+
+
+class Pipeline:
+    def __init__(
+        self,
+        task: str,
+        profile: Profile,
+        out: Path,
+        *,
+        force: bool = False,
+        device: str = "auto",
+        log: Callable[[str], None] = print,
+    ):
+        self.task, self.profile, self.out = task, profile, Path(out)
+        self.device, self.say = device, log
+        if force and self.out.exists():
+            shutil.rmtree(self.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        marker = self.out / "pipeline.json"
+        info = {"task": task, "profile": profile.model_dump()}
+        if marker.exists():
+            previous = json.loads(marker.read_text())
+            if previous != info:
+                raise EilError(
+                    f"{self.out} holds a run of another task or profile "
+                    f"({previous['task']}, {previous['profile']['name']}); "
+                    "use --force or another --out"
+                )
+        marker.write_text(json.dumps(info, indent=2) + "\n")
+        self.timings: dict[str, float] = {}
+
+    def path(self, *parts: str) -> Path:
+        return self.out.joinpath(*parts)
+
+    def _stage(self, name: str, output: Path, fn: Callable[[], Any]) -> None:
+        if _done(output):
+            self.say(f"[{name}] reusing {output.relative_to(self.out)}")
+            return
+        self.say(f"[{name}] ...")
+        t0 = time.perf_counter()
+        fn()
+        self.timings[name] = time.perf_counter() - t0
+        self.say(f"[{name}] done in {self.timings[name]:.0f} s")
+
+    # ---- stages -------------------------------------------------------------------------
+    def collect(self) -> None:
+        from eil.data.collect import collect, make_config
+
+        c = self.profile.collect
+        self.path("data").mkdir(exist_ok=True)
+        sets = {
+            "extraneous": {"episodes": c.episodes, "perfect": False, "seed": 0},
+            "perfect": {"episodes": c.perfect_episodes, "perfect": True, "seed": 1000},
+            "heldout": {"episodes": c.heldout_episodes, "perfect": True, "seed": 2000},
+        }
+        for name, kw in sets.items():
+            out = self.path("data", f"{name}.h5")
+            cfg = make_config(self.task, image_size=c.image_size, action_space=c.action_space, **kw)
+            self._stage(
+                f"collect {name}",
+                out,
+                lambda cfg=cfg, out=out: collect(cfg, out, workers=c.workers),
+            )
+
+    def embed(self) -> None:
+        from eil.embed.encode import encode, save_embeddings
+        from eil.embed.train import EmbedTrainConfig, train
+
+        cfg = validate(
+            EmbedTrainConfig,
+            {
+                **self.profile.embed,
+                "data": self.path("data", "extraneous.h5"),
+                "val_data": self.path("data", "heldout.h5"),
+                "device": self.device,
+            },
+            "profile embed",
+        )
+        self._stage(
+            "embed train",
+            self.path("embed", "encoder.pt"),
+            lambda: train(cfg, self.path("embed"), force=True),
+        )
+        data = self.path("data", "extraneous.h5")
+        self._stage(
+            "embed encode",
+            self.path("embeddings.npz"),
+            lambda: save_embeddings(
+                self.path("embeddings.npz"), encode(self.path("embed"), data), data, "embed"
+            ),
+        )
+
+    def align(self) -> None:
+        from eil.align.stage import align
+
+        self._stage(
+            "align",
+            self.path("align", "selection.npz"),
+            lambda: align(
+                self.path("data", "extraneous.h5"),
+                self.path("align"),
+                "uva",
+                embeddings=self.path("embeddings.npz"),
+                force=True,
+                options=self.profile.align,
+            ),
+        )
+
+    def policies(self) -> None:
+        from eil.policy.train import BCTrainConfig, train_policy
+
+        runs = {
+            "eil": (self.path("data", "extraneous.h5"), self.path("align", "selection.npz")),
+            "bc": (self.path("data", "extraneous.h5"), None),
+            "oracle": (self.path("data", "perfect.h5"), None),
+        }
+        for name, (data, selection) in runs.items():
+            cfg = validate(
+                BCTrainConfig,
+                {
+                    **self.profile.policy,
+                    "data": data,
+                    "selection": selection,
+                    "device": self.device,
+                },
+                "profile policy",
+            )
+            out = self.path("policies", name)
+            self._stage(
+                f"train {name}",
+                out / "metrics.json",
+                lambda cfg=cfg, out=out: train_policy(cfg, out, force=True),
+            )
+
+    def evaluate(self) -> None:
+        from eil.policy.evaluate import EvalConfig, evaluate
+
+        c = self.profile.collect
+        for name in ("eil", "bc", "oracle", "random"):
+            policy = "random" if name == "random" else str(self.path("policies", name))
+            cfg = validate(
+                EvalConfig,
+                {
+                    **self.profile.eval,
+                    "task": self.task,
+                    "policy": policy,
+                    "action_space": c.action_space if name == "random" else None,
+                    "image_size": c.image_size,
+                },
+                "profile eval",
+            )
+            out = self.path("eval", name)
+            self._stage(
+                f"eval {name}",
+                out / "report.json",
+                lambda cfg=cfg, out=out: evaluate(cfg, out, force=True),
+            )
+
+    def results(self) -> dict:
+        from eil.policy.evaluate import format_results
+
+        reports = {
+            label: json.loads(self.path("eval", name, "report.json").read_text())
+            for name, label in METHODS.items()
+        }
+        align = json.loads(self.path("align", "report.json").read_text())
+        overall = align["metrics"]["overall"]
+        before = f"{100 * overall['extraneous_share_before']:.1f} %"
+        after = f"{100 * overall['extraneous_share_after']:.1f} %"
+        shares = {"BC": before, "EIL": after, "Oracle": "0.0 %"}
+        table = format_results(reports, shares)
+        kept = 100 * overall["task_kept"]
+        head = f"{self.task} ({self.profile.name} profile); UVA kept {kept:.1f} % of task frames"
+        text = f"{head}\n\n{table}\n"
+        self.path("results.md").write_text(text)
+        summary = {
+            "task": self.task,
+            "profile": self.profile.name,
+            "methods": {
+                k: {"success_rate": v["success_rate"], "min_distance": v["min_distance"]}
+                for k, v in reports.items()
+            },
+            "alignment": overall,
+            "stage_seconds": self.timings,
+        }
+        (self.path("results.json")).write_text(json.dumps(summary, indent=2) + "\n")
+        return {"table": text, **summary}
+
+    def run(self) -> dict:
+        self.collect()
+        self.embed()
+        self.align()
+        self.policies()
+        self.evaluate()
+        return self.results()

@@ -1,0 +1,106 @@
+"""Policies as the control loop sees them: observation -> (action, info). A trained policy
+(from a checkpoint) or the random baseline; both are checked against the robot before it
+connects (action space, image size), so a mismatch never reaches an arm."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from eil import EilError
+from eil.robots.actions import ActionSpace
+from eil.robots.base import Observation, Robot
+
+
+class PolicyAgent:
+    """A trained policy. Inference runs under ``torch.inference_mode`` in channels-last
+    memory layout (the fastest correct CPU variant ``benchmarks/policy.py`` found)."""
+
+    def __init__(self, model, blob: dict, device: str = "cpu"):
+        self.model = model.to(device).eval().to(memory_format=torch.channels_last)
+        self.blob = blob
+        self.device = device
+        self.config = model.config
+        self.mean = blob["state_mean"].to(device)
+        self.std = blob["state_std"].to(device)
+        self.step_m = float(blob["step_m"])
+        self.task = blob.get("task")
+        self.name = str(blob.get("path", "policy"))
+
+    @classmethod
+    def load(cls, path: Path, device: str = "cpu") -> PolicyAgent:
+        from eil.policy.train import load_policy
+
+        model, blob = load_policy(path, device)
+        return cls(model, blob, device)
+
+    @property
+    def action_space(self) -> ActionSpace:
+        return ActionSpace(self.config.action_space, self.step_m)
+
+    @property
+    def image_size(self) -> int:
+        return self.config.image_size
+
+    def check(self, robot: Robot) -> None:
+        check_fits(self, robot)
+
+    @torch.inference_mode()
+    def __call__(self, obs: Observation):
+        rgb = torch.from_numpy(np.ascontiguousarray(obs.rgb))[None].to(self.device)
+        state = torch.from_numpy(np.concatenate([obs.ee_pos, obs.ee_vel]).astype(np.float32))
+        state = (state[None].to(self.device) - self.mean) / self.std
+        out = self.model(rgb, state)[0]
+        if self.config.action_space == "discrete":
+            return np.int64(out.argmax().item()), {}
+        return out.cpu().numpy().astype(np.float32), {}
+
+
+class RandomAgent:
+    """Uniformly random actions (the paper's random baseline), seeded."""
+
+    name = "random"
+    task = None
+
+    def __init__(self, action_space: ActionSpace, image_size: int, seed: int = 0):
+        self.action_space, self.image_size = action_space, image_size
+        self.rng = np.random.default_rng(seed)
+
+    def check(self, robot: Robot) -> None:
+        check_fits(self, robot)
+
+    def __call__(self, obs: Observation):
+        return self.action_space.sample(self.rng), {}
+
+
+def check_fits(agent, robot: Robot) -> None:
+    """Refuse a policy whose action space, step or image size differs from the robot's."""
+    mine, theirs = agent.action_space, robot.action_space
+    if mine.kind != theirs.kind:
+        raise EilError(
+            f"policy {agent.name} outputs {mine.kind} actions but the {robot.name} robot takes "
+            f"{theirs.kind} actions"
+        )
+    if not np.isclose(mine.step_m, theirs.step_m):
+        raise EilError(
+            f"policy {agent.name} was trained with {mine.step_m} m steps, the robot uses "
+            f"{theirs.step_m} m"
+        )
+    if agent.image_size != robot.image_size:
+        raise EilError(
+            f"policy {agent.name} expects {agent.image_size} px images but the camera gives "
+            f"{robot.image_size} px"
+        )
+
+
+def make_agent(
+    policy: str | Path, action_space: ActionSpace | None, image_size: int, seed: int = 0
+):
+    """``"random"`` (needs the action space) or a policy run folder / .pt file."""
+    if str(policy) == "random":
+        if action_space is None:
+            raise EilError("--policy random needs the action space")
+        return RandomAgent(action_space, image_size, seed)
+    return PolicyAgent.load(Path(policy))

@@ -1,0 +1,136 @@
+"""Evaluation on the sim (paper 4.1): S seeds x N episodes of 1.2 x the task's demo length,
+through the shared control loop; success rate and minimum distance as mean +- std over
+seeds (Stir: orbit deviation and success), JSON and a markdown table, rollout videos."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from pydantic import Field
+
+from eil import EilError
+from eil.config import Strict, load_task_config
+from eil.data.collect import episode_seeds
+from eil.robots.actions import ActionSpace
+from eil.robots.loop import run_episode
+from eil.runs import RunDir
+
+EVAL_SEED_BASE = 1_000_003  # scenes no collection seed (0, 1, ... or 1000) produces
+
+
+class EvalConfig(Strict):
+    task: str = "reach"
+    policy: str = "random"
+    episodes: int = Field(50, ge=1)
+    seeds: int = Field(3, ge=1)
+    videos: int = Field(0, ge=0)
+    length_factor: float = Field(1.2, gt=0)
+    action_space: str | None = None  # for --policy random (a trained policy knows its own)
+    image_size: int = Field(84, ge=16)
+    render: str = "fast"
+
+
+def _summary(values: list[float]) -> dict:
+    a = np.asarray(values, dtype=float)
+    return {"mean": float(a.mean()), "std": float(a.std()), "per_seed": a.tolist()}
+
+
+def evaluate(
+    cfg: EvalConfig,
+    out: Path,
+    *,
+    force: bool = False,
+    on_episode: Callable[[int], None] | None = None,
+) -> dict:
+    from eil.data.video import write_episode_video
+    from eil.policy.agent import make_agent
+    from eil.robots.registry import make_robot
+
+    task_cfg = load_task_config(cfg.task)
+    space = None
+    if cfg.action_space is not None:
+        kind = cfg.action_space
+        if kind not in ("continuous", "discrete"):
+            raise EilError(f"--action-space must be continuous or discrete, got {kind!r}")
+        space = ActionSpace(kind, task_cfg.step_m[kind])
+    agent = make_agent(cfg.policy, space, cfg.image_size)
+    if agent.task is not None and agent.task != cfg.task:
+        raise EilError(f"policy {cfg.policy} was trained on {agent.task}, not {cfg.task}")
+    robot = make_robot(
+        "sim",
+        task=task_cfg,
+        action_space=agent.action_space,
+        image_size=agent.image_size,
+        render=cfg.render,
+    )
+    agent.check(robot)  # before connecting: a mismatch never reaches the robot
+    run = RunDir(out, force=force)
+    steps = math.ceil(cfg.length_factor * task_cfg.episode_steps)
+    per_seed: list[list[dict]] = []
+    latencies = []
+    with robot:
+        for s in range(cfg.seeds):
+            episodes = []
+            for i in range(cfg.episodes):
+                scene_seed, _ = episode_seeds(EVAL_SEED_BASE + s, i)
+                obs = robot.reset(seed=scene_seed)
+                objects = [robot.task_state().object_pos]  # no render: cheap to record
+
+                def record(step, objects=objects):
+                    objects.append(robot.task_state().object_pos)
+
+                log = run_episode(robot, agent, obs, steps, on_step=record)
+                ee = [st.obs.ee_pos for st in log.steps] + [log.final_obs.ee_pos]
+                obj = None if objects[0] is None else np.stack(objects)
+                m = robot.task.metrics(np.stack(ee).astype(np.float64), obj)
+                m.update(seed=s, episode=i, scene_seed=scene_seed, steps=len(log))
+                episodes.append(m)
+                latencies += [st.policy_s for st in log.steps]
+                if s == 0 and i < cfg.videos:
+                    frames = np.stack([st.obs.rgb for st in log.steps] + [log.final_obs.rgb])
+                    write_episode_video(frames, None, run.file(f"rollout_{i:02d}.mp4"))
+                if on_episode is not None:
+                    on_episode(s * cfg.episodes + i)
+            per_seed.append(episodes)
+    report = {
+        "task": cfg.task,
+        "policy": cfg.policy,
+        "episodes": cfg.episodes,
+        "seeds": cfg.seeds,
+        "max_steps": steps,
+        "success_rate": _summary([np.mean([e["success"] for e in eps]) for eps in per_seed]),
+        "min_distance": _summary([np.mean([e["min_distance"] for e in eps]) for eps in per_seed]),
+        "policy_ms": 1000 * float(np.median(latencies)) if latencies else None,
+        "per_episode": [e for eps in per_seed for e in eps],
+    }
+    if cfg.task == "stir":
+        report["deviation"] = _summary([np.mean([e["deviation"] for e in eps]) for eps in per_seed])
+    run.write_json("config.json", cfg.model_dump())
+    run.write_json("report.json", report)
+    run.file("table.md").write_text(format_results({cfg.policy: report}) + "\n")
+    return report
+
+
+def _pm(s: dict, scale: float = 1.0, digits: int = 1) -> str:
+    return f"{scale * s['mean']:.{digits}f} +- {scale * s['std']:.{digits}f}"
+
+
+def format_results(reports: dict[str, dict], extraneous: dict[str, str] | None = None) -> str:
+    """Markdown table in the paper's format: success (%) and minimum distance (cm), mean +-
+    std over seeds (Stir: deviation (cm) as well); optionally the extraneous share."""
+    stir = any("deviation" in r for r in reports.values())
+    cols = ["method", "success (%)", "min distance (cm)"]
+    cols += ["deviation (cm)"] if stir else []
+    cols += ["extraneous share"] if extraneous else []
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for name, r in reports.items():
+        cells = [name, _pm(r["success_rate"], 100), _pm(r["min_distance"], 100, 2)]
+        if stir:
+            cells.append(_pm(r["deviation"], 100, 2) if "deviation" in r else "-")
+        if extraneous:
+            cells.append(extraneous.get(name, "-"))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
