@@ -73,6 +73,30 @@ def collect(
         _print_summary(ds.summary())
 
 
+class _LazyBar:
+    """A tqdm bar that appears on its first update, so that input errors, found before any
+    work starts, print alone."""
+
+    def __init__(self, **kw):
+        self.kw, self.bar = kw, None
+
+    def update(self, n: int = 1, **postfix) -> None:
+        from tqdm import tqdm
+
+        if self.bar is None:
+            self.bar = tqdm(file=sys.stderr, **self.kw)
+        if postfix:
+            self.bar.set_postfix(refresh=False, **postfix)
+        self.bar.update(n)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+
+
 def _print_summary(s: dict) -> None:
     rows = [
         ("file", s["path"]),
@@ -244,7 +268,7 @@ def embed_train(
         f"encoder: {out}/encoder.pt  steps {metrics['steps']}  "
         f"{metrics['train_seconds']:.0f} s  ({metrics['frames_per_s']:.0f} frames/s)"
     )
-    if val:
+    if "kendall_tau" in val:
         print(
             f"held-out demos: cycle-consistency {val['cycle_consistency']:.3f}  "
             f"Kendall's tau {val['kendall_tau']:.3f}"
@@ -293,7 +317,6 @@ def train(
     resume: bool = typer.Option(False, "--resume"),
 ) -> None:
     """Behaviour cloning: all frames (BC), a selection (EIL) or perfect demos (Oracle)."""
-    from tqdm import tqdm
 
     from eil.config import validate
     from eil.policy.train import BCTrainConfig, train_policy
@@ -316,11 +339,10 @@ def train(
         },
         "train options",
     )
-    with tqdm(unit="batch", desc="train", file=sys.stderr) as bar:
+    with _LazyBar(unit="batch", desc="train") as bar:
 
         def on_batch(epoch, b, loss):
-            bar.set_postfix(epoch=epoch + 1, loss=f"{loss:.4f}", refresh=False)
-            bar.update(1)
+            bar.update(1, epoch=epoch + 1, loss=f"{loss:.4f}")
 
         m = train_policy(cfg, out, force=force, resume=resume, on_batch=on_batch)
     final = m["final"]
@@ -344,7 +366,6 @@ def eval_(
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Success rate and minimum distance over seeds x episodes on the sim."""
-    from tqdm import tqdm
 
     from eil.config import validate
     from eil.policy.evaluate import EvalConfig, evaluate, format_results
@@ -366,7 +387,7 @@ def eval_(
         },
         "eval options",
     )
-    with tqdm(total=episodes * seeds, unit="ep", desc=f"eval {task}", file=sys.stderr) as bar:
+    with _LazyBar(total=episodes * seeds, unit="ep", desc=f"eval {task}") as bar:
         report = evaluate(cfg, out, force=force, on_episode=lambda i: bar.update(1))
     print(format_results({policy: report}))
 

@@ -12,6 +12,7 @@ import torch
 from pydantic import Field
 
 from eil import EilError
+from eil import distributed as dist
 from eil.config import Strict
 from eil.data.dataset import checksum
 from eil.embed import checkpoint
@@ -51,8 +52,8 @@ class EmbedTrainConfig(Strict):
 
 
 class Trainer:
-    def __init__(self, cfg: EmbedTrainConfig, run: RunDir):
-        self.cfg, self.run = cfg, run
+    def __init__(self, cfg: EmbedTrainConfig, run: RunDir | None, world: dist.World = dist.World()):
+        self.cfg, self.run, self.world = cfg, run, world
         spec = dataset_spec(cfg.data)
         self.encoder_config = EncoderConfig(
             inputs=cfg.inputs,
@@ -75,44 +76,53 @@ class Trainer:
             self.val = load_demos(cfg.data, need, list(range(n - k, n))) if k > 0 else []
         if len(self.train) < 2:
             raise EilError(f"{cfg.data}: needs at least 2 training demos, got {len(self.train)}")
-        self.device = resolve_device(cfg.device)
-        torch.manual_seed(cfg.seed)
+        self.device = dist.device_for(world, resolve_device(cfg.device))
+        torch.manual_seed(cfg.seed)  # the same initial weights on every rank
         self.model = Embedder(self.encoder_config, cfg.backbone_weights).to(self.device)
+        self.ddp = dist.wrap(self.model, world)
         # optional self-supervised auxiliary: a linear read-out of each frame's position in
         # its own demo (index / length; no labels), which gives TCC a progress axis to start from
         self.progress_head = (
             torch.nn.Linear(cfg.embed_dim, 1).to(self.device) if cfg.progress_weight > 0 else None
         )
+        if self.progress_head is not None and world.distributed:
+            raise EilError("progress_weight > 0 is not supported under torchrun")
         params = list(self.model.parameters())
         if self.progress_head is not None:
             params += list(self.progress_head.parameters())
         self.opt = torch.optim.Adam(params, lr=cfg.lr)
-        self.gen = torch.Generator().manual_seed(cfg.seed)
+        self.gen = torch.Generator().manual_seed(cfg.seed + 7919 * world.rank)  # own batches
         self.mean, self.std = state_stats(self.train)
         self.step = 0
         self.data_meta = {"path": str(cfg.data), "sha256": checksum(cfg.data), **spec}
 
     # ---- batches ------------------------------------------------------------------------
-    def _frames(self, demo: Demo, idx: torch.Tensor, augment: bool = True) -> torch.Tensor:
+    def _frames(self, parts: list[tuple[Demo, torch.Tensor]], train: bool = True) -> list:
+        """Embed frames ``idx`` of each (demo, idx) in one forward pass (one pass per
+        backward is what DistributedDataParallel expects); one (len(idx), D) per part."""
         d = self.device
-        rgb = demo.rgb[idx].to(d)
-        if augment and self.cfg.augment_shift > 0:
+        rgb = torch.cat([demo.rgb[idx] for demo, idx in parts]).to(d)
+        if train and self.cfg.augment_shift > 0:
             rgb = random_shift(rgb, self.cfg.augment_shift, self.gen)
-        actions = demo.actions[idx].to(d) if self.encoder_config.uses_action else None
-        states = ((demo.states[idx] - self.mean) / self.std).to(d)
-        return self.model(rgb, actions, states)
+        actions = None
+        if self.encoder_config.uses_action:
+            actions = torch.cat([demo.actions[idx] for demo, idx in parts]).to(d)
+        states = torch.cat([(demo.states[idx] - self.mean) / self.std for demo, idx in parts])
+        model = self.ddp if train else self.model
+        out = model(rgb, actions, states.to(d))
+        return list(out.split([len(idx) for _, idx in parts]))
 
     def _tcc_batch(self) -> torch.Tensor:
         cfg, g = self.cfg, self.gen
         chosen = torch.randperm(len(self.train), generator=g)[: cfg.batch_videos]
         f = min(cfg.frames, min(len(self.train[i]) for i in chosen))
-        embs, times = [], []
+        parts, times = [], []
         for i in chosen.tolist():
             demo = self.train[i]
             idx = torch.randperm(len(demo), generator=g)[:f].sort().values
-            embs.append(self._frames(demo, idx))
+            parts.append((demo, idx))
             times.append(idx.float() / len(demo))
-        embs, times = torch.stack(embs), torch.stack(times).to(self.device)
+        embs, times = torch.stack(self._frames(parts)), torch.stack(times).to(self.device)
         loss = tcc_loss(embs, times, cfg.temperature, cfg.variance_lambda, cfg.tcc_kind)
         if self.progress_head is not None:
             pred = self.progress_head(embs).squeeze(-1)
@@ -122,7 +132,7 @@ class Trainer:
     def _tcn_batch(self) -> torch.Tensor:
         cfg, g = self.cfg, self.gen
         chosen = torch.randperm(len(self.train), generator=g)[: cfg.batch_videos]
-        losses = []
+        parts = []
         for i in chosen.tolist():
             demo = self.train[i]
             t = len(demo)
@@ -133,9 +143,8 @@ class Trainer:
             far = (torch.arange(t)[None, :] - a[:, None]).abs() >= cfg.tcn_negative_gap
             far[far.sum(1) == 0] = True  # a very short demo: any frame will do
             n = torch.multinomial(far.float(), 1, generator=g)[:, 0]
-            e = self._frames(demo, torch.cat([a, p, n]))
-            ea, ep, en = e.split(len(a))
-            losses.append(tcn_loss(ea, ep, en, cfg.tcn_margin))
+            parts.append((demo, torch.cat([a, p, n])))
+        losses = [tcn_loss(*e.split(len(e) // 3), cfg.tcn_margin) for e in self._frames(parts)]
         return torch.stack(losses).mean()
 
     # ---- evaluation ---------------------------------------------------------------------
@@ -143,7 +152,7 @@ class Trainer:
     def embed_demo(self, demo: Demo) -> np.ndarray:
         self.model.eval()
         out = [
-            self._frames(demo, torch.arange(s, min(s + 256, len(demo))), augment=False)
+            self._frames([(demo, torch.arange(s, min(s + 256, len(demo))))], train=False)[0]
             for s in range(0, len(demo), 256)
         ]
         self.model.train()
@@ -187,13 +196,11 @@ class Trainer:
         self.step = blob["step"]
 
     def fit(self, on_step: Callable[[int, float], None] | None = None) -> dict:
-        cfg = self.cfg
+        cfg, run, world = self.cfg, self.run, self.world
         batch = self._tcc_batch if cfg.loss == "tcc" else self._tcn_batch
-        history = (
-            self.run.read_json("history.json")
-            if self.run.file("history.json").exists()
-            else {"loss": [], "val": []}
-        )
+        history = {"loss": [], "val": []}
+        if run is not None and run.file("history.json").exists():
+            history = run.read_json("history.json")
         self.model.train()
         t0, start = time.perf_counter(), self.step
         while self.step < cfg.steps:
@@ -206,34 +213,38 @@ class Trainer:
             history["loss"].append([self.step, value])
             if on_step is not None:
                 on_step(self.step, value)
+            if run is None:  # other ranks only train; rank 0 validates and writes
+                continue
             if self.step % cfg.eval_every == 0 or self.step == cfg.steps:
                 val = self.validate()
                 history["val"].append({"step": self.step, **val})
-                self.run.log(f"step {self.step} loss {value:.4f} val {val}")
+                run.log(f"step {self.step} loss {value:.4f} val {val}")
             if self.step % cfg.checkpoint_every == 0 or self.step == cfg.steps:
                 self.save(f"checkpoint_{self.step:06d}.pt")
-                self.run.write_json("history.json", history)
-        self.save("encoder.pt")
-        self.run.write_json("history.json", history)
+                run.write_json("history.json", history)
         elapsed = time.perf_counter() - t0
-        frames = (self.step - start) * cfg.batch_videos * cfg.frames
+        frames = (self.step - start) * cfg.batch_videos * cfg.frames * world.size
         final = history["val"][-1] if history["val"] else {}
         metrics = {
             "steps": self.step,
-            "final_loss": history["loss"][-1][1],
+            "final_loss": history["loss"][-1][1] if history["loss"] else None,
             "val": final,
             "train_seconds": elapsed,
             "frames_per_s": frames / elapsed if elapsed > 0 else None,
             "train_demos": len(self.train),
             "val_demos": len(self.val),
+            "world_size": world.size,
         }
-        self.run.write_json("metrics.json", metrics)
-        plot_history(
-            history,
-            self.run.file("loss.png"),
-            {"tau": "kendall_tau", "cycle consistency": "cycle_consistency"},
-            ylim=(-0.05, 1.05),
-        )
+        if run is not None:
+            self.save("encoder.pt")
+            run.write_json("history.json", history)
+            run.write_json("metrics.json", metrics)
+            plot_history(
+                history,
+                run.file("loss.png"),
+                {"tau": "kendall_tau", "cycle consistency": "cycle_consistency"},
+                ylim=(-0.05, 1.05),
+            )
         return metrics
 
 
@@ -257,18 +268,29 @@ def train(
     resume: bool = False,
     on_step: Callable[[int, float], None] | None = None,
 ) -> dict:
-    """Train an encoder into the run folder ``out``; returns its metrics."""
-    run = RunDir(out, force=force, resume=resume)
-    if resume:
-        saved = EmbedTrainConfig.model_validate(run.read_json("config.json"))
-        cfg = saved.model_copy(update={"steps": max(cfg.steps, saved.steps)})
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    trainer = Trainer(cfg, run)
-    if resume:
-        ckpts = sorted(run.path.glob("checkpoint_*.pt"))
-        if not ckpts:
-            raise EilError(f"--resume: no checkpoint in {run.path}")
-        trainer.resume_from(ckpts[-1])
-        run.log(f"resumed from {ckpts[-1].name} at step {trainer.step}")
-    run.write_json("config.json", cfg.model_dump(mode="json"))
-    return trainer.fit(on_step)
+    """Train an encoder into the run folder ``out``; returns its metrics. Under torchrun,
+    every rank trains on its own batches and rank 0 alone writes the folder."""
+    world = dist.init(resolve_device(cfg.device))
+    try:
+        if resume:
+            saved = EmbedTrainConfig.model_validate(
+                RunDir(out, resume=True).read_json("config.json")
+            )
+            cfg = saved.model_copy(update={"steps": max(cfg.steps, saved.steps)})
+        torch.use_deterministic_algorithms(True, warn_only=True)
+        trainer = Trainer(cfg, None, world)  # bad data fails here, before any folder exists
+        if world.main:
+            trainer.run = RunDir(out, force=force, resume=resume)
+        dist.barrier(world)
+        if resume:
+            ckpts = sorted(Path(out).glob("checkpoint_*.pt"))
+            if not ckpts:
+                raise EilError(f"--resume: no checkpoint in {out}")
+            trainer.resume_from(ckpts[-1])
+            if trainer.run is not None:
+                trainer.run.log(f"resumed from {ckpts[-1].name} at step {trainer.step}")
+        if trainer.run is not None:
+            trainer.run.write_json("config.json", cfg.model_dump(mode="json"))
+        return trainer.fit(on_step)
+    finally:
+        dist.shutdown(world)

@@ -1,0 +1,330 @@
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from eil import EilError  # noqa: E402
+from eil.data.collect import collect, make_config  # noqa: E402
+from eil.policy.agent import PolicyAgent, RandomAgent, check_fits  # noqa: E402
+from eil.policy.augment import augment  # noqa: E402
+from eil.policy.model import PolicyConfig, PolicyNet  # noqa: E402
+from eil.policy.train import BCTrainConfig, train_policy  # noqa: E402
+from eil.robots.actions import ActionSpace  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("policy")
+    return {
+        "cont": collect(make_config("reach", episodes=3, image_size=32), root / "c.h5"),
+        "disc": collect(
+            make_config("reach", episodes=3, image_size=32, action_space="discrete"), root / "d.h5"
+        ),
+    }
+
+
+def _cfg(path, **kw):
+    base = {"data": path, "backbone": "conv", "epochs": 2, "batch_size": 16, "val_demos": 1}
+    return BCTrainConfig(**(base | kw))
+
+
+def _eil(*args, env=None):
+    return subprocess.run(
+        [sys.executable, "-m", "eil.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+
+
+@pytest.mark.parametrize("space", ["continuous", "discrete"])
+@pytest.mark.parametrize("use_state", [False, True])
+def test_policy_outputs_and_gradients(space, use_state):
+    net = PolicyNet(
+        PolicyConfig(backbone="conv", action_space=space, image_size=32, use_state=use_state)
+    )
+    rgb = torch.randint(0, 255, (5, 32, 32, 3), dtype=torch.uint8)
+    out = net(rgb, torch.randn(5, 6))
+    assert out.shape == ((5, 3) if space == "continuous" else (5, 6))
+    if space == "continuous":
+        assert out.abs().max() <= 1.0
+        target = torch.rand(5, 3) * 2 - 1
+    else:
+        target = torch.randint(0, 6, (5,))
+    net.loss(out, target).backward()
+    for name, p in net.named_parameters():
+        assert p.grad is not None and p.grad.abs().sum() > 0, name
+
+
+def test_resnet18_policy_forward():
+    net = PolicyNet(PolicyConfig(backbone="resnet18", image_size=32))
+    assert net(torch.zeros(2, 32, 32, 3, dtype=torch.uint8)).shape == (2, 3)
+
+
+def test_augment_changes_images_but_keeps_shape_and_is_seeded():
+    rgb = torch.randint(0, 255, (4, 32, 32, 3), dtype=torch.uint8)
+    a = augment(rgb, torch.Generator().manual_seed(0))
+    b = augment(rgb, torch.Generator().manual_seed(0))
+    assert a.shape == rgb.shape and a.dtype == torch.uint8
+    assert torch.equal(a, b) and not torch.equal(a, rgb)
+
+
+def test_training_is_deterministic_and_resumes(data, tmp_path):
+    m1 = train_policy(_cfg(data["cont"]), tmp_path / "a")
+    train_policy(_cfg(data["cont"]), tmp_path / "b")
+    a = torch.load(tmp_path / "a" / "last.pt", weights_only=True)["model"]
+    b = torch.load(tmp_path / "b" / "last.pt", weights_only=True)["model"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    for name in ("best.pt", "last.pt", "config.json", "history.json", "metrics.json", "loss.png"):
+        assert (tmp_path / "a" / name).exists()
+    assert m1["epochs"] == 2 and m1["train_frames"] > 0
+    # one epoch, then resume to two: the same weights as two epochs in one go
+    train_policy(_cfg(data["cont"], epochs=1), tmp_path / "c")
+    train_policy(_cfg(data["cont"], epochs=2), tmp_path / "c", resume=True)
+    c = torch.load(tmp_path / "c" / "last.pt", weights_only=True)["model"]
+    assert all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_selection_trains_on_kept_frames_only(data, tmp_path):
+    from eil.align.files import save_selection
+    from eil.data.dataset import Dataset
+
+    with Dataset(data["cont"]) as ds:
+        keep = [~ds[i].extraneous for i in range(len(ds))]
+    sel = save_selection(tmp_path / "s.npz", keep, data["cont"], "labels")
+    m_all = train_policy(_cfg(data["cont"], epochs=1), tmp_path / "all")
+    m_sel = train_policy(_cfg(data["cont"], epochs=1, selection=sel), tmp_path / "sel")
+    assert m_sel["train_frames"] == sum(int(k.sum()) for k in keep[:2])
+    assert m_sel["train_frames"] < m_all["train_frames"]
+    # a selection of another dataset is refused
+    with pytest.raises(EilError, match="another dataset"):
+        train_policy(_cfg(data["disc"], selection=sel), tmp_path / "x")
+    assert not (tmp_path / "x").exists()
+
+
+def test_agent_refuses_mismatched_robots(data, tmp_path):
+    from eil.sim import SimRobot
+
+    train_policy(_cfg(data["cont"], epochs=1), tmp_path / "p")
+    agent = PolicyAgent.load(tmp_path / "p")
+    cont = ActionSpace("continuous", 0.05)
+    check_fits(agent, SimRobot("reach", action_space=cont, image_size=32))  # fits
+    with pytest.raises(EilError, match="continuous actions but the sim robot takes discrete"):
+        check_fits(
+            agent, SimRobot("reach", action_space=ActionSpace("discrete", 0.02), image_size=32)
+        )
+    with pytest.raises(EilError, match="expects 32 px images but the camera gives 84 px"):
+        check_fits(agent, SimRobot("reach", action_space=cont, image_size=84))
+    disc = RandomAgent(ActionSpace("discrete", 0.02), 32)
+    with pytest.raises(EilError, match="discrete actions but the sim robot takes continuous"):
+        check_fits(disc, SimRobot("reach", action_space=cont, image_size=32))
+
+
+def test_agent_acts_in_the_robots_space(data, tmp_path, sim_robot):
+    train_policy(_cfg(data["disc"], epochs=1), tmp_path / "p")
+    agent = PolicyAgent.load(tmp_path / "p")
+    from eil.sim import SimRobot
+
+    with SimRobot("reach", action_space=agent.action_space, image_size=32) as robot:
+        obs = robot.reset(seed=0)
+        action, _ = agent(obs)
+        assert isinstance(action, np.integer) and 0 <= action < 6
+        robot.act(action)
+
+
+def test_missing_and_corrupt_checkpoints(tmp_path):
+    with pytest.raises(EilError, match="policy checkpoint not found"):
+        PolicyAgent.load(tmp_path / "nothing")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(EilError, match="truncated or corrupt"):
+        PolicyAgent.load(bad)
+
+
+def test_eval_cli_report_and_errors(data, tmp_path):
+    r = _eil(
+        "train",
+        "--data",
+        data["cont"],
+        "--backbone",
+        "conv",
+        "--epochs",
+        "1",
+        "--out",
+        tmp_path / "p",
+    )
+    assert r.returncode == 0, r.stderr
+    r = _eil(
+        "eval",
+        "--task",
+        "reach",
+        "--policy",
+        tmp_path / "p",
+        "--episodes",
+        "2",
+        "--seeds",
+        "2",
+        "--videos",
+        "1",
+        "--out",
+        tmp_path / "e",
+    )
+    assert r.returncode == 0, r.stderr
+    assert "| method | success (%) | min distance (cm) |" in r.stdout
+    report = json.loads((tmp_path / "e" / "report.json").read_text())
+    assert len(report["success_rate"]["per_seed"]) == 2 and len(report["per_episode"]) == 4
+    assert report["max_steps"] == 60  # 1.2 x Reach's 50 steps
+    assert (tmp_path / "e" / "rollout_00.mp4").stat().st_size > 0
+    # a continuous policy on another task, and a corrupt checkpoint: clear errors, no run
+    r = _eil(
+        "eval",
+        "--task",
+        "push",
+        "--policy",
+        tmp_path / "p",
+        "--episodes",
+        "1",
+        "--out",
+        tmp_path / "x",
+    )
+    assert r.returncode == 2 and "trained on reach, not push" in r.stderr
+    (tmp_path / "bad.pt").write_bytes(b"\x00" * 10)
+    r = _eil("eval", "--policy", tmp_path / "bad.pt", "--episodes", "1", "--out", tmp_path / "y")
+    assert r.returncode == 2 and "corrupt" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_random_policy_eval(tmp_path):
+    r = _eil(
+        "eval",
+        "--task",
+        "stir",
+        "--policy",
+        "random",
+        "--episodes",
+        "2",
+        "--seeds",
+        "1",
+        "--out",
+        tmp_path / "r",
+    )
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "r" / "report.json").read_text())
+    assert "deviation" in report and report["success_rate"]["mean"] == 0.0
+
+
+def test_pipeline_end_to_end_tiny(tmp_path):
+    """Every stage on the tiny profile: artifacts, the table, and reuse on rerun."""
+    out = tmp_path / "run"
+    r = _eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    for rel in [
+        "data/extraneous.h5",
+        "data/perfect.h5",
+        "data/heldout.h5",
+        "embed/encoder.pt",
+        "embeddings.npz",
+        "align/selection.npz",
+        "align/report.json",
+        "align/alignment.png",
+        "policies/eil/best.pt",
+        "policies/bc/best.pt",
+        "policies/oracle/best.pt",
+        "eval/eil/report.json",
+        "eval/bc/report.json",
+        "eval/oracle/report.json",
+        "eval/random/report.json",
+        "results.md",
+        "results.json",
+    ]:
+        assert (out / rel).exists(), rel
+    table = (out / "results.md").read_text()
+    for row in ("| Random |", "| BC |", "| EIL |", "| Oracle |"):
+        assert row in table
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["methods"]) == {"Random", "BC", "EIL", "Oracle"}
+    # EIL trained on what UVA kept, BC on everything
+    eil = json.loads((out / "policies/eil/metrics.json").read_text())["train_frames"]
+    bc = json.loads((out / "policies/bc/metrics.json").read_text())["train_frames"]
+    assert eil <= bc
+    r = _eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
+    assert r.returncode == 0 and r.stdout.count("reusing") >= 10
+    r = _eil("run", "--task", "push", "--profile", "tiny", "--out", out)
+    assert r.returncode == 2 and "another task or profile" in r.stderr
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs torchrun")
+def test_ddp_two_cpu_processes(data, tmp_path):
+    """Both trainers run unchanged under torchrun with 2 CPU processes (gloo)."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    torchrun = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node",
+        "2",
+        "--master_port",
+        "29517",
+        "-m",
+        "eil.cli",
+    ]
+    r = subprocess.run(
+        [
+            *torchrun,
+            "train",
+            "--data",
+            str(data["cont"]),
+            "--backbone",
+            "conv",
+            "--epochs",
+            "1",
+            "--val-demos",
+            "1",
+            "--device",
+            "cpu",
+            "--out",
+            str(tmp_path / "p"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    m = json.loads((tmp_path / "p" / "metrics.json").read_text())
+    assert m["world_size"] == 2
+    r = subprocess.run(
+        [
+            *torchrun,
+            "embed",
+            "train",
+            "--data",
+            str(data["cont"]),
+            "--steps",
+            "3",
+            "--batch-videos",
+            "2",
+            "--frames",
+            "6",
+            "--val-demos",
+            "1",
+            "--device",
+            "cpu",
+            "--out",
+            str(tmp_path / "e"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    m = json.loads((tmp_path / "e" / "metrics.json").read_text())
+    assert m["world_size"] == 2 and Path(tmp_path / "e" / "encoder.pt").exists()
