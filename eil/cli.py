@@ -392,6 +392,51 @@ def eval_(
     print(format_results({policy: report}))
 
 
+@app.command()
+def deploy(
+    out: Path = typer.Option(..., "--out", help="run folder: steps.jsonl, sent.jsonl, report"),
+    robot: str = typer.Option("sim", help="sim or franka"),
+    policy: str = typer.Option(..., help="policy run folder or .pt, or 'random'"),
+    host: str = typer.Option("172.16.0.2", help="Franka controller IP (--robot franka)"),
+    camera: str = typer.Option(None, help="realsense or sim (franka; default realsense)"),
+    camera_serial: str = typer.Option(None, help="RealSense serial (default: the first)"),
+    task: str = typer.Option(None, help="scene for sim / sim camera (default: the policy's)"),
+    max_steps: int = typer.Option(None, help="default 1.2 x the task's demo length"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="compute and log, never move"),
+    dynamics_factor: float = typer.Option(0.1, help="fraction of the arm's limits"),
+    action_space: str = typer.Option(None, help="for --policy random"),
+    seed: int = typer.Option(0),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Run a policy on the sim or the real arm through the evaluation control loop."""
+    from eil.config import validate
+    from eil.deploy import DeployConfig
+    from eil.deploy import deploy as run_deploy
+
+    cfg = validate(
+        DeployConfig,
+        {
+            "robot": robot,
+            "policy": policy,
+            "host": host,
+            "camera": camera,
+            "camera_serial": camera_serial,
+            "task": task,
+            "max_steps": max_steps,
+            "dry_run": dry_run,
+            "dynamics_factor": dynamics_factor,
+            "action_space": action_space,
+            "seed": seed,
+        },
+        "deploy options",
+    )
+    with _LazyBar(unit="step", desc=f"deploy {robot}") as bar:
+        report = run_deploy(cfg, out, force=force, on_step=lambda n: bar.update(1))
+    print(json.dumps({k: v for k, v in report.items() if k != "metrics"}))
+    if "metrics" in report:
+        print("task metrics:", json.dumps(report["metrics"]))
+
+
 @app.command("run")
 def run_pipeline(
     out: Path = typer.Option(..., "--out", help="run folder (stages reused on rerun)"),

@@ -54,7 +54,6 @@ def test_policy_outputs_and_gradients(space, use_state):
     out = net(rgb, torch.randn(5, 6))
     assert out.shape == ((5, 3) if space == "continuous" else (5, 6))
     if space == "continuous":
-        assert out.abs().max() <= 1.0
         target = torch.rand(5, 3) * 2 - 1
     else:
         target = torch.randint(0, 6, (5,))

@@ -44,7 +44,11 @@ class EmbedTrainConfig(Strict):
     tcn_negative_gap: int = Field(6, ge=2)
     tcn_margin: float = Field(0.2, gt=0)
     augment_shift: int = Field(0, ge=0)  # random image shift of up to this many pixels
-    progress_weight: float = Field(0.0, ge=0)  # auxiliary: regress frame index / demo length
+    # optional self-supervised auxiliary read out linearly from the embedding (no labels):
+    # progress: frame index / demo length; hindsight: the gripper's remaining displacement to
+    # where its own demo ends (ee_pos[T-1] - ee_pos[t], from the recorded proprioception)
+    aux: Literal["none", "progress", "hindsight"] = "none"
+    aux_weight: float = Field(1.0, ge=0)
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
     eval_every: int = Field(250, ge=1)
@@ -80,16 +84,15 @@ class Trainer:
         torch.manual_seed(cfg.seed)  # the same initial weights on every rank
         self.model = Embedder(self.encoder_config, cfg.backbone_weights).to(self.device)
         self.ddp = dist.wrap(self.model, world)
-        # optional self-supervised auxiliary: a linear read-out of each frame's position in
-        # its own demo (index / length; no labels), which gives TCC a progress axis to start from
-        self.progress_head = (
-            torch.nn.Linear(cfg.embed_dim, 1).to(self.device) if cfg.progress_weight > 0 else None
-        )
-        if self.progress_head is not None and world.distributed:
-            raise EilError("progress_weight > 0 is not supported under torchrun")
+        self.aux_head = None
+        if cfg.aux != "none":
+            if world.distributed:
+                raise EilError(f"aux {cfg.aux!r} is not supported under torchrun")
+            width = 1 if cfg.aux == "progress" else 3
+            self.aux_head = torch.nn.Linear(cfg.embed_dim, width).to(self.device)
         params = list(self.model.parameters())
-        if self.progress_head is not None:
-            params += list(self.progress_head.parameters())
+        if self.aux_head is not None:
+            params += list(self.aux_head.parameters())
         self.opt = torch.optim.Adam(params, lr=cfg.lr)
         self.gen = torch.Generator().manual_seed(cfg.seed + 7919 * world.rank)  # own batches
         self.mean, self.std = state_stats(self.train)
@@ -124,9 +127,15 @@ class Trainer:
             times.append(idx.float() / len(demo))
         embs, times = torch.stack(self._frames(parts)), torch.stack(times).to(self.device)
         loss = tcc_loss(embs, times, cfg.temperature, cfg.variance_lambda, cfg.tcc_kind)
-        if self.progress_head is not None:
-            pred = self.progress_head(embs).squeeze(-1)
-            loss = loss + cfg.progress_weight * torch.nn.functional.mse_loss(pred, times)
+        if self.aux_head is not None:
+            if cfg.aux == "progress":
+                target = times[..., None]
+            else:  # metres / 0.1: targets of order one
+                target = torch.stack(
+                    [(d.states[-1, :3] - d.states[idx, :3]) / 0.1 for d, idx in parts]
+                ).to(self.device)
+            pred = self.aux_head(embs)
+            loss = loss + cfg.aux_weight * torch.nn.functional.mse_loss(pred, target)
         return loss
 
     def _tcn_batch(self) -> torch.Tensor:
@@ -181,16 +190,14 @@ class Trainer:
             data=self.data_meta,
             optimizer=self.opt,
             generator=self.gen,
-            extra={"progress_head": self.progress_head.state_dict()}
-            if self.progress_head
-            else None,
+            extra={"aux_head": self.aux_head.state_dict()} if self.aux_head else None,
         )
 
     def resume_from(self, path: Path) -> None:
         blob = checkpoint.load_blob(path)
         self.model.load_state_dict(blob["model"])
-        if self.progress_head is not None:
-            self.progress_head.load_state_dict(blob["progress_head"])
+        if self.aux_head is not None:
+            self.aux_head.load_state_dict(blob["aux_head"])
         self.opt.load_state_dict(blob["optimizer"])
         self.gen.set_state(blob["generator"])
         self.step = blob["step"]

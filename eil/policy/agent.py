@@ -55,7 +55,7 @@ class PolicyAgent:
         out = self.model(rgb, state)[0]
         if self.config.action_space == "discrete":
             return np.int64(out.argmax().item()), {}
-        return out.cpu().numpy().astype(np.float32), {}
+        return np.clip(out.cpu().numpy(), -1.0, 1.0).astype(np.float32), {}
 
 
 class RandomAgent:

@@ -33,8 +33,10 @@ class PolicyConfig(Strict):
 
 
 class PolicyNet(nn.Module):
-    """(N, H, W, 3) uint8 images (+ (N, 6) normalised states) -> (N, 3) actions in [-1, 1]
-    or (N, 6) move logits."""
+    """(N, H, W, 3) uint8 images (+ (N, 6) normalised states) -> (N, 3) actions or (N, 6)
+    move logits. Continuous actions are learned standardised (the per-component mean and
+    std of the training actions are buffers, saved with the weights): expert actions are
+    small fractions of the step, and raw L2 on them learns slowly."""
 
     def __init__(self, config: PolicyConfig, backbone_weights: Path | None = None):
         super().__init__()
@@ -44,6 +46,8 @@ class PolicyNet(nn.Module):
         if config.use_state:
             self.state = nn.Sequential(nn.Linear(6, config.state_dim), nn.ReLU())
             width += config.state_dim
+        self.register_buffer("action_mean", torch.zeros(3))
+        self.register_buffer("action_std", torch.ones(3))
         self.head = nn.Sequential(
             nn.Linear(width, config.hidden_dim),
             nn.ReLU(),
@@ -55,9 +59,17 @@ class PolicyNet(nn.Module):
         if self.config.use_state:
             parts.append(self.state(states))
         out = self.head(torch.cat(parts, dim=-1))
-        return torch.tanh(out) if self.config.action_space == "continuous" else out
+        if self.config.action_space == "continuous":
+            return out * self.action_std + self.action_mean  # in action units
+        return out
+
+    def set_action_stats(self, actions: torch.Tensor) -> None:
+        if self.config.action_space == "continuous":
+            self.action_mean.copy_(actions.mean(0))
+            self.action_std.copy_(actions.std(0).clamp_min(1e-3))
 
     def loss(self, out: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """L2 between standardised actions (continuous), cross-entropy (discrete)."""
         if self.config.action_space == "continuous":
-            return (out - actions).pow(2).sum(-1).mean()
+            return ((out - actions) / self.action_std).pow(2).sum(-1).mean()
         return nn.functional.cross_entropy(out, actions.long())

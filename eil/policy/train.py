@@ -4,6 +4,7 @@ data-parallel under torchrun."""
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -79,10 +80,18 @@ class BCTrainer:
         )
         self.device = dist.device_for(world, resolve_device(cfg.device))
         torch.manual_seed(cfg.seed)
-        self.model = PolicyNet(self.config, cfg.backbone_weights).to(self.device)
+        self.model = PolicyNet(self.config, cfg.backbone_weights)
+        self.model.set_action_stats(self.train.actions.float())
+        self.model = self.model.to(self.device)
         self.ddp = dist.wrap(self.model, world)
         self.opt = torch.optim.AdamW(
             self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay
+        )
+        # cosine decay of the learning rate over all batches of all epochs
+        self.per_epoch = -(-len(self.train) // (cfg.batch_size * world.size))
+        self.sched = torch.optim.lr_scheduler.LambdaLR(
+            self.opt,
+            lambda i: 0.5 * (1 + math.cos(math.pi * min(i / (cfg.epochs * self.per_epoch), 1.0))),
         )
         self.gen = torch.Generator().manual_seed(cfg.seed)  # same on every rank: same shuffles
         self.aug_gen = torch.Generator().manual_seed(cfg.seed * 1000 + world.rank)
@@ -137,6 +146,7 @@ class BCTrainer:
             "epoch": self.epoch,
             "best_val": self.best,
             "optimizer": self.opt.state_dict(),
+            "scheduler": self.sched.state_dict(),
             "generator": self.gen.get_state(),
             "aug_generator": self.aug_gen.get_state(),
             **self.meta,
@@ -146,6 +156,7 @@ class BCTrainer:
         blob = files.read(path, FORMAT, "policy", "last.pt")
         self.model.load_state_dict(blob["model"])
         self.opt.load_state_dict(blob["optimizer"])
+        self.sched.load_state_dict(blob["scheduler"])
         self.gen.set_state(blob["generator"])
         self.aug_gen.set_state(blob["aug_generator"])
         self.epoch, self.best = blob["epoch"], blob["best_val"]
@@ -157,7 +168,7 @@ class BCTrainer:
             history = run.read_json("history.json")
         self.model.train()
         t0, images = time.perf_counter(), 0
-        per_epoch = -(-len(self.train) // cfg.batch_size)
+        per_epoch = self.per_epoch
         while self.epoch < cfg.epochs:
             perm = torch.randperm(len(self.train), generator=self.gen)
             mine = perm[world.rank :: world.size]  # each rank its share of the epoch
@@ -168,6 +179,7 @@ class BCTrainer:
                 self.opt.zero_grad()
                 loss.backward()
                 self.opt.step()
+                self.sched.step()
                 losses.append(loss.item())
                 images += len(rgb) * world.size
                 if on_batch is not None:

@@ -65,6 +65,7 @@ class Robot(ABC):
         self.image_size = int(image_size)
         self.kinematics = kinematics or default_kinematics()
         self._connected = False
+        self.dry_run = False  # True: act computes and checks everything but sends nothing
 
     # ---- specs: readable before connect ------------------------------------------------
     @property
@@ -132,7 +133,7 @@ class Robot(ABC):
         target, clamped = self.safety.clamp_target(current, current + displacement)
         q_target = self.kinematics.ik(target, q)
         self.safety.check_joint_target(q, q_target, self.kinematics.lower, self.kinematics.upper)
-        info = self._execute(q_target) or {}
+        info = {"dry_run": True} if self.dry_run else (self._execute(q_target) or {})
         return Applied(action, displacement, target, q_target, clamped, info)
 
     # ---- backend hooks -----------------------------------------------------------------

@@ -11,7 +11,7 @@ from eil.robots.base import Robot
 
 _FACTORIES: dict[str, Callable[..., Robot]] = {}
 # name -> module that calls register_backend(name, ...) when imported
-_KNOWN_MODULES = {"sim": "eil.sim"}
+_KNOWN_MODULES = {"sim": "eil.sim", "franka": "eil.hw"}
 
 
 class UnknownRobot(EilError):

@@ -169,6 +169,15 @@ class SimRobot(Robot):
             timestamp=self._steps * self.control_dt,
         )
 
+    def mirror(self, q: np.ndarray) -> None:
+        """Show the arm at joints ``q`` without simulating (the sim camera of the real arm)."""
+        self._require()
+        self._set_joints(np.asarray(q, dtype=np.float64))
+
+    def render(self) -> np.ndarray:
+        self._require()
+        return self.camera.render()
+
     def tcp_pose_bullet(self) -> np.ndarray:
         """PyBullet's own TCP link frame position (for cross-checking Pinocchio FK)."""
         return np.array(

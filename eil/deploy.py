@@ -1,0 +1,147 @@
+"""``eil deploy``: run a policy on a robot (the sim or the real Franka) through the same
+control loop as evaluation, logging every command and an observation summary per step.
+
+The policy's action space, step and image size are checked against the robot and camera
+before anything connects. ``dry_run`` computes and logs every command (IK, safety clamps
+included) and sends none. Ctrl-C stops the arm and disconnects; the log written so far is
+kept.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from eil import EilError
+from eil.config import Strict, load_task_config
+from eil.robots.actions import ActionSpace
+from eil.robots.loop import Step, run_episode
+from eil.runs import RunDir
+
+
+class DeployConfig(Strict):
+    robot: Literal["sim", "franka"] = "sim"
+    policy: str = "random"
+    task: str | None = None  # the scene (sim, sim camera); default: the policy's task
+    host: str = "172.16.0.2"
+    camera: Literal["realsense", "sim"] | None = None  # default: sim for --robot sim
+    max_steps: int | None = Field(None, ge=1)  # default: 1.2 x the task's demo length
+    dry_run: bool = False
+    seed: int = 0
+    action_space: Literal["continuous", "discrete"] | None = None  # --policy random only
+    image_size: int = Field(84, ge=16)  # --policy random only
+    dynamics_factor: float = Field(0.1, gt=0, le=1)
+    fk_tolerance_m: float = Field(0.005, gt=0)
+    camera_serial: str | None = None
+
+
+def build(cfg: DeployConfig, command_log: Path | None = None):
+    """(agent, robot) for ``cfg``, checked against each other; nothing is connected yet."""
+    from eil.policy.agent import make_agent
+    from eil.robots.registry import make_robot
+
+    space = None
+    if str(cfg.policy) == "random":
+        task_cfg = load_task_config(cfg.task or "reach")
+        kind = cfg.action_space or "continuous"
+        space = ActionSpace(kind, task_cfg.step_m[kind])
+    agent = make_agent(cfg.policy, space, cfg.image_size, seed=cfg.seed)
+    task = cfg.task or agent.task or "reach"
+    if agent.task is not None and agent.task != task:
+        raise EilError(f"policy {cfg.policy} was trained on {agent.task}, not {task}")
+    if cfg.robot == "sim":
+        if cfg.camera not in (None, "sim"):
+            raise EilError("--robot sim renders its own camera; drop --camera realsense")
+        robot = make_robot(
+            "sim", task=task, action_space=agent.action_space, image_size=agent.image_size
+        )
+    else:
+        from eil.hw.camera import make_camera
+
+        extra = {"serial": cfg.camera_serial} if cfg.camera_serial else {}
+        camera = make_camera(cfg.camera or "realsense", task, agent.image_size, **extra)
+        robot = make_robot(
+            "franka",
+            host=cfg.host,
+            camera=camera,
+            action_space=agent.action_space,
+            image_size=agent.image_size,
+            dynamics_factor=cfg.dynamics_factor,
+            fk_tolerance_m=cfg.fk_tolerance_m,
+            command_log=command_log,
+        )
+    agent.check(robot)  # a mismatch is refused here, before any connection
+    robot.dry_run = cfg.dry_run
+    return agent, robot, task
+
+
+def _step_record(i: int, step: Step) -> dict:
+    a = step.applied
+    action = step.action.tolist() if isinstance(step.action, np.ndarray) else int(step.action)
+    return {
+        "step": i,
+        "action": action,
+        "displacement": np.round(a.displacement, 5).tolist(),
+        "target": np.round(a.target_pos, 5).tolist(),
+        "joint_target": np.round(a.joint_target, 5).tolist(),
+        "clamped": bool(a.clamped),
+        "dry_run": bool(a.info.get("dry_run", False)),
+        "ee_pos": np.round(step.obs.ee_pos, 5).tolist(),
+        "rgb_mean": float(step.obs.rgb.mean()),
+        "policy_ms": round(1000 * step.policy_s, 3),
+        "act_ms": round(1000 * step.act_s, 3),
+    }
+
+
+def deploy(cfg: DeployConfig, out: Path, *, force: bool = False, on_step=None) -> dict:
+    run_path = Path(out)
+    agent, robot, task = build(cfg, command_log=None)
+    run = RunDir(run_path, force=force)
+    if cfg.robot == "franka":
+        robot.command_log = run.file("sent.jsonl")  # every command that reaches the arm
+    run.write_json("config.json", cfg.model_dump())
+    task_cfg = load_task_config(task)
+    steps = cfg.max_steps or math.ceil(1.2 * task_cfg.episode_steps)
+    log_file = run.file("steps.jsonl")
+    count = {"n": 0}
+
+    def record(step: Step) -> None:
+        with open(log_file, "a") as f:
+            f.write(json.dumps(_step_record(count["n"], step)) + "\n")
+        count["n"] += 1
+        if on_step is not None:
+            on_step(count["n"])
+
+    report: dict = {"robot": cfg.robot, "task": task, "policy": cfg.policy, "dry_run": cfg.dry_run}
+    try:
+        with robot:
+            obs = robot.reset(seed=cfg.seed)
+            scene = robot.task is not None
+            objects = [robot.task_state().object_pos] if scene else []
+
+            def on(step: Step) -> None:
+                record(step)
+                if scene:
+                    objects.append(robot.task_state().object_pos)
+
+            log = run_episode(robot, agent, obs, steps, on_step=on)
+            report["steps"] = len(log)
+            report["clamped_steps"] = sum(s.applied.clamped for s in log.steps)
+            lat = [s.policy_s for s in log.steps]
+            report["policy_ms"] = 1000 * float(np.median(lat)) if lat else None
+            if scene:
+                ee = np.stack([s.obs.ee_pos for s in log.steps] + [log.final_obs.ee_pos])
+                obj = None if objects[0] is None else np.stack(objects)
+                report["metrics"] = robot.task.metrics(ee.astype(np.float64), obj)
+    except KeyboardInterrupt:
+        report["interrupted"] = True
+        run.write_json("report.json", {**report, "steps": count["n"]})
+        raise
+    run.write_json("report.json", report)
+    run.log(f"deployed {cfg.policy} on {cfg.robot}: {report.get('steps')} steps")
+    return report
