@@ -1,0 +1,298 @@
+"""Hardware-in-the-loop: the Franka backend's real code path against franky-sim (the
+libfranka protocol on a 127.x address, started and stopped here), and the same deploy loop
+and fault cases on the sim backend. Every command that reaches the arm is recorded and
+checked."""
+
+import json
+import random
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from eil import EilError
+from eil.robots.actions import DISCRETE_MOVES, ActionError, ActionSpace
+from eil.robots.safety import SafetyLimits
+
+pytestmark = pytest.mark.hil
+
+FRANKY_SIM = shutil.which("franky-sim") or str(Path(sys.executable).parent / "franky-sim")
+
+
+def _listening(host: str, port: int = 1337) -> bool:
+    try:
+        with socket.create_connection((host, port), timeout=0.2):
+            return True
+    except OSError:
+        return False
+
+
+class FrankySim:
+    """A franky-sim server on its own loopback address."""
+
+    def __init__(self):
+        self.host = f"127.0.0.{random.randint(2, 250)}"
+        self.proc = subprocess.Popen(
+            [FRANKY_SIM, "-s", "mujoco", "--hostname", self.host],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        deadline = time.monotonic() + 60
+        while not _listening(self.host):
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                pytest.skip("franky-sim did not start")
+            time.sleep(0.2)
+        time.sleep(1.0)  # the TCP listener is up before the simulation is
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(10)
+
+
+@pytest.fixture(scope="module")
+def server():
+    pytest.importorskip("franky")
+    if not Path(FRANKY_SIM).exists():
+        pytest.skip("franky-sim is not installed")
+    sim = FrankySim()
+    yield sim
+    sim.stop()
+
+
+def _franka(host, **kw):
+    from eil.hw import FrankaRobot
+    from eil.hw.camera import SimCamera
+
+    kw.setdefault("camera", SimCamera("reach", 32))
+    kw.setdefault("image_size", 32)
+    return FrankaRobot(host=host, dynamics_factor=0.3, **kw)
+
+
+def test_homing_and_model_check(server):
+    from eil.hw.franka import HOME_TCP
+
+    with _franka(server.host) as robot:
+        obs = robot.reset(seed=0)
+        assert np.linalg.norm(obs.ee_pos - np.array(HOME_TCP)) < 0.002
+        # FR3 (franky-sim) vs Panda (our URDF): the measured FK difference is small
+        diff = np.linalg.norm(robot.model_tcp(robot._measured_joints()) - robot.reported_tcp())
+        assert diff < 0.002
+        assert obs.rgb.shape == (32, 32, 3)
+
+
+def test_each_discrete_move_lands_on_its_ik_target(server):
+    space = ActionSpace("discrete", 0.02)
+    with _franka(server.host, action_space=space) as robot:
+        robot.reset(seed=0)
+        for move in range(len(DISCRETE_MOVES)):
+            applied = robot.act(np.int64(move))
+            reached = robot.model_tcp(robot._measured_joints())
+            err = np.linalg.norm(reached - applied.target_pos)
+            assert err < 0.002, (DISCRETE_MOVES[move], err)
+            sent = np.array(robot.sent[-1]["q"])
+            np.testing.assert_allclose(sent, applied.joint_target, atol=1e-5)
+
+
+def test_outside_workspace_is_clamped_never_sent(server):
+    limits = SafetyLimits()
+    with _franka(server.host, action_space=ActionSpace("continuous", 0.05)) as robot:
+        robot.reset(seed=0)
+        for _ in range(6):  # keep pushing down: the floor of the box holds
+            applied = robot.act(np.array([0.0, 0.0, -1.0], np.float32))
+        assert applied.clamped
+        for entry in robot.sent:
+            tcp = robot.kinematics.fk(np.array(entry["q"]))
+            assert np.all(tcp >= np.array(limits.workspace_low) - 1e-4)
+            assert np.all(tcp <= np.array(limits.workspace_high) + 1e-4)
+
+
+def test_nan_action_is_refused_and_nothing_sent(server):
+    with _franka(server.host) as robot:
+        robot.reset(seed=0)
+        n = len(robot.sent)
+        with pytest.raises(ActionError, match="NaN"):
+            robot.act(np.array([np.nan, 0.0, 0.0]))
+        assert len(robot.sent) == n
+
+
+def test_camera_timeout_stops_the_arm(server):
+    from eil.hw.camera import Camera, CameraError
+    from eil.hw.franka import FrankaError
+
+    class DeadCamera(Camera):
+        def start(self):
+            pass
+
+        def read(self, joints=None):
+            raise CameraError("no camera frame within 1.0 s")
+
+        def stop(self):
+            pass
+
+    with _franka(server.host, camera=DeadCamera(32)) as robot:
+        with pytest.raises(FrankaError, match="camera failed, arm stopped"):
+            robot.reset(seed=0)
+
+
+def test_unreachable_host_fails_fast():
+    from eil.hw.franka import FrankaError
+
+    t0 = time.monotonic()
+    with pytest.raises(FrankaError, match="cannot reach a Franka controller"):
+        _franka("127.0.0.1").connect()  # nothing listens on 1337 here
+    assert time.monotonic() - t0 < 5
+
+
+def test_mismatch_is_refused_before_connecting():
+    """A discrete policy and a continuous arm: refused without touching the (absent) host."""
+    from eil.policy.agent import RandomAgent, check_fits
+
+    robot = _franka("127.0.0.1", action_space=ActionSpace("continuous", 0.05))
+    with pytest.raises(EilError, match="discrete actions but the franka robot takes continuous"):
+        check_fits(RandomAgent(ActionSpace("discrete", 0.02), 32), robot)
+    assert not robot.connected
+
+
+def _deploy(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "eil.cli", "deploy", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize("backend", ["franka", "sim"])
+def test_deploy_random_policy(backend, server, tmp_path):
+    extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
+    r = _deploy(
+        "--robot",
+        backend,
+        *extra,
+        "--policy",
+        "random",
+        "--task",
+        "reach",
+        "--max-steps",
+        "8",
+        "--out",
+        tmp_path / "run",
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    steps = [json.loads(x) for x in (tmp_path / "run" / "steps.jsonl").read_text().splitlines()]
+    assert len(steps) == 8 and all("joint_target" in s for s in steps)
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    assert report["steps"] == 8 and "min_distance" in report["metrics"]
+    if backend == "franka":
+        sent = (tmp_path / "run" / "sent.jsonl").read_text().splitlines()
+        assert len(sent) == 9  # homing + 8 steps
+
+
+@pytest.mark.parametrize("backend", ["franka", "sim"])
+def test_dry_run_sends_nothing(backend, server, tmp_path):
+    extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
+    r = _deploy(
+        "--robot",
+        backend,
+        *extra,
+        "--policy",
+        "random",
+        "--max-steps",
+        "4",
+        "--dry-run",
+        "--out",
+        tmp_path / "run",
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    steps = [json.loads(x) for x in (tmp_path / "run" / "steps.jsonl").read_text().splitlines()]
+    assert len(steps) == 4 and all(s["dry_run"] for s in steps)
+    if backend == "franka":
+        sent = [json.loads(x) for x in (tmp_path / "run" / "sent.jsonl").read_text().splitlines()]
+        assert all(e.get("dry_run") for e in sent)
+
+
+def test_sim_backend_fault_cases(tmp_path):
+    """The same faults on the sim backend: NaN refused, the box clamps, unknown robot."""
+    from eil.sim import SimRobot
+
+    with SimRobot("reach", action_space=ActionSpace("continuous", 0.05), image_size=32) as robot:
+        robot.reset(seed=0)
+        with pytest.raises(ActionError, match="NaN"):
+            robot.act(np.array([0.0, np.inf, 0.0]))
+        for _ in range(6):
+            applied = robot.act(np.array([0.0, 0.0, -1.0], np.float32))
+        assert applied.clamped and applied.target_pos[2] >= SafetyLimits().workspace_low[2] - 1e-9
+    r = _deploy("--robot", "ur5", "--policy", "random", "--out", tmp_path / "x")
+    assert r.returncode == 2 and "robot" in r.stderr
+
+
+def test_server_killed_mid_run_is_a_clear_error():
+    pytest.importorskip("franky")
+    from eil.hw.franka import FrankaError
+
+    sim = FrankySim()
+    try:
+        with _franka(sim.host, action_space=ActionSpace("discrete", 0.02)) as robot:
+            robot.reset(seed=0)
+            robot.act(np.int64(0))
+            sim.stop()
+            t0 = time.monotonic()
+            with pytest.raises(FrankaError, match="lost the Franka"):
+                for _ in range(5):
+                    robot.act(np.int64(1))
+            assert time.monotonic() - t0 < 30
+    finally:
+        sim.stop()
+
+
+def test_realsense_through_the_sdk(tmp_path):
+    """A recording made with the SDK's software device plays through RealSenseCamera's
+    pipeline; at its end the frame timeout fires; with no camera, a clear error."""
+    rs = pytest.importorskip("pyrealsense2", exc_type=ImportError)
+    from eil.hw.camera import CameraError, RealSenseCamera
+
+    path = str(tmp_path / "colour.db3")
+    _record(rs, path, frames=10)
+    cam = RealSenseCamera(image_size=16, bag=path, timeout_s=0.5)
+    cam.start()
+    frame = cam.read()
+    assert frame.shape == (16, 16, 3) and frame.dtype == np.uint8
+    with pytest.raises(CameraError, match="no camera frame within"):
+        for _ in range(20):
+            cam.read()
+    cam.stop()
+    if len(rs.context().query_devices()) == 0:
+        with pytest.raises(CameraError, match="no RealSense found"):
+            RealSenseCamera().start()
+
+
+def _record(rs, path, frames):
+    dev = rs.software_device()
+    sensor = dev.add_sensor("Color")
+    intr = rs.intrinsics()
+    intr.width, intr.height, intr.ppx, intr.ppy, intr.fx, intr.fy = 64, 48, 32, 24, 50, 50
+    intr.model, intr.coeffs = rs.distortion.none, [0] * 5
+    vs = rs.video_stream()
+    vs.type, vs.index, vs.uid, vs.width, vs.height = rs.stream.color, 0, 0, 64, 48
+    vs.fps, vs.bpp, vs.fmt, vs.intrinsics = 30, 3, rs.format.rgb8, intr
+    profile = sensor.add_video_stream(vs)
+    recorder = rs.recorder(path, dev)
+    sensor.open(profile)
+    sensor.start(rs.frame_queue())
+    for i in range(frames):
+        f = rs.software_video_frame()
+        f.pixels = np.full((48, 64, 3), 20 * i, np.uint8).tobytes()
+        f.bpp, f.stride, f.timestamp, f.frame_number = 3, 64 * 3, 33.0 * i, i
+        f.domain, f.profile = rs.timestamp_domain.hardware_clock, profile.as_video_stream_profile()
+        sensor.on_video_frame(f)
+    time.sleep(0.2)
+    sensor.stop()
+    sensor.close()
+    del recorder
