@@ -63,7 +63,7 @@ def main() -> None:
     variants = {"channels_last_inference": channels_last}
     with torch.no_grad():
         traced = torch.jit.freeze(torch.jit.trace(model, (x, s)))
-        scripted = torch.jit.optimize_for_inference(torch.jit.freeze(torch.jit.trace(model, (x, s))))
+        scripted = torch.jit.optimize_for_inference(torch.jit.trace(model, (x, s)).eval())
 
     def jit_frozen(x, s):
         with torch.inference_mode():
