@@ -136,9 +136,9 @@ def test_camera_timeout_stops_the_arm(server):
         def stop(self):
             pass
 
-    with _franka(server.host, camera=DeadCamera(32)) as robot:
-        with pytest.raises(FrankaError, match="camera failed, arm stopped"):
-            robot.reset(seed=0)
+    robot = _franka(server.host, camera=DeadCamera(32))
+    with robot, pytest.raises(FrankaError, match="camera failed, arm stopped"):
+        robot.reset(seed=0)
 
 
 def test_unreachable_host_fails_fast():

@@ -53,10 +53,8 @@ def test_policy_outputs_and_gradients(space, use_state):
     rgb = torch.randint(0, 255, (5, 32, 32, 3), dtype=torch.uint8)
     out = net(rgb, torch.randn(5, 6))
     assert out.shape == ((5, 3) if space == "continuous" else (5, 6))
-    if space == "continuous":
-        target = torch.rand(5, 3) * 2 - 1
-    else:
-        target = torch.randint(0, 6, (5,))
+    cont = space == "continuous"
+    target = torch.rand(5, 3) * 2 - 1 if cont else torch.randint(0, 6, (5,))
     net.loss(out, target).backward()
     for name, p in net.named_parameters():
         assert p.grad is not None and p.grad.abs().sum() > 0, name
