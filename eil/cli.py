@@ -38,8 +38,13 @@ def collect(
     seed: int = typer.Option(0, help="base seed; episode i depends on (seed, i) only"),
     task_config: Path = typer.Option(None, help="task YAML (default configs/tasks/TASK.yaml)"),
     force: bool = typer.Option(False, "--force", help="overwrite an existing --out"),
+    teleop: str = typer.Option(None, help="keyboard, or replay (with --teleop-file)"),
+    teleop_file: Path = typer.Option(None, help="keys to replay (see eil/hw/teleop.py)"),
+    host: str = typer.Option("172.16.0.2", help="Franka controller IP (--robot franka)"),
+    camera: str = typer.Option("realsense", help="realsense or sim (--robot franka)"),
 ) -> None:
-    """Collect scripted demonstrations (with labelled extraneous segments) into a dataset."""
+    """Collect demonstrations: scripted on the sim (with labelled extraneous segments), or
+    teleoperated (--teleop) on the Franka or the sim with the six discrete moves."""
     from tqdm import tqdm
 
     from eil.data.collect import collect as run_collect
@@ -49,8 +54,13 @@ def collect(
 
     if robot not in available_robots():
         raise EilError(f"unknown robot {robot!r} (available: {', '.join(available_robots())})")
+    if teleop is not None:
+        _collect_teleop(
+            out, robot, task, episodes, teleop, teleop_file, host, camera, image_size, force
+        )
+        return
     if robot != "sim":
-        raise EilError(f"scripted collection needs --robot sim (got {robot!r})")
+        raise EilError(f"scripted collection needs --robot sim (got {robot!r}); or use --teleop")
     if episodes < 1:
         raise EilError(f"--episodes must be at least 1, got {episodes}")
     if workers < 1:
@@ -95,6 +105,46 @@ class _LazyBar:
     def __exit__(self, *exc):
         if self.bar is not None:
             self.bar.close()
+
+
+def _collect_teleop(out, robot, task, episodes, teleop, teleop_file, host, camera, size, force):
+    from eil.config import load_task_config
+    from eil.data.dataset import Dataset, check_writable
+    from eil.hw.teleop import collect_teleop, keyboard_keys, replay_keys
+    from eil.robots.actions import ActionSpace
+    from eil.robots.registry import make_robot
+
+    check_writable(out, force)
+    if teleop == "replay":
+        if teleop_file is None:
+            raise EilError("--teleop replay needs --teleop-file FILE")
+        keys = replay_keys(teleop_file)
+    elif teleop == "keyboard":
+        keys = keyboard_keys()
+    else:
+        raise EilError(f"--teleop must be keyboard or replay, got {teleop!r}")
+    space = ActionSpace("discrete", load_task_config(task).step_m["discrete"])
+    if robot == "sim":
+        arm = make_robot("sim", task=task, action_space=space, image_size=size)
+    elif robot == "franka":
+        from eil.hw.camera import make_camera
+
+        cam = make_camera(camera, task, size)
+        arm = make_robot("franka", host=host, camera=cam, action_space=space, image_size=size)
+    else:
+        raise EilError(f"unknown robot {robot!r} (sim or franka)")
+    with _LazyBar(unit="ep", desc="teleop") as bar:
+        collect_teleop(
+            arm,
+            keys,
+            out,
+            task,
+            max_episodes=episodes,
+            force=force,
+            on_episode=lambda n: bar.update(1),
+        )
+    with Dataset(out) as ds:
+        _print_summary(ds.summary())
 
 
 def _print_summary(s: dict) -> None:
@@ -304,6 +354,9 @@ def train(
     out: Path = typer.Option(..., "--out", help="run folder"),
     selection: Path = typer.Option(None, help="selection.npz: train on the kept frames (EIL)"),
     use_state: bool = typer.Option(False, "--use-state", help="also feed gripper pos/vel"),
+    state_velocity: bool = typer.Option(
+        True, "--state-velocity/--no-state-velocity", help="with --use-state: velocity too"
+    ),
     backbone: str = typer.Option("resnet18", help="resnet18 (paper) or conv (quick CPU runs)"),
     backbone_weights: Path = typer.Option(None, help="local ResNet-18 state dict"),
     epochs: int = typer.Option(20),
@@ -327,6 +380,7 @@ def train(
             "data": data,
             "selection": selection,
             "use_state": use_state,
+            "state_velocity": state_velocity,
             "backbone": backbone,
             "backbone_weights": backbone_weights,
             "epochs": epochs,

@@ -296,3 +296,73 @@ def _record(rs, path, frames):
     sensor.stop()
     sensor.close()
     del recorder
+
+
+KEYS = "w w w e a a a d d d e s n w r r f x a a n q"
+
+
+def _teleop(tmp_path, *extra):
+    keys = tmp_path / "keys.txt"
+    keys.write_text(KEYS)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "eil.cli",
+            "collect",
+            "--task",
+            "reach",
+            "--teleop",
+            "replay",
+            "--teleop-file",
+            str(keys),
+            "--image-size",
+            "32",
+            "--out",
+            str(tmp_path / "t.h5"),
+            *map(str, extra),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize("backend", ["sim", "franka"])
+def test_teleop_replay_collects_labelled_episodes(backend, server, tmp_path):
+    from eil.data.dataset import Dataset
+
+    extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
+    r = _teleop(tmp_path, "--robot", backend, *extra)
+    assert r.returncode == 0, r.stderr[-2000:]
+    with Dataset(tmp_path / "t.h5") as ds:
+        assert len(ds) == 2 and ds.attrs["action_space"] == "discrete"
+        first, second = ds[0], ds[1]  # the discarded attempt between them left nothing
+        assert first.actions.tolist() == [0, 0, 0, 2, 2, 2, 3, 3, 3, 1]
+        assert first.extraneous.tolist() == [False] * 3 + [True] * 6 + [False]
+        assert second.actions.tolist() == [2, 2] and not second.extraneous.any()
+        assert first.rgb.shape == (10, 32, 32, 3)
+
+
+def test_teleop_bad_key_file(tmp_path):
+    keys = tmp_path / "k.txt"
+    keys.write_text("w w jump")
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "eil.cli",
+            "collect",
+            "--teleop",
+            "replay",
+            "--teleop-file",
+            str(keys),
+            "--out",
+            str(tmp_path / "t.h5"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2 and "'jump', not a teleop key" in r.stderr
+    assert not (tmp_path / "t.h5").exists()

@@ -81,35 +81,43 @@ class EpisodeCollector:
         log = run_episode(robot, dem, obs, dem.max_steps)
         if len(log) == 0:
             raise EilError(f"episode {index}: the expert produced no steps")
-        steps = log.steps
-        ee = np.stack([s.obs.ee_pos for s in steps] + [log.final_obs.ee_pos]).astype(np.float64)
+        ee = np.stack([st.obs.ee_pos for st in log.steps] + [log.final_obs.ee_pos])
         objects = dem.object_trace + [robot.task_state().object_pos]
         object_pos = None if objects[0] is None else np.stack(objects)
-        metrics = robot.task.metrics(ee, object_pos)
-        act_dtype = np.float32 if cfg.action_space == "continuous" else np.int64
-        data = EpisodeData(
-            obs={
-                "rgb": np.stack([s.obs.rgb for s in steps]),
-                "ee_pos": np.stack([s.obs.ee_pos for s in steps]),
-                "ee_vel": np.stack([s.obs.ee_vel for s in steps]),
-                "joint_pos": np.stack([s.obs.joint_pos for s in steps]),
-            },
-            actions=np.array([s.action for s in steps], dtype=act_dtype),
-            extraneous=np.array([s.info["extraneous"] for s in steps], dtype=bool),
-            attrs={
-                "episode": index,
-                "seed": scene_seed,
-                "success": metrics["success"],
-                "metrics": metrics,
-                **{k: _plain(v) for k, v in robot.episode_attrs.items()},
-            },
-        )
-        if object_pos is not None:
-            data.privileged["object_pos"] = object_pos[:-1].astype(np.float32)
-        return data
+        metrics = robot.task.metrics(ee.astype(np.float64), object_pos)
+        attrs = {"episode": index, "seed": scene_seed, **robot.episode_attrs}
+        return episode_data(log, cfg.action_space, metrics, attrs, object_pos)
 
     def close(self) -> None:
         self.robot.close()
+
+
+def episode_data(
+    log, action_kind: str, metrics: dict, attrs: dict, object_pos: np.ndarray | None = None
+) -> EpisodeData:
+    """A recorded control-loop episode as dataset arrays (scripted and teleoperated alike):
+    what the policy saw at each step, the action taken, and the step's extraneous label
+    (``info["extraneous"]``)."""
+    steps = log.steps
+    act_dtype = np.float32 if action_kind == "continuous" else np.int64
+    data = EpisodeData(
+        obs={
+            "rgb": np.stack([s.obs.rgb for s in steps]),
+            "ee_pos": np.stack([s.obs.ee_pos for s in steps]),
+            "ee_vel": np.stack([s.obs.ee_vel for s in steps]),
+            "joint_pos": np.stack([s.obs.joint_pos for s in steps]),
+        },
+        actions=np.array([s.action for s in steps], dtype=act_dtype),
+        extraneous=np.array([s.info.get("extraneous", False) for s in steps], dtype=bool),
+        attrs={
+            "success": bool(metrics.get("success", False)),
+            "metrics": metrics,
+            **{k: _plain(v) for k, v in attrs.items()},
+        },
+    )
+    if object_pos is not None:
+        data.privileged["object_pos"] = object_pos[:-1].astype(np.float32)
+    return data
 
 
 def _plain(v):

@@ -24,6 +24,9 @@ class PolicyConfig(Strict):
     action_space: Literal["continuous", "discrete"] = "continuous"
     image_size: int = Field(84, ge=16, le=1024)
     use_state: bool = False
+    # with use_state: also the velocity? Velocity lets a policy copy its previous action
+    # (the "copycat" shortcut of behaviour cloning), so position alone is offered too.
+    state_velocity: bool = True
     hidden_dim: int = Field(256, ge=8)
     state_dim: int = Field(64, ge=1)
 
@@ -44,7 +47,8 @@ class PolicyNet(nn.Module):
         self.image = image_backbone(config.backbone, backbone_weights)
         width = self.image.out_dim
         if config.use_state:
-            self.state = nn.Sequential(nn.Linear(6, config.state_dim), nn.ReLU())
+            width_in = 6 if config.state_velocity else 3
+            self.state = nn.Sequential(nn.Linear(width_in, config.state_dim), nn.ReLU())
             width += config.state_dim
         self.register_buffer("action_mean", torch.zeros(3))
         self.register_buffer("action_std", torch.ones(3))
@@ -57,7 +61,7 @@ class PolicyNet(nn.Module):
     def forward(self, rgb: torch.Tensor, states: torch.Tensor | None = None) -> torch.Tensor:
         parts = [self.image(prepare_images(rgb))]
         if self.config.use_state:
-            parts.append(self.state(states))
+            parts.append(self.state(states if self.config.state_velocity else states[:, :3]))
         out = self.head(torch.cat(parts, dim=-1))
         if self.config.action_space == "continuous":
             return out * self.action_std + self.action_mean  # in action units

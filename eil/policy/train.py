@@ -35,6 +35,7 @@ class BCTrainConfig(Strict):
     backbone: Literal["resnet18", "conv"] = "resnet18"
     backbone_weights: Path | None = None
     use_state: bool = False
+    state_velocity: bool = True
     epochs: int = Field(20, ge=1)
     batch_size: int = Field(32, ge=1)
     lr: float = Field(3e-4, gt=0)
@@ -77,6 +78,7 @@ class BCTrainer:
             action_space=attrs["action_space"],
             image_size=attrs["image_size"],
             use_state=cfg.use_state,
+            state_velocity=cfg.state_velocity,
         )
         self.device = dist.device_for(world, resolve_device(cfg.device))
         torch.manual_seed(cfg.seed)
