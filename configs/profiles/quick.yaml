@@ -12,10 +12,15 @@ embed:
   backbone: conv
   inputs: image-action
   steps: 1500
+  # TCC plus a self-supervised auxiliary (the gripper's remaining displacement to where its
+  # own demo ends, from recorded proprioception; no labels). Pure TCC from random init does
+  # not separate extraneous frames within this CPU budget (see README, Status).
+  aux: hindsight
+  aux_weight: 10.0
 align: {}               # UVA defaults (eil/align/uva.py)
 policy:
   backbone: conv
-  epochs: 30
+  epochs: 40
   batch_size: 32
 eval:
   episodes: 50

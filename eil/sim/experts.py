@@ -39,20 +39,21 @@ class Expert(ABC):
 
 
 class ReachExpert(Expert):
-    """Paced: arrives at ``arrive_fraction`` of the episode rather than as fast as it can, so
-    frames keep telling task progress apart (a demo that idles at the goal for 40 of its 50
-    steps has nothing to align). Discrete moves cannot be paced and go straight there."""
+    """Proportional: each step covers the same fraction of the remaining way, chosen so that
+    1 % of it is left at ``arrive_fraction`` of the episode. It does not dash there and idle
+    (a demo that idles at the goal for 40 of its 50 steps has nothing to align), and, unlike
+    pacing by the steps left, its action depends on what the camera sees alone, so a policy
+    can imitate it. Discrete moves go straight there."""
 
     def reset(self):
-        self.steps = 0
+        cfg = self.task.config
+        arrive = max(1, round(cfg.arrive_fraction * cfg.episode_steps))
+        self.gain = 1.0 - 0.01 ** (1.0 / arrive)
 
     def displacement(self, ee, state):
-        cfg = self.task.config
-        self.steps += 1
-        left = max(1, round(cfg.arrive_fraction * cfg.episode_steps) - self.steps + 1)
         step = state.goal - ee
         if self.space.kind == "continuous":
-            step = step / left
+            step = self.gain * step
         return _limit(step, self.max_step)
 
 
