@@ -82,9 +82,14 @@ def test_training_is_deterministic_and_resumes(data, tmp_path):
     for name in ("best.pt", "last.pt", "config.json", "history.json", "metrics.json", "loss.png"):
         assert (tmp_path / "a" / name).exists()
     assert m1["epochs"] == 2 and m1["train_frames"] > 0
-    # one epoch, then resume to two: the same weights as two epochs in one go
-    train_policy(_cfg(data["cont"], epochs=1), tmp_path / "c")
-    train_policy(_cfg(data["cont"], epochs=2), tmp_path / "c", resume=True)
+    # interrupted in its second epoch, then resumed: the same weights as uninterrupted
+    def stop_in_epoch_two(epoch, batch, loss):
+        if epoch == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_policy(_cfg(data["cont"]), tmp_path / "c", on_batch=stop_in_epoch_two)
+    train_policy(_cfg(data["cont"]), tmp_path / "c", resume=True)
     c = torch.load(tmp_path / "c" / "last.pt", weights_only=True)["model"]
     assert all(torch.equal(a[k], c[k]) for k in a)
 
