@@ -88,6 +88,20 @@ def test_training_is_deterministic_and_resumable(data, tmp_path):
         assert torch.equal(a["model"][k], c["model"][k]), k
 
 
+@pytest.mark.parametrize("aux", ["progress", "hindsight"])
+def test_auxiliary_heads_train_resume_and_change_the_encoder(data, tmp_path, aux):
+    plain = train(_cfg(data["cont"]), tmp_path / "plain")
+    m = train(_cfg(data["cont"], aux=aux, aux_weight=10.0), tmp_path / "aux")
+    assert np.isfinite(m["final_loss"]) and m["final_loss"] != plain["final_loss"]
+    a = torch.load(tmp_path / "aux" / "encoder.pt", weights_only=True)
+    assert a["aux_head"]["weight"].shape == (1 if aux == "progress" else 3, 32)
+    train(_cfg(data["cont"], aux=aux, aux_weight=10.0, steps=3), tmp_path / "r")
+    train(_cfg(data["cont"], aux=aux, aux_weight=10.0), tmp_path / "r", resume=True)
+    r = torch.load(tmp_path / "r" / "encoder.pt", weights_only=True)
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], r["model"][k]), k
+
+
 def test_tcn_and_resnet_train(data, tmp_path):
     m = train(_cfg(data["cont"], loss="tcn", steps=2), tmp_path / "tcn")
     assert np.isfinite(m["final_loss"])

@@ -82,6 +82,7 @@ def test_training_is_deterministic_and_resumes(data, tmp_path):
     for name in ("best.pt", "last.pt", "config.json", "history.json", "metrics.json", "loss.png"):
         assert (tmp_path / "a" / name).exists()
     assert m1["epochs"] == 2 and m1["train_frames"] > 0
+
     # interrupted in its second epoch, then resumed: the same weights as uninterrupted
     def stop_in_epoch_two(epoch, batch, loss):
         if epoch == 1:
