@@ -203,6 +203,7 @@ def align(
     reference_stat: str = typer.Option("mean", help="UVA: mean or median virtual reference"),
     lookahead: int = typer.Option(None, help="UVA: frames selection may look ahead (all)"),
     stop_ratio: float = typer.Option(3.0, help="UVA: end a walk this far off (<=0: never)"),
+    gap_ratio: float = typer.Option(0.5, help="UVA: keep skipped frames this near the way"),
     max_voters: int = typer.Option(64, help="UVA: demos proposing each round (<=0: all)"),
     force: bool = typer.Option(False, "--force"),
 ) -> None:
@@ -214,6 +215,7 @@ def align(
         "reference": reference_stat,
         "lookahead": lookahead,
         "stop_ratio": stop_ratio if stop_ratio > 0 else None,
+        "gap_ratio": gap_ratio,
         "max_voters": max_voters if max_voters > 0 else None,
     }
     report = run_align(

@@ -24,7 +24,7 @@ def uva_loop(
     *,
     reference: str = "mean",
     lookahead: int | None = None,
-    gap_ratio: float = 1.0,
+    gap_ratio: float = 0.5,
     stop_ratio: float | None = 3.0,
     max_voters: int | None = 64,
     wait: bool = True,

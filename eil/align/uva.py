@@ -17,7 +17,7 @@ Choices the paper leaves open, as options (defaults in brackets):
 - ``lookahead``: how many frames ahead selection may look [None: to the end of the demo].
 - ``gap_ratio``: a frame that a selection jumps over is kept when it lies on the way, within
   ``gap_ratio`` x the distance scale of the straight segment between the two
-  selected frames' embeddings [1.0; 0: never]. All demos advance one round at a time, so a
+  selected frames' embeddings [0.5; 0: never]. All demos advance one round at a time, so a
   demo slower than the others skips frames each round; those are task frames and lie on the
   way, while an extraneous stretch leaves it and is dropped.
 - ``stop_ratio``: a demo's walk ends (its remaining frames are dropped) when its best next
@@ -98,7 +98,7 @@ def uva_alignment(
     *,
     reference: Literal["mean", "median"] = "mean",
     lookahead: int | None = None,
-    gap_ratio: float = 1.0,
+    gap_ratio: float = 0.5,
     stop_ratio: float | None = 3.0,
     max_voters: int | None = 64,
     wait: bool = True,
