@@ -521,13 +521,13 @@ def main() -> None:
         code = app(standalone_mode=False)
         if isinstance(code, int) and code != 0:
             if code == 130:
-                print("interrupted; unfinished outputs were removed", file=sys.stderr)
+                print("interrupted (no half-written file is left behind)", file=sys.stderr)
             sys.exit(code)
     except EilError as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     except (KeyboardInterrupt, typer.Abort):
-        print("interrupted; unfinished outputs were removed", file=sys.stderr)
+        print("interrupted (no half-written file is left behind)", file=sys.stderr)
         sys.exit(130)
     except typer.Exit as err:
         sys.exit(err.exit_code)
