@@ -42,13 +42,22 @@ class FrankySim:
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
-        deadline = time.monotonic() + 60
-        while not _listening(self.host):
+        # ready = libfranka can connect (the TCP listener is up well before the simulation
+        # answers, the more so on a loaded machine)
+        import franky
+
+        deadline = time.monotonic() + 90
+        while True:
             if self.proc.poll() is not None or time.monotonic() > deadline:
                 self.stop()
-                pytest.skip("franky-sim did not start")
-            time.sleep(0.2)
-        time.sleep(1.0)  # the TCP listener is up before the simulation is
+                pytest.fail(f"franky-sim did not become ready on {self.host}")
+            if _listening(self.host):
+                try:
+                    franky.Robot(self.host, realtime_config=franky.RealtimeConfig.Ignore)
+                    break
+                except Exception:
+                    pass
+            time.sleep(0.5)
 
     def stop(self):
         if self.proc.poll() is None:
