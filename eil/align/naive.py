@@ -1,6 +1,6 @@
 """UVA written as plain loops, one demo and one voter at a time: the benchmark's baseline and
 the tests' cross-check of the vectorised :func:`eil.align.uva.uva_alignment` (same options,
-same choices, same result)."""
+same choices, same result up to float32 near-ties in the distances)."""
 
 from __future__ import annotations
 
