@@ -8,7 +8,7 @@ import numpy as np
 
 from eil import EilError
 from eil.align.uva import check_embeddings
-from eil.data.dataset import Dataset, checksum
+from eil.data.dataset import Dataset, checksum, save_demo_arrays
 
 
 def _demo_arrays(z, path: Path) -> list[np.ndarray]:
@@ -55,17 +55,7 @@ def load_embeddings(path: Path, dataset: Path | None = None) -> list[np.ndarray]
 
 def save_selection(path: Path, keep: list[np.ndarray], dataset: Path, method: str) -> Path:
     """Per demo the keep mask (``demo_<i>``), the dataset's path and checksum (atomic)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp.npz")
-    np.savez(
-        tmp,
-        **{f"demo_{i}": k.astype(bool) for i, k in enumerate(keep)},
-        dataset_path=str(dataset),
-        dataset_sha256=checksum(dataset),
-        method=method,
-    )
-    tmp.replace(path)
-    return path
+    return save_demo_arrays(path, [k.astype(bool) for k in keep], dataset, method=method)
 
 
 def load_selection(path: Path, dataset: Path) -> list[np.ndarray]:

@@ -261,3 +261,19 @@ def checksum(path: Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def save_demo_arrays(path: Path, arrays: list[np.ndarray], dataset: Path, **meta) -> Path:
+    """Per-demo arrays of ``dataset`` (keys ``demo_<i>``) with the dataset's path and
+    checksum and ``meta``, as one .npz written atomically (embeddings, selections)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp.npz")
+    np.savez(
+        tmp,
+        **{f"demo_{i}": a for i, a in enumerate(arrays)},
+        dataset_path=str(dataset),
+        dataset_sha256=checksum(dataset),
+        **meta,
+    )
+    tmp.replace(path)
+    return path

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from eil import EilError
-from eil.data.dataset import checksum
+from eil.data.dataset import save_demo_arrays
 from eil.embed import checkpoint
 from eil.embed.data import check_compatible, dataset_spec, load_demos
 
@@ -55,13 +55,4 @@ def save_embeddings(path: Path, embeddings: list[np.ndarray], dataset: Path, enc
     path = Path(path)
     if path.suffix != ".npz":
         raise EilError(f"{path}: embeddings are written as .npz")
-    tmp = path.with_name(f".{path.stem}.tmp.npz")
-    np.savez(
-        tmp,
-        **{f"demo_{i}": e for i, e in enumerate(embeddings)},
-        dataset_path=str(dataset),
-        dataset_sha256=checksum(dataset),
-        encoder=encoder,
-    )
-    tmp.replace(path)
-    return path
+    return save_demo_arrays(path, embeddings, dataset, encoder=encoder)
