@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -42,3 +43,46 @@ def plot_history(history: dict, out: Path, curves: dict[str, str], ylim=None) ->
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)
+
+
+def run_training(
+    cfg,
+    out: Path,
+    *,
+    force: bool,
+    resume: bool,
+    length_key: str,
+    make_trainer: Callable,
+    last_checkpoint: Callable[[Path], Path | None],
+    callback: Callable | None,
+) -> dict:
+    """The bootstrap both trainers share: join torchrun's process group (if any); on resume,
+    continue the saved config (its length ``length_key`` may grow); check the inputs by
+    building the trainer *before* any folder exists; rank 0 alone creates and writes the run
+    folder; restore the last checkpoint; fit."""
+    from eil import distributed as dist
+    from eil.runs import RunDir
+
+    world = dist.init(resolve_device(cfg.device))
+    try:
+        if resume:
+            saved = type(cfg).model_validate(RunDir(out, resume=True).read_json("config.json"))
+            longest = max(getattr(cfg, length_key), getattr(saved, length_key))
+            cfg = saved.model_copy(update={length_key: longest})
+        torch.use_deterministic_algorithms(True, warn_only=True)
+        trainer = make_trainer(cfg, world)  # bad data fails here, before any folder exists
+        if world.main:
+            trainer.run = RunDir(out, force=force, resume=resume)
+        dist.barrier(world)
+        if resume:
+            ckpt = last_checkpoint(Path(out))
+            if ckpt is None:
+                raise EilError(f"--resume: no checkpoint in {out}")
+            trainer.resume_from(ckpt)
+            if trainer.run is not None:
+                trainer.run.log(f"resumed from {ckpt.name}")
+        if trainer.run is not None:
+            trainer.run.write_json("config.json", cfg.model_dump(mode="json"))
+        return trainer.fit(callback)
+    finally:
+        dist.shutdown(world)

@@ -21,7 +21,7 @@ from eil.embed.encoders import Embedder, EncoderConfig, Inputs
 from eil.embed.metrics import alignment_metrics
 from eil.embed.tcc import tcc_loss, tcn_loss
 from eil.runs import RunDir
-from eil.training import plot_history, resolve_device
+from eil.training import plot_history, resolve_device, run_training
 
 
 class EmbedTrainConfig(Strict):
@@ -277,27 +277,18 @@ def train(
 ) -> dict:
     """Train an encoder into the run folder ``out``; returns its metrics. Under torchrun,
     every rank trains on its own batches and rank 0 alone writes the folder."""
-    world = dist.init(resolve_device(cfg.device))
-    try:
-        if resume:
-            saved = EmbedTrainConfig.model_validate(
-                RunDir(out, resume=True).read_json("config.json")
-            )
-            cfg = saved.model_copy(update={"steps": max(cfg.steps, saved.steps)})
-        torch.use_deterministic_algorithms(True, warn_only=True)
-        trainer = Trainer(cfg, None, world)  # bad data fails here, before any folder exists
-        if world.main:
-            trainer.run = RunDir(out, force=force, resume=resume)
-        dist.barrier(world)
-        if resume:
-            ckpts = sorted(Path(out).glob("checkpoint_*.pt"))
-            if not ckpts:
-                raise EilError(f"--resume: no checkpoint in {out}")
-            trainer.resume_from(ckpts[-1])
-            if trainer.run is not None:
-                trainer.run.log(f"resumed from {ckpts[-1].name} at step {trainer.step}")
-        if trainer.run is not None:
-            trainer.run.write_json("config.json", cfg.model_dump(mode="json"))
-        return trainer.fit(on_step)
-    finally:
-        dist.shutdown(world)
+
+    def last(folder: Path) -> Path | None:
+        ckpts = sorted(folder.glob("checkpoint_*.pt"))
+        return ckpts[-1] if ckpts else None
+
+    return run_training(
+        cfg,
+        out,
+        force=force,
+        resume=resume,
+        length_key="steps",
+        make_trainer=lambda c, world: Trainer(c, None, world),
+        last_checkpoint=last,
+        callback=on_step,
+    )

@@ -14,7 +14,6 @@ import numpy as np
 import torch
 from pydantic import Field
 
-from eil import EilError
 from eil import checkpoint as files
 from eil import distributed as dist
 from eil.config import Strict
@@ -23,7 +22,7 @@ from eil.policy.augment import augment
 from eil.policy.data import Frames, load_frames
 from eil.policy.model import PolicyConfig, PolicyNet
 from eil.runs import RunDir
-from eil.training import plot_history, resolve_device
+from eil.training import plot_history, resolve_device, run_training
 
 FORMAT = "eil-policy/1"
 
@@ -229,25 +228,15 @@ def train_policy(
     on_batch: Callable[[int, int, float], None] | None = None,
 ) -> dict:
     """Train a policy into the run folder ``out`` (rank 0 only writes it)."""
-    world = dist.init(resolve_device(cfg.device))
-    try:
-        if resume:
-            saved = BCTrainConfig.model_validate(RunDir(out, resume=True).read_json("config.json"))
-            cfg = saved.model_copy(update={"epochs": max(cfg.epochs, saved.epochs)})
-        torch.use_deterministic_algorithms(True, warn_only=True)
-        trainer = BCTrainer(cfg, None, world)  # bad data fails here, before any folder exists
-        if world.main:
-            trainer.run = RunDir(out, force=force, resume=resume)
-        dist.barrier(world)
-        if resume:
-            last = Path(out) / "last.pt"
-            if not last.exists():
-                raise EilError(f"--resume: no last.pt in {out}")
-            trainer.resume_from(last)
-            if trainer.run is not None:
-                trainer.run.log(f"resumed from last.pt at epoch {trainer.epoch}")
-        if trainer.run is not None:
-            trainer.run.write_json("config.json", cfg.model_dump(mode="json"))
-        return trainer.fit(on_batch)
-    finally:
-        dist.shutdown(world)
+    return run_training(
+        cfg,
+        out,
+        force=force,
+        resume=resume,
+        length_key="epochs",
+        make_trainer=lambda c, world: BCTrainer(c, None, world),
+        last_checkpoint=lambda folder: (
+            folder / "last.pt" if (folder / "last.pt").exists() else None
+        ),
+        callback=on_batch,
+    )
