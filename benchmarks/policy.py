@@ -4,7 +4,9 @@ training images/s (forward + backward + AdamW, batch 32, augmentation on).
 
 Variants: channels-last memory + inference mode; TorchScript trace + freeze (folds batch
 norm into the convolutions) + optimize_for_inference; torch.compile when a compiler is
-available. The fastest correct variant is reported as ``infer_ms``.
+available; ONNX Runtime through ``eil.policy.runtime.OnnxPolicyRunner`` (what ``eil eval``
+and ``eil deploy`` use by default on CPU). The fastest correct variant is reported as
+``infer_ms``.
 
     python benchmarks/policy.py [--backbone resnet18|conv] [--reps 50]
 """
@@ -86,6 +88,19 @@ def main() -> None:
         variants["torch_compile"] = compile_
     except Exception as err:  # no C++ compiler, unsupported platform
         print(f"torch.compile unavailable: {type(err).__name__}")
+
+    from eil.policy.runtime import OnnxPolicyRunner, onnx_available
+
+    if onnx_available():
+        runner = OnnxPolicyRunner(model)
+        xn, sn = x.numpy(), s.numpy()
+
+        def onnx_runtime(x, s):
+            return torch.from_numpy(runner(xn, sn))[None]
+
+        variants["onnx_runtime"] = onnx_runtime
+    else:
+        print("onnxruntime not installed: ONNX variant skipped")
 
     errors = {}
     for name, fn in variants.items():

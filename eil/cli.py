@@ -423,6 +423,7 @@ def eval_(
     videos: int = typer.Option(0, help="rollout videos to write (seed 0)"),
     action_space: str = typer.Option(None, help="for --policy random: continuous or discrete"),
     image_size: int = typer.Option(84, help="for --policy random"),
+    runtime: str = typer.Option("auto", help="policy inference: auto, onnx or torch"),
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Success rate and minimum distance over seeds x episodes on the sim."""
@@ -444,6 +445,7 @@ def eval_(
             "videos": videos,
             "action_space": action_space if policy == "random" else None,
             "image_size": image_size,
+            "runtime": runtime,
         },
         "eval options",
     )
@@ -466,6 +468,7 @@ def deploy(
     dynamics_factor: float = typer.Option(0.1, help="fraction of the arm's limits"),
     action_space: str = typer.Option(None, help="for --policy random"),
     seed: int = typer.Option(0),
+    runtime: str = typer.Option("auto", help="policy inference: auto, onnx or torch"),
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Run a policy on the sim or the real arm through the evaluation control loop."""
@@ -487,6 +490,7 @@ def deploy(
             "dynamics_factor": dynamics_factor,
             "action_space": action_space,
             "seed": seed,
+            "runtime": runtime,
         },
         "deploy options",
     )

@@ -38,6 +38,7 @@ class DeployConfig(Strict):
     dynamics_factor: float = Field(0.1, gt=0, le=1)
     fk_tolerance_m: float = Field(0.005, gt=0)
     camera_serial: str | None = None
+    runtime: Literal["auto", "onnx", "torch"] = "auto"  # policy inference (policy/agent.py)
 
 
 def build(cfg: DeployConfig, command_log: Path | None = None):
@@ -50,7 +51,7 @@ def build(cfg: DeployConfig, command_log: Path | None = None):
         task_cfg = load_task_config(cfg.task or "reach")
         kind = cfg.action_space or "continuous"
         space = ActionSpace(kind, task_cfg.step_m[kind])
-    agent = make_agent(cfg.policy, space, cfg.image_size, seed=cfg.seed)
+    agent = make_agent(cfg.policy, space, cfg.image_size, seed=cfg.seed, runtime=cfg.runtime)
     task = cfg.task or agent.task or "reach"
     if agent.task is not None and agent.task != task:
         raise EilError(f"policy {cfg.policy} was trained on {agent.task}, not {task}")
@@ -117,7 +118,13 @@ def deploy(cfg: DeployConfig, out: Path, *, force: bool = False, on_step=None) -
         if on_step is not None:
             on_step(count["n"])
 
-    report: dict = {"robot": cfg.robot, "task": task, "policy": cfg.policy, "dry_run": cfg.dry_run}
+    report: dict = {
+        "robot": cfg.robot,
+        "task": task,
+        "policy": cfg.policy,
+        "runtime": agent.runtime,
+        "dry_run": cfg.dry_run,
+    }
     try:
         with robot:
             obs = robot.reset(seed=cfg.seed)

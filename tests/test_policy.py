@@ -142,6 +142,31 @@ def test_agent_acts_in_the_robots_space(data, tmp_path, sim_robot):
         robot.act(action)
 
 
+@pytest.mark.parametrize("kind", ["cont", "disc"])
+def test_onnx_runtime_matches_torch(data, tmp_path, kind):
+    from eil.sim import SimRobot
+
+    train_policy(_cfg(data[kind], epochs=1, use_state=True), tmp_path / "p")
+    fast = PolicyAgent.load(tmp_path / "p", runtime="onnx")
+    slow = PolicyAgent.load(tmp_path / "p", runtime="torch")
+    assert (fast.runtime, slow.runtime) == ("onnx", "torch")
+    assert PolicyAgent.load(tmp_path / "p").runtime == "onnx"  # auto on CPU
+    assert fast.onnx.max_abs_diff <= 1e-4
+    with SimRobot("reach", action_space=fast.action_space, image_size=32) as robot:
+        obs = robot.reset(seed=3)
+        for _ in range(4):
+            a_fast, _ = fast(obs)
+            a_slow, _ = slow(obs)
+            if kind == "cont":
+                np.testing.assert_allclose(a_fast, a_slow, atol=1e-4)
+            else:
+                assert a_fast == a_slow
+            robot.act(a_slow)
+            obs = robot.observe()
+    with pytest.raises(EilError, match="--runtime must be one of"):
+        PolicyAgent.load(tmp_path / "p", runtime="tensorrt")
+
+
 def test_missing_and_corrupt_checkpoints(tmp_path):
     with pytest.raises(EilError, match="policy checkpoint not found"):
         PolicyAgent.load(tmp_path / "nothing")

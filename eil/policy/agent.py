@@ -13,12 +13,18 @@ from eil import EilError
 from eil.robots.actions import ActionSpace
 from eil.robots.base import Observation, Robot
 
+RUNTIMES = ("auto", "onnx", "torch")
+
 
 class PolicyAgent:
-    """A trained policy. Inference runs under ``torch.inference_mode`` in channels-last
-    memory layout (the fastest correct CPU variant ``benchmarks/policy.py`` found)."""
+    """A trained policy. ``runtime``: ``onnx`` runs the network in ONNX Runtime (the fastest
+    correct CPU variant ``benchmarks/policy.py`` found; checked against torch at load time),
+    ``torch`` under ``torch.inference_mode`` in channels-last layout, ``auto`` picks onnx on
+    CPU when it is installed and its export checks out, torch otherwise."""
 
-    def __init__(self, model, blob: dict, device: str = "cpu"):
+    def __init__(self, model, blob: dict, device: str = "cpu", runtime: str = "auto"):
+        if runtime not in RUNTIMES:
+            raise EilError(f"--runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
         self.model = model.to(device).eval().to(memory_format=torch.channels_last)
         self.blob = blob
         self.device = device
@@ -28,13 +34,17 @@ class PolicyAgent:
         self.step_m = float(blob["step_m"])
         self.task = blob.get("task")
         self.name = str(blob.get("path", "policy"))
+        self.onnx = None
+        if runtime == "onnx" or (runtime == "auto" and device == "cpu"):
+            self.onnx = _onnx_runner(model, required=runtime == "onnx")
+        self.runtime = "torch" if self.onnx is None else "onnx"
 
     @classmethod
-    def load(cls, path: Path, device: str = "cpu") -> PolicyAgent:
+    def load(cls, path: Path, device: str = "cpu", runtime: str = "auto") -> PolicyAgent:
         from eil.policy.train import load_policy
 
         model, blob = load_policy(path, device)
-        return cls(model, blob, device)
+        return cls(model, blob, device, runtime)
 
     @property
     def action_space(self) -> ActionSpace:
@@ -52,10 +62,29 @@ class PolicyAgent:
         rgb = torch.from_numpy(np.ascontiguousarray(obs.rgb))[None].to(self.device)
         state = torch.from_numpy(np.concatenate([obs.ee_pos, obs.ee_vel]).astype(np.float32))
         state = (state[None].to(self.device) - self.mean) / self.std
-        out = self.model(rgb, state)[0]
+        if self.onnx is not None:
+            out = self.onnx(rgb.numpy(), state.numpy())
+        else:
+            out = self.model(rgb, state)[0].cpu().numpy()
         if self.config.action_space == "discrete":
-            return np.int64(out.argmax().item()), {}
-        return np.clip(out.cpu().numpy(), -1.0, 1.0).astype(np.float32), {}
+            return np.int64(out.argmax()), {}
+        return np.clip(out, -1.0, 1.0).astype(np.float32), {}
+
+
+def _onnx_runner(model, required: bool):
+    """The ONNX Runtime twin of ``model``, or None (torch) when ``auto`` cannot have one."""
+    from eil.policy.runtime import OnnxPolicyRunner, onnx_available
+
+    if not onnx_available():
+        if required:
+            raise EilError("--runtime onnx needs onnx and onnxruntime (pip install -e .)")
+        return None
+    try:
+        return OnnxPolicyRunner(model)
+    except EilError:
+        if required:
+            raise
+        return None  # the export did not reproduce torch: stay on torch
 
 
 class RandomAgent:
@@ -63,6 +92,7 @@ class RandomAgent:
 
     name = "random"
     task = None
+    runtime = None
 
     def __init__(self, action_space: ActionSpace, image_size: int, seed: int = 0):
         self.action_space, self.image_size = action_space, image_size
@@ -96,11 +126,15 @@ def check_fits(agent, robot: Robot) -> None:
 
 
 def make_agent(
-    policy: str | Path, action_space: ActionSpace | None, image_size: int, seed: int = 0
+    policy: str | Path,
+    action_space: ActionSpace | None,
+    image_size: int,
+    seed: int = 0,
+    runtime: str = "auto",
 ):
     """``"random"`` (needs the action space) or a policy run folder / .pt file."""
     if str(policy) == "random":
         if action_space is None:
             raise EilError("--policy random needs the action space")
         return RandomAgent(action_space, image_size, seed)
-    return PolicyAgent.load(Path(policy))
+    return PolicyAgent.load(Path(policy), runtime=runtime)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -31,6 +32,7 @@ class EvalConfig(Strict):
     action_space: str | None = None  # for --policy random (a trained policy knows its own)
     image_size: int = Field(84, ge=16)
     render: str = "fast"
+    runtime: Literal["auto", "onnx", "torch"] = "auto"  # policy inference (agent.py)
 
 
 def _summary(values: list[float]) -> dict:
@@ -56,7 +58,7 @@ def evaluate(
         if kind not in ("continuous", "discrete"):
             raise EilError(f"--action-space must be continuous or discrete, got {kind!r}")
         space = ActionSpace(kind, task_cfg.step_m[kind])
-    agent = make_agent(cfg.policy, space, cfg.image_size)
+    agent = make_agent(cfg.policy, space, cfg.image_size, runtime=cfg.runtime)
     if agent.task is not None and agent.task != cfg.task:
         raise EilError(f"policy {cfg.policy} was trained on {agent.task}, not {cfg.task}")
     robot = make_robot(
@@ -104,6 +106,7 @@ def evaluate(
         "success_rate": _summary([np.mean([e["success"] for e in eps]) for eps in per_seed]),
         "min_distance": _summary([np.mean([e["min_distance"] for e in eps]) for eps in per_seed]),
         "policy_ms": 1000 * float(np.median(latencies)) if latencies else None,
+        "runtime": agent.runtime,
         "per_episode": [e for eps in per_seed for e in eps],
     }
     if cfg.task == "stir":
