@@ -54,6 +54,10 @@ class ReachConfig(TaskConfig):
     goal_low: tuple[float, float, float] = (-0.15, -0.15, 0.05)
     goal_high: tuple[float, float, float] = (0.15, 0.15, 0.30)
     goal_radius_m: float = 0.025
+    # A flat disc on the table under the goal (0: none). One 84 px camera cannot tell how
+    # far along its ray a floating sphere is; the disc shows where the goal stands on the
+    # table, the sphere's height above it gives the rest.
+    goal_footprint_radius_m: float = Field(0.02, ge=0)
     arrive_fraction: float = Field(0.85, gt=0, le=1)
 
 

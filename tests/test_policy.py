@@ -95,6 +95,12 @@ def test_training_is_deterministic_and_resumes(data, tmp_path):
     assert all(torch.equal(a[k], c[k]) for k in a)
 
 
+def test_steps_budget_sets_the_epochs_from_the_data_size(data, tmp_path):
+    m = train_policy(_cfg(data["cont"], steps=5, epochs=50), tmp_path / "s")
+    per_epoch = -(-m["train_frames"] // 16)
+    assert m["epochs"] == -(-5 // per_epoch) and m["steps"] == m["epochs"] * per_epoch >= 5
+
+
 def test_selection_trains_on_kept_frames_only(data, tmp_path):
     from eil.align.files import save_selection
     from eil.data.dataset import Dataset

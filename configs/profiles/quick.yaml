@@ -20,7 +20,9 @@ embed:
 align: {}               # UVA defaults (eil/align/uva.py)
 policy:
   backbone: conv
-  epochs: 40
+  # the same number of updates for BC, EIL and the Oracle (about 80 epochs of the Oracle's
+  # 36 training demos; 40 epochs left the Oracle at 80-85 % on Reach, 80 gave 91 %)
+  steps: 4500
   batch_size: 32
 eval:
   episodes: 50

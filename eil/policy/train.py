@@ -36,6 +36,9 @@ class BCTrainConfig(Strict):
     use_state: bool = False
     state_velocity: bool = True
     epochs: int = Field(20, ge=1)
+    # total optimizer steps; when set, the epoch count follows from the data size, so BC
+    # (all frames), EIL (a selection) and the Oracle (perfect demos) get the same updates
+    steps: int | None = Field(None, ge=1)
     batch_size: int = Field(32, ge=1)
     lr: float = Field(3e-4, gt=0)
     weight_decay: float = Field(1e-4, ge=0)
@@ -90,9 +93,10 @@ class BCTrainer:
         )
         # cosine decay of the learning rate over all batches of all epochs
         self.per_epoch = -(-len(self.train) // (cfg.batch_size * world.size))
+        self.epochs = cfg.epochs if cfg.steps is None else -(-cfg.steps // self.per_epoch)
+        total = self.epochs * self.per_epoch
         self.sched = torch.optim.lr_scheduler.LambdaLR(
-            self.opt,
-            lambda i: 0.5 * (1 + math.cos(math.pi * min(i / (cfg.epochs * self.per_epoch), 1.0))),
+            self.opt, lambda i: 0.5 * (1 + math.cos(math.pi * min(i / total, 1.0)))
         )
         self.gen = torch.Generator().manual_seed(cfg.seed)  # same on every rank: same shuffles
         self.aug_gen = torch.Generator().manual_seed(cfg.seed * 1000 + world.rank)
@@ -170,7 +174,7 @@ class BCTrainer:
         self.model.train()
         t0, images = time.perf_counter(), 0
         per_epoch = self.per_epoch
-        while self.epoch < cfg.epochs:
+        while self.epoch < self.epochs:
             perm = torch.randperm(len(self.train), generator=self.gen)
             mine = perm[world.rank :: world.size]  # each rank its share of the epoch
             losses = []
@@ -203,6 +207,7 @@ class BCTrainer:
         final = history["val"][-1] if history["val"] else {}
         metrics = {
             "epochs": self.epoch,
+            "steps": self.epoch * per_epoch,
             "train_frames": len(self.train),
             "val_frames": len(self.val) if self.val is not None else 0,
             "final_train_loss": history["loss"][-1][1] if history["loss"] else None,

@@ -76,11 +76,23 @@ class Reach(Task):
         self.marker = self._visual_body(
             client.GEOM_SPHERE, [0, 0, -1], [0.9, 0.1, 0.1, 1], radius=self.config.goal_radius_m
         )
+        self.footprint = None
+        if self.config.goal_footprint_radius_m > 0:
+            self.footprint = self._visual_body(
+                client.GEOM_CYLINDER,
+                [0, 0, -1],
+                [0.45, 0.05, 0.05, 1],
+                radius=self.config.goal_footprint_radius_m,
+                length=0.002,
+            )
 
     def reset(self, rng):
         cfg = self.config
         self.goal = self.centre + rng.uniform(cfg.goal_low, cfg.goal_high)
         self.client.resetBasePositionAndOrientation(self.marker, self.goal, [0, 0, 0, 1])
+        if self.footprint is not None:
+            below = [self.goal[0], self.goal[1], self.centre[2] + 0.001]
+            self.client.resetBasePositionAndOrientation(self.footprint, below, [0, 0, 0, 1])
         return {"goal": self.goal.copy()}
 
     def metrics(self, ee_pos, object_pos):
