@@ -1,28 +1,24 @@
 import os
 import signal
 import subprocess
-import sys
 import time
 
 import h5py
 import pytest
-
-EIL = [sys.executable, "-m", "eil.cli"]
-
-
-def run(*args, cwd=None):
-    return subprocess.run([*EIL, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+from cli_runner import EIL, run_eil
 
 
 def test_collect_info_video(tmp_path):
     out = tmp_path / "reach.h5"
-    r = run("collect", "--robot", "sim", "--task", "reach", "--episodes", "2", "--out", str(out))
+    r = run_eil(
+        "collect", "--robot", "sim", "--task", "reach", "--episodes", "2", "--out", str(out)
+    )
     assert r.returncode == 0, r.stderr
     assert "extraneous" in r.stdout and out.is_file()
-    r = run("info", str(out), "--json")
+    r = run_eil("info", str(out), "--json")
     assert r.returncode == 0 and '"episodes": 2' in r.stdout
     for name in ("ep.mp4", "ep.png"):
-        r = run("video", str(out), "--episode", "1", "--out", str(tmp_path / name))
+        r = run_eil("video", str(out), "--episode", "1", "--out", str(tmp_path / name))
         assert r.returncode == 0, r.stderr
         assert (tmp_path / name).stat().st_size > 1000
 
@@ -39,7 +35,7 @@ def test_collect_info_video(tmp_path):
 )
 def test_collect_bad_input_is_one_line(tmp_path, args, message):
     out = tmp_path / "x.h5"
-    r = run(*args, "--out", str(out))
+    r = run_eil(*args, "--out", str(out))
     assert r.returncode != 0
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in r.stderr
@@ -49,13 +45,13 @@ def test_collect_bad_input_is_one_line(tmp_path, args, message):
 def test_existing_out_needs_force(tmp_path):
     out = tmp_path / "x.h5"
     out.write_text("keep")
-    r = run("collect", "--episodes", "1", "--out", str(out))
+    r = run_eil("collect", "--episodes", "1", "--out", str(out))
     assert r.returncode != 0 and "already exists" in r.stderr
     assert out.read_text() == "keep"
 
 
 def test_unwritable_folder(tmp_path):
-    r = run("collect", "--episodes", "1", "--out", str(tmp_path / "no" / "x.h5"))
+    r = run_eil("collect", "--episodes", "1", "--out", str(tmp_path / "no" / "x.h5"))
     assert r.returncode != 0 and "does not exist" in r.stderr.strip()
 
 
@@ -67,7 +63,7 @@ def test_info_rejects_bad_files(tmp_path, kind):
     elif kind == "foreign":
         with h5py.File(path, "w") as f:
             f["x"] = [1, 2, 3]
-    r = run("info", str(path))
+    r = run_eil("info", str(path))
     assert r.returncode != 0
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in r.stderr
@@ -106,7 +102,7 @@ def test_ctrl_c_leaves_nothing_behind(tmp_path):
 
 
 def test_help_lists_commands():
-    r = run("--help")
+    r = run_eil("--help")
     assert r.returncode == 0
     assert all(c in r.stdout for c in ("collect", "info", "video"))
     assert os.linesep in r.stdout

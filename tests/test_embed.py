@@ -1,9 +1,7 @@
-import subprocess
-import sys
-
 import h5py
 import numpy as np
 import pytest
+from cli_runner import run_eil
 
 torch = pytest.importorskip("torch")
 
@@ -154,12 +152,7 @@ def test_image_action_needs_actions(data, tmp_path):
 
 
 def test_cli_errors_are_one_line(data, tmp_path):
-    def run(*args):
-        return subprocess.run(
-            [sys.executable, "-m", "eil.cli", *args], capture_output=True, text=True, timeout=300
-        )
-
-    r = run(
+    r = run_eil(
         "embed",
         "encode",
         "--encoder",
@@ -171,7 +164,7 @@ def test_cli_errors_are_one_line(data, tmp_path):
     )
     assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1
     assert "not found" in r.stderr and not (tmp_path / "e.npz").exists()
-    r = run(
+    r = run_eil(
         "embed",
         "train",
         "--data",
@@ -182,7 +175,7 @@ def test_cli_errors_are_one_line(data, tmp_path):
         str(tmp_path / "x"),
     )
     assert r.returncode != 0 and "inputs" in r.stderr.strip().splitlines()[-1]
-    r = run(
+    r = run_eil(
         "embed",
         "train",
         "--data",
@@ -199,7 +192,7 @@ def test_cli_errors_are_one_line(data, tmp_path):
         str(tmp_path / "ok"),
     )
     assert r.returncode == 0, r.stderr
-    r = run(
+    r = run_eil(
         "embed",
         "encode",
         "--encoder",

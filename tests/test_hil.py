@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runner import run_eil
 
 from eil import EilError
 from eil.robots.actions import DISCRETE_MOVES, ActionError, ActionSpace
@@ -169,19 +170,11 @@ def test_mismatch_is_refused_before_connecting():
     assert not robot.connected
 
 
-def _deploy(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "eil.cli", "deploy", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-
-
 @pytest.mark.parametrize("backend", ["franka", "sim"])
 def test_deploy_random_policy(backend, server, tmp_path):
     extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
-    r = _deploy(
+    r = run_eil(
+        "deploy",
         "--robot",
         backend,
         *extra,
@@ -207,7 +200,8 @@ def test_deploy_random_policy(backend, server, tmp_path):
 @pytest.mark.parametrize("backend", ["franka", "sim"])
 def test_dry_run_sends_nothing(backend, server, tmp_path):
     extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
-    r = _deploy(
+    r = run_eil(
+        "deploy",
         "--robot",
         backend,
         *extra,
@@ -238,7 +232,7 @@ def test_sim_backend_fault_cases(tmp_path):
         for _ in range(6):
             applied = robot.act(np.array([0.0, 0.0, -1.0], np.float32))
         assert applied.clamped and applied.target_pos[2] >= SafetyLimits().workspace_low[2] - 1e-9
-    r = _deploy("--robot", "ur5", "--policy", "random", "--out", tmp_path / "x")
+    r = run_eil("deploy", "--robot", "ur5", "--policy", "random", "--out", tmp_path / "x")
     assert r.returncode == 2 and "robot" in r.stderr
 
 
@@ -313,27 +307,19 @@ KEYS = "w w w e a a a d d d e s n w r r f x a a n q"
 def _teleop(tmp_path, *extra):
     keys = tmp_path / "keys.txt"
     keys.write_text(KEYS)
-    return subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "eil.cli",
-            "collect",
-            "--task",
-            "reach",
-            "--teleop",
-            "replay",
-            "--teleop-file",
-            str(keys),
-            "--image-size",
-            "32",
-            "--out",
-            str(tmp_path / "t.h5"),
-            *map(str, extra),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+    return run_eil(
+        "collect",
+        "--task",
+        "reach",
+        "--teleop",
+        "replay",
+        "--teleop-file",
+        keys,
+        "--image-size",
+        "32",
+        "--out",
+        tmp_path / "t.h5",
+        *extra,
     )
 
 
@@ -356,22 +342,6 @@ def test_teleop_replay_collects_labelled_episodes(backend, server, tmp_path):
 def test_teleop_bad_key_file(tmp_path):
     keys = tmp_path / "k.txt"
     keys.write_text("w w jump")
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "eil.cli",
-            "collect",
-            "--teleop",
-            "replay",
-            "--teleop-file",
-            str(keys),
-            "--out",
-            str(tmp_path / "t.h5"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = run_eil("collect", "--teleop", "replay", "--teleop-file", keys, "--out", tmp_path / "t.h5")
     assert r.returncode == 2 and "'jump', not a teleop key" in r.stderr
     assert not (tmp_path / "t.h5").exists()

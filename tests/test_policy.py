@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runner import run_eil
 
 torch = pytest.importorskip("torch")
 
@@ -32,16 +33,6 @@ def data(tmp_path_factory):
 def _cfg(path, **kw):
     base = {"data": path, "backbone": "conv", "epochs": 2, "batch_size": 16, "val_demos": 1}
     return BCTrainConfig(**(base | kw))
-
-
-def _eil(*args, env=None):
-    return subprocess.run(
-        [sys.executable, "-m", "eil.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        env=env,
-    )
 
 
 @pytest.mark.parametrize("space", ["continuous", "discrete"])
@@ -183,7 +174,7 @@ def test_missing_and_corrupt_checkpoints(tmp_path):
 
 
 def test_eval_cli_report_and_errors(data, tmp_path):
-    r = _eil(
+    r = run_eil(
         "train",
         "--data",
         data["cont"],
@@ -195,7 +186,7 @@ def test_eval_cli_report_and_errors(data, tmp_path):
         tmp_path / "p",
     )
     assert r.returncode == 0, r.stderr
-    r = _eil(
+    r = run_eil(
         "eval",
         "--task",
         "reach",
@@ -217,7 +208,7 @@ def test_eval_cli_report_and_errors(data, tmp_path):
     assert report["max_steps"] == 60  # 1.2 x Reach's 50 steps
     assert (tmp_path / "e" / "rollout_00.mp4").stat().st_size > 0
     # a continuous policy on another task, and a corrupt checkpoint: clear errors, no run
-    r = _eil(
+    r = run_eil(
         "eval",
         "--task",
         "push",
@@ -230,13 +221,13 @@ def test_eval_cli_report_and_errors(data, tmp_path):
     )
     assert r.returncode == 2 and "trained on reach, not push" in r.stderr
     (tmp_path / "bad.pt").write_bytes(b"\x00" * 10)
-    r = _eil("eval", "--policy", tmp_path / "bad.pt", "--episodes", "1", "--out", tmp_path / "y")
+    r = run_eil("eval", "--policy", tmp_path / "bad.pt", "--episodes", "1", "--out", tmp_path / "y")
     assert r.returncode == 2 and "corrupt" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
 def test_random_policy_eval(tmp_path):
-    r = _eil(
+    r = run_eil(
         "eval",
         "--task",
         "stir",
@@ -257,7 +248,7 @@ def test_random_policy_eval(tmp_path):
 def test_pipeline_end_to_end_tiny(tmp_path):
     """Every stage on the tiny profile: artifacts, the table, and reuse on rerun."""
     out = tmp_path / "run"
-    r = _eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
+    r = run_eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
     assert r.returncode == 0, r.stderr[-2000:]
     for rel in [
         "data/extraneous.h5",
@@ -288,9 +279,9 @@ def test_pipeline_end_to_end_tiny(tmp_path):
     eil = json.loads((out / "policies/eil/metrics.json").read_text())["train_frames"]
     bc = json.loads((out / "policies/bc/metrics.json").read_text())["train_frames"]
     assert eil <= bc
-    r = _eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
+    r = run_eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
     assert r.returncode == 0 and r.stdout.count("reusing") >= 10
-    r = _eil("run", "--task", "push", "--profile", "tiny", "--out", out)
+    r = run_eil("run", "--task", "push", "--profile", "tiny", "--out", out)
     assert r.returncode == 2 and "another task or profile" in r.stderr
 
 
