@@ -283,31 +283,10 @@ def embed_train(
     """Train an encoder with TCC (or the TCN baseline) and report alignment metrics."""
     from tqdm import tqdm
 
-    from eil.config import validate
+    from eil.config import validate_options
     from eil.embed.train import EmbedTrainConfig, train
 
-    cfg = validate(
-        EmbedTrainConfig,
-        {
-            "data": data,
-            "val_data": val_data,
-            "val_demos": val_demos,
-            "inputs": inputs,
-            "loss": loss,
-            "backbone": backbone,
-            "backbone_weights": backbone_weights,
-            "steps": steps,
-            "batch_videos": batch_videos,
-            "frames": frames,
-            "lr": lr,
-            "temperature": temperature,
-            "aux": aux,
-            "aux_weight": aux_weight,
-            "seed": seed,
-            "device": device,
-        },
-        "embed train options",
-    )
+    cfg = validate_options(EmbedTrainConfig, locals(), "embed train options")
     for path in (cfg.data, cfg.val_data):
         if path is not None and not path.is_file():
             raise EilError(f"{path}: no such file")
@@ -378,29 +357,10 @@ def train(
 ) -> None:
     """Behaviour cloning: all frames (BC), a selection (EIL) or perfect demos (Oracle)."""
 
-    from eil.config import validate
+    from eil.config import validate_options
     from eil.policy.train import BCTrainConfig, train_policy
 
-    cfg = validate(
-        BCTrainConfig,
-        {
-            "data": data,
-            "selection": selection,
-            "use_state": use_state,
-            "state_velocity": state_velocity,
-            "backbone": backbone,
-            "backbone_weights": backbone_weights,
-            "epochs": epochs,
-            "steps": steps,
-            "batch_size": batch_size,
-            "lr": lr,
-            "val_demos": val_demos,
-            "augment": augment,
-            "seed": seed,
-            "device": device,
-        },
-        "train options",
-    )
+    cfg = validate_options(BCTrainConfig, locals(), "train options")
     with _LazyBar(unit="batch", desc="train") as bar:
 
         def on_batch(epoch, b, loss):
@@ -430,26 +390,18 @@ def eval_(
 ) -> None:
     """Success rate and minimum distance over seeds x episodes on the sim."""
 
-    from eil.config import validate
+    from eil.config import validate_options
     from eil.policy.evaluate import EvalConfig, evaluate, format_results
 
     if robot != "sim":
         raise EilError(f"eil eval runs on --robot sim (use eil deploy for {robot!r})")
     if policy == "random" and action_space is None:
         action_space = "continuous"
-    cfg = validate(
+    cfg = validate_options(
         EvalConfig,
-        {
-            "task": task,
-            "policy": policy,
-            "episodes": episodes,
-            "seeds": seeds,
-            "videos": videos,
-            "action_space": action_space if policy == "random" else None,
-            "image_size": image_size,
-            "runtime": runtime,
-        },
+        locals(),
         "eval options",
+        action_space=action_space if policy == "random" else None,
     )
     with _LazyBar(total=episodes * seeds, unit="ep", desc=f"eval {task}") as bar:
         report = evaluate(cfg, out, force=force, on_episode=lambda i: bar.update(1))
@@ -474,28 +426,11 @@ def deploy(
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Run a policy on the sim or the real arm through the evaluation control loop."""
-    from eil.config import validate
+    from eil.config import validate_options
     from eil.deploy import DeployConfig
     from eil.deploy import deploy as run_deploy
 
-    cfg = validate(
-        DeployConfig,
-        {
-            "robot": robot,
-            "policy": policy,
-            "host": host,
-            "camera": camera,
-            "camera_serial": camera_serial,
-            "task": task,
-            "max_steps": max_steps,
-            "dry_run": dry_run,
-            "dynamics_factor": dynamics_factor,
-            "action_space": action_space,
-            "seed": seed,
-            "runtime": runtime,
-        },
-        "deploy options",
-    )
+    cfg = validate_options(DeployConfig, locals(), "deploy options")
     with _LazyBar(unit="step", desc=f"deploy {robot}") as bar:
         report = run_deploy(cfg, out, force=force, on_step=lambda n: bar.update(1))
     print(json.dumps({k: v for k, v in report.items() if k != "metrics"}))

@@ -109,6 +109,16 @@ def validate(model: type[BaseModel], data: dict[str, Any], source: str) -> BaseM
         raise EilError(_format_validation(err, source)) from None
 
 
+def validate_options(
+    model: type[BaseModel], values: dict[str, Any], source: str, **overrides: Any
+) -> BaseModel:
+    """``validate`` on the entries of ``values`` that are fields of ``model`` (a CLI
+    command passes its ``locals()``: its options are named as the config's fields), then
+    ``overrides``."""
+    picked = {k: v for k, v in values.items() if k in model.model_fields}
+    return validate(model, picked | overrides, source)
+
+
 def read_yaml(path: Path) -> dict[str, Any]:
     path = Path(path)
     if not path.is_file():
