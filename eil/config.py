@@ -5,6 +5,7 @@ An unknown key or a wrong type is an ``EilError`` naming the file and the key.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -84,6 +85,15 @@ class StirConfig(TaskConfig):
     angular_step_rad: float = 0.07
     entry_tolerance_m: float = 0.02
     min_swept_rad: float = 1.5
+    # where on the orbit the stirring starts, uniform in [lo, hi] (radians, 0 = +x)
+    start_angle_rad: tuple[float, float] = (-math.pi, math.pi)
+
+    @model_validator(mode="after")
+    def _check_start(self) -> StirConfig:
+        lo, hi = self.start_angle_rad
+        if lo > hi:
+            raise ValueError(f"start_angle_rad must be [lo, hi] with lo <= hi, got {[lo, hi]}")
+        return self
 
 
 TASK_CONFIGS: dict[str, type[TaskConfig]] = {

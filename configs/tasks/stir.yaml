@@ -8,6 +8,11 @@ success_threshold_m: 0.05
 orbit_radius_m: 0.10
 angular_step_rad: 0.07
 min_swept_rad: 1.5
+# Every demo starts stirring at the orbit point nearest the robot (pi) and goes the same way
+# round, so task progress (the angle swept) shows in a single frame: with a random start
+# angle the same image is early in one demo and late in another, and no frame embedding can
+# align them.
+start_angle_rad: [3.141592653589793, 3.141592653589793]
 extraneous:
   count: 1
   away_steps: 8

@@ -173,7 +173,7 @@ class Stir(Task):
         cfg = self.config
         xy = rng.uniform(-cfg.bowl_range_m, cfg.bowl_range_m, size=2)
         self.goal = self.centre + np.array([xy[0], xy[1], cfg.orbit_height_m])
-        self.start_angle = float(rng.uniform(-np.pi, np.pi))
+        self.start_angle = float(rng.uniform(*cfg.start_angle_rad))
         base = np.array([self.goal[0], self.goal[1], 0.0])
         self.client.resetBasePositionAndOrientation(self.bowl, base + [0, 0, 0.002], [0, 0, 0, 1])
         self.client.resetBasePositionAndOrientation(self.rim, base + [0, 0, 0.001], [0, 0, 0, 1])
