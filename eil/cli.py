@@ -273,7 +273,9 @@ def embed_train(
     frames: int = typer.Option(20, help="frames sampled per video each step"),
     lr: float = typer.Option(3e-4),
     temperature: float = typer.Option(0.1, help="TCC softmax temperature"),
-    aux: str = typer.Option("none", help="self-supervised auxiliary: none, progress, hindsight"),
+    aux: str = typer.Option(
+        "none", help="self-supervised auxiliary: none, progress, hindsight, remaining"
+    ),
     aux_weight: float = typer.Option(1.0, help="weight of --aux"),
     seed: int = typer.Option(0),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
@@ -348,6 +350,7 @@ def train(
     steps: int = typer.Option(None, help="total optimizer steps (overrides --epochs)"),
     batch_size: int = typer.Option(32),
     lr: float = typer.Option(3e-4),
+    loss: str = typer.Option("l2", help="continuous actions: l2 (paper) or huber"),
     val_demos: int = typer.Option(4, help="demos held out for validation"),
     augment: bool = typer.Option(True, "--augment/--no-augment", help="crop + colour jitter"),
     seed: int = typer.Option(0),

@@ -86,13 +86,21 @@ def test_training_is_deterministic_and_resumable(data, tmp_path):
         assert torch.equal(a["model"][k], c["model"][k]), k
 
 
-@pytest.mark.parametrize("aux", ["progress", "hindsight"])
+def test_remaining_fraction_target():
+    from eil.embed.train import _remaining
+
+    pos = torch.tensor([[0.0, 0, 0], [0.3, 0, 0], [0.1, 0, 0], [1.0, 0, 0]])  # astray at 1
+    r = _remaining(pos)
+    assert torch.allclose(r, torch.tensor([1.0, 0.7, 0.9, 0.0]))
+
+
+@pytest.mark.parametrize("aux", ["progress", "hindsight", "remaining"])
 def test_auxiliary_heads_train_resume_and_change_the_encoder(data, tmp_path, aux):
     plain = train(_cfg(data["cont"]), tmp_path / "plain")
     m = train(_cfg(data["cont"], aux=aux, aux_weight=10.0), tmp_path / "aux")
     assert np.isfinite(m["final_loss"]) and m["final_loss"] != plain["final_loss"]
     a = torch.load(tmp_path / "aux" / "encoder.pt", weights_only=True)
-    assert a["aux_head"]["weight"].shape == (1 if aux == "progress" else 3, 32)
+    assert a["aux_head"]["weight"].shape == (3 if aux == "hindsight" else 1, 32)
     train(_cfg(data["cont"], aux=aux, aux_weight=10.0, steps=3), tmp_path / "r")
     train(_cfg(data["cont"], aux=aux, aux_weight=10.0), tmp_path / "r", resume=True)
     r = torch.load(tmp_path / "r" / "encoder.pt", weights_only=True)

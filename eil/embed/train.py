@@ -46,13 +46,21 @@ class EmbedTrainConfig(Strict):
     augment_shift: int = Field(0, ge=0)  # random image shift of up to this many pixels
     # optional self-supervised auxiliary read out linearly from the embedding (no labels):
     # progress: frame index / demo length; hindsight: the gripper's remaining displacement to
-    # where its own demo ends (ee_pos[T-1] - ee_pos[t], from the recorded proprioception)
-    aux: Literal["none", "progress", "hindsight"] = "none"
+    # where its own demo ends (ee_pos[T-1] - ee_pos[t], from the recorded proprioception);
+    # remaining: that displacement's length over its largest in the demo (the fraction of the
+    # way still to go: the same scale in every demo, and it rises while a demo goes astray)
+    aux: Literal["none", "progress", "hindsight", "remaining"] = "none"
     aux_weight: float = Field(1.0, ge=0)
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
     eval_every: int = Field(250, ge=1)
     checkpoint_every: int = Field(500, ge=1)
+
+
+def _remaining(positions: torch.Tensor) -> torch.Tensor:
+    """(T, 3) gripper positions -> (T,) distance to the last one over the largest such."""
+    d = (positions[-1] - positions).norm(dim=-1)
+    return d / d.max().clamp_min(1e-6)
 
 
 class Trainer:
@@ -88,7 +96,7 @@ class Trainer:
         if cfg.aux != "none":
             if world.distributed:
                 raise EilError(f"aux {cfg.aux!r} is not supported under torchrun")
-            width = 1 if cfg.aux == "progress" else 3
+            width = 3 if cfg.aux == "hindsight" else 1
             self.aux_head = torch.nn.Linear(cfg.embed_dim, width).to(self.device)
         params = list(self.model.parameters())
         if self.aux_head is not None:
@@ -130,6 +138,9 @@ class Trainer:
         if self.aux_head is not None:
             if cfg.aux == "progress":
                 target = times[..., None]
+            elif cfg.aux == "remaining":
+                target = torch.stack([_remaining(d.states[:, :3])[idx] for d, idx in parts])
+                target = target[..., None].to(self.device)
             else:  # metres / 0.1: targets of order one
                 target = torch.stack(
                     [(d.states[-1, :3] - d.states[idx, :3]) / 0.1 for d, idx in parts]

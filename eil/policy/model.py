@@ -72,8 +72,17 @@ class PolicyNet(nn.Module):
             self.action_mean.copy_(actions.mean(0))
             self.action_std.copy_(actions.std(0).clamp_min(1e-3))
 
-    def loss(self, out: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        """L2 between standardised actions (continuous), cross-entropy (discrete)."""
+    def loss(self, out: torch.Tensor, actions: torch.Tensor, kind: str = "l2") -> torch.Tensor:
+        """Continuous: L2 between standardised actions, or Huber (delta 1 standard deviation:
+        a frame far from the rest pulls linearly, not quadratically). Discrete: cross-entropy."""
         if self.config.action_space == "continuous":
-            return ((out - actions) / self.action_std).pow(2).sum(-1).mean()
+            err = (out - actions) / self.action_std
+            if kind == "huber":
+                return (
+                    2
+                    * nn.functional.huber_loss(err, torch.zeros_like(err), reduction="none")
+                    .sum(-1)
+                    .mean()
+                )
+            return err.pow(2).sum(-1).mean()
         return nn.functional.cross_entropy(out, actions.long())

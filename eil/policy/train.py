@@ -41,6 +41,9 @@ class BCTrainConfig(Strict):
     steps: int | None = Field(None, ge=1)
     batch_size: int = Field(32, ge=1)
     lr: float = Field(3e-4, gt=0)
+    # continuous actions: l2 (the paper) or huber (robust to the few frames far from the
+    # rest, e.g. extraneous ones a selection left in)
+    loss: Literal["l2", "huber"] = "l2"
     weight_decay: float = Field(1e-4, ge=0)
     augment: bool = True
     seed: int = 0
@@ -133,7 +136,7 @@ class BCTrainer:
             idx = torch.arange(s, min(s + 256, len(self.val)))
             rgb, states, actions = self._batch(self.val, idx, train=False)
             out = self.model(rgb, states)
-            losses.append(self.model.loss(out, actions).item() * len(idx))
+            losses.append(self.model.loss(out, actions, self.cfg.loss).item() * len(idx))
             if self.config.action_space == "discrete":
                 correct += int((out.argmax(-1) == actions).sum())
             n += len(idx)
@@ -180,7 +183,7 @@ class BCTrainer:
             losses = []
             for b, s in enumerate(range(0, len(mine), cfg.batch_size)):
                 rgb, states, actions = self._batch(self.train, mine[s : s + cfg.batch_size], True)
-                loss = self.model.loss(self.ddp(rgb, states), actions)
+                loss = self.model.loss(self.ddp(rgb, states), actions, cfg.loss)
                 self.opt.zero_grad()
                 loss.backward()
                 self.opt.step()
