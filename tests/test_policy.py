@@ -51,6 +51,17 @@ def test_policy_outputs_and_gradients(space, use_state):
         assert p.grad is not None and p.grad.abs().sum() > 0, name
 
 
+def test_huber_loss_matches_l2_on_small_errors_and_caps_large_ones():
+    net = PolicyNet(PolicyConfig(backbone="conv", image_size=32))
+    target = torch.zeros(4, 3)
+    small, large = torch.full((4, 3), 0.5), torch.full((4, 3), 10.0)
+    assert torch.allclose(net.loss(small, target, "huber"), net.loss(small, target, "l2"))
+    assert net.loss(large, target, "huber") < net.loss(large, target, "l2") / 5
+    large.requires_grad_(True)
+    net.loss(large, target, "huber").backward()
+    assert large.grad.abs().max() <= 2 / 4 + 1e-6  # linear pull: 2 * delta / batch
+
+
 def test_resnet18_policy_forward():
     net = PolicyNet(PolicyConfig(backbone="resnet18", image_size=32))
     assert net(torch.zeros(2, 32, 32, 3, dtype=torch.uint8)).shape == (2, 3)

@@ -4,6 +4,7 @@ connects (action space, image size), so a mismatch never reaches an arm."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -81,10 +82,11 @@ def _onnx_runner(model, required: bool):
         return None
     try:
         return OnnxPolicyRunner(model)
-    except EilError:
+    except Exception as err:  # export unsupported, or it did not reproduce torch
         if required:
-            raise
-        return None  # the export did not reproduce torch: stay on torch
+            raise EilError(f"--runtime onnx: {err}") from None
+        warnings.warn(f"ONNX Runtime not used ({err}); running the policy in torch", stacklevel=2)
+        return None
 
 
 class RandomAgent:

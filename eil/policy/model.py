@@ -77,12 +77,8 @@ class PolicyNet(nn.Module):
         a frame far from the rest pulls linearly, not quadratically). Discrete: cross-entropy."""
         if self.config.action_space == "continuous":
             err = (out - actions) / self.action_std
-            if kind == "huber":
-                return (
-                    2
-                    * nn.functional.huber_loss(err, torch.zeros_like(err), reduction="none")
-                    .sum(-1)
-                    .mean()
-                )
+            if kind == "huber":  # x2: the same as L2 for errors under one std
+                per = nn.functional.huber_loss(err, torch.zeros_like(err), reduction="none")
+                return 2 * per.sum(-1).mean()
             return err.pow(2).sum(-1).mean()
         return nn.functional.cross_entropy(out, actions.long())
