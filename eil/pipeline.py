@@ -19,7 +19,7 @@ import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from pydantic import Field
@@ -44,6 +44,15 @@ class Profile(Strict):
     align: dict[str, Any] = {}  # uva options
     policy: dict[str, Any] = {}  # BCTrainConfig fields
     eval: dict[str, Any] = {}  # EvalConfig fields: episodes, seeds, videos
+    # per task, per stage: settings that replace the ones above for that task only
+    tasks: dict[str, dict[Literal["collect", "embed", "align", "policy", "eval"], dict]] = {}
+
+    def for_task(self, task: str) -> Profile:
+        """This profile with ``tasks[task]``'s settings merged in (and ``tasks`` dropped)."""
+        merged = self.model_dump(exclude={"tasks"})
+        for stage, values in self.tasks.get(task, {}).items():
+            merged[stage] = {**merged[stage], **values}
+        return validate(Profile, merged, f"profile {self.name}, tasks.{task}")
 
 
 def load_profile(name_or_path: str) -> Profile:
@@ -78,6 +87,7 @@ class Pipeline:
         device: str = "auto",
         log: Callable[[str], None] = print,
     ):
+        profile = profile.for_task(task)
         self.task, self.profile, self.out = task, profile, Path(out)
         self.device, self.say = device, log
         if force and self.out.exists():

@@ -62,6 +62,23 @@ def test_huber_loss_matches_l2_on_small_errors_and_caps_large_ones():
     assert large.grad.abs().max() <= 2 / 4 + 1e-6  # linear pull: 2 * delta / batch
 
 
+def test_profile_task_overrides():
+    from eil.pipeline import Profile, load_profile
+
+    p = Profile(
+        name="x",
+        embed={"aux": "hindsight", "steps": 5},
+        tasks={"reach": {"embed": {"aux": "remaining"}}},
+    )
+    assert p.for_task("reach").embed == {"aux": "remaining", "steps": 5}
+    assert p.for_task("stir").embed == {"aux": "hindsight", "steps": 5}
+    with pytest.raises(Exception, match="embedd"):
+        Profile(name="x", tasks={"reach": {"embedd": {}}})
+    for name in ("quick", "paper", "tiny"):  # every shipped profile resolves for every task
+        for task in ("reach", "push", "stir"):
+            load_profile(name).for_task(task)
+
+
 def test_resnet18_policy_forward():
     net = PolicyNet(PolicyConfig(backbone="resnet18", image_size=32))
     assert net(torch.zeros(2, 32, 32, 3, dtype=torch.uint8)).shape == (2, 3)
