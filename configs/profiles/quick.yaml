@@ -38,7 +38,7 @@ tasks:
   reach:
     embed:
       # Reach: the fraction of the way still to go instead of the displacement. With
-      # hindsight, UVA kept half of the first strides of every excursion and only an eighth
-      # of the way back, and EIL trained on that (12.7 % success) fell below BC (54.7 %);
-      # with remaining it keeps more of the way back than of the way out (62.0 %).
+      # hindsight, UVA kept half of the strides away from the path and an eighth of the way
+      # back, and EIL trained on that (12.7 % success) fell below BC (54.7 %); with
+      # remaining it keeps more of the way back than of the way out (62.0 %).
       aux: remaining
