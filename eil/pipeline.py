@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from eil import EilError
 from eil.config import CONFIG_DIR, Strict, validate
@@ -46,6 +46,15 @@ class Profile(Strict):
     eval: dict[str, Any] = {}  # EvalConfig fields: episodes, seeds, videos
     # per task, per stage: settings that replace the ones above for that task only
     tasks: dict[str, dict[Literal["collect", "embed", "align", "policy", "eval"], dict]] = {}
+
+    @model_validator(mode="after")
+    def _known_tasks(self) -> Profile:
+        from eil.config import TASK_CONFIGS
+
+        unknown = sorted(set(self.tasks) - set(TASK_CONFIGS))
+        if unknown:
+            raise ValueError(f"tasks: unknown task(s) {unknown} (known: {sorted(TASK_CONFIGS)})")
+        return self
 
     def for_task(self, task: str) -> Profile:
         """This profile with ``tasks[task]``'s settings merged in (and ``tasks`` dropped)."""

@@ -74,6 +74,8 @@ def test_profile_task_overrides():
     assert p.for_task("stir").embed == {"aux": "hindsight", "steps": 5}
     with pytest.raises(Exception, match="embedd"):
         Profile(name="x", tasks={"reach": {"embedd": {}}})
+    with pytest.raises(Exception, match="unknown task"):
+        Profile(name="x", tasks={"reech": {"embed": {}}})
     for name in ("quick", "paper", "tiny"):  # every shipped profile resolves for every task
         for task in ("reach", "push", "stir"):
             load_profile(name).for_task(task)
