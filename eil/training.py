@@ -67,8 +67,8 @@ def run_training(
     try:
         if resume:
             saved = type(cfg).model_validate(RunDir(out, resume=True).read_json("config.json"))
-            longest = max(getattr(cfg, length_key), getattr(saved, length_key))
-            cfg = saved.model_copy(update={length_key: longest})
+            given = [v for v in (getattr(cfg, length_key), getattr(saved, length_key)) if v]
+            cfg = saved.model_copy(update={length_key: max(given) if given else None})
         torch.use_deterministic_algorithms(True, warn_only=True)
         trainer = make_trainer(cfg, world)  # bad data fails here, before any folder exists
         if world.main:

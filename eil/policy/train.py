@@ -241,7 +241,7 @@ def train_policy(
         out,
         force=force,
         resume=resume,
-        length_key="epochs",
+        length_key="epochs" if cfg.steps is None else "steps",  # the length that was given
         make_trainer=lambda c, world: BCTrainer(c, None, world),
         last_checkpoint=lambda folder: (
             folder / "last.pt" if (folder / "last.pt").exists() else None
