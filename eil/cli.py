@@ -277,6 +277,9 @@ def embed_train(
         "none", help="self-supervised auxiliary: none, progress, hindsight, remaining"
     ),
     aux_weight: float = typer.Option(1.0, help="weight of --aux"),
+    aux_readout: str = typer.Option(
+        "linear", help="linear (a learned head) or embedding (its first dimensions)"
+    ),
     seed: int = typer.Option(0),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),
     force: bool = typer.Option(False, "--force"),

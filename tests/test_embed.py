@@ -94,18 +94,50 @@ def test_remaining_fraction_target():
     assert torch.allclose(r, torch.tensor([1.0, 0.7, 0.9, 0.0]))
 
 
-@pytest.mark.parametrize("aux", ["progress", "hindsight", "remaining"])
-def test_auxiliary_heads_train_resume_and_change_the_encoder(data, tmp_path, aux):
+@pytest.mark.parametrize(
+    "aux,readout",
+    [
+        ("progress", "linear"),
+        ("hindsight", "linear"),
+        ("remaining", "linear"),
+        ("hindsight", "embedding"),
+    ],
+)
+def test_auxiliary_heads_train_resume_and_change_the_encoder(data, tmp_path, aux, readout):
     plain = train(_cfg(data["cont"]), tmp_path / "plain")
-    m = train(_cfg(data["cont"], aux=aux, aux_weight=10.0), tmp_path / "aux")
+    kw = {"aux": aux, "aux_weight": 10.0, "aux_readout": readout}
+    m = train(_cfg(data["cont"], **kw), tmp_path / "aux")
     assert np.isfinite(m["final_loss"]) and m["final_loss"] != plain["final_loss"]
     a = torch.load(tmp_path / "aux" / "encoder.pt", weights_only=True)
-    assert a["aux_head"]["weight"].shape == (3 if aux == "hindsight" else 1, 32)
-    train(_cfg(data["cont"], aux=aux, aux_weight=10.0, steps=3), tmp_path / "r")
-    train(_cfg(data["cont"], aux=aux, aux_weight=10.0), tmp_path / "r", resume=True)
+    if readout == "linear":
+        assert a["aux_head"]["weight"].shape == (3 if aux == "hindsight" else 1, 32)
+    else:  # read from the embedding itself: nothing learned outside the encoder
+        assert a["aux_head"] == {}
+    train(_cfg(data["cont"], **kw, steps=3), tmp_path / "r")
+    train(_cfg(data["cont"], **kw), tmp_path / "r", resume=True)
     r = torch.load(tmp_path / "r" / "encoder.pt", weights_only=True)
     for k in a["model"]:
         assert torch.equal(a["model"][k], r["model"][k]), k
+
+
+def test_embedding_readout_puts_the_auxiliary_in_the_first_dimensions(data, tmp_path):
+    """With ``aux_readout: embedding`` the hindsight target is regressed by the embedding's
+    first three dimensions themselves: training brings them closer to it."""
+    from eil.embed.data import load_demos
+    from eil.embed.encode import encode
+
+    kw = {"aux": "hindsight", "aux_weight": 100.0, "aux_readout": "embedding", "lr": 1e-3}
+    errors = []
+    for steps in (1, 60):
+        train(_cfg(data["cont"], **kw, steps=steps), tmp_path / f"s{steps}")
+        embs = encode(tmp_path / f"s{steps}", data["cont"])
+        demos = load_demos(data["cont"], True)
+        err = [
+            np.mean((e[:, :3] - (d.states[-1, :3] - d.states[:, :3]).numpy() / 0.1) ** 2)
+            for e, d in zip(embs, demos, strict=True)
+        ]
+        errors.append(float(np.mean(err)))
+    assert errors[1] < 0.7 * errors[0], errors
 
 
 def test_tcn_and_resnet_train(data, tmp_path):

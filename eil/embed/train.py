@@ -51,10 +51,25 @@ class EmbedTrainConfig(Strict):
     # way still to go: the same scale in every demo, and it rises while a demo goes astray)
     aux: Literal["none", "progress", "hindsight", "remaining"] = "none"
     aux_weight: float = Field(1.0, ge=0)
+    # how the auxiliary is read from the embedding: a learned linear head, or the first
+    # dimensions of the embedding itself (so distances in the embedding, which UVA uses,
+    # carry the auxiliary at its own scale instead of a subspace the head may amplify)
+    aux_readout: Literal["linear", "embedding"] = "linear"
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
     eval_every: int = Field(250, ge=1)
     checkpoint_every: int = Field(500, ge=1)
+
+
+class FirstDims(torch.nn.Module):
+    """The auxiliary read straight from the first ``width`` embedding dimensions."""
+
+    def __init__(self, width: int):
+        super().__init__()
+        self.width = width
+
+    def forward(self, embs: torch.Tensor) -> torch.Tensor:
+        return embs[..., : self.width]
 
 
 def _remaining(positions: torch.Tensor) -> torch.Tensor:
@@ -97,10 +112,15 @@ class Trainer:
             if world.distributed:
                 raise EilError(f"aux {cfg.aux!r} is not supported under torchrun")
             width = 3 if cfg.aux == "hindsight" else 1
-            self.aux_head = torch.nn.Linear(cfg.embed_dim, width).to(self.device)
+            if cfg.aux_readout == "linear":
+                self.aux_head = torch.nn.Linear(cfg.embed_dim, width).to(self.device)
+            else:
+                if cfg.embed_dim <= width:
+                    raise EilError(f"aux_readout embedding needs embed_dim > {width}")
+                self.aux_head = FirstDims(width)
         params = list(self.model.parameters())
         if self.aux_head is not None:
-            params += list(self.aux_head.parameters())
+            params += list(self.aux_head.parameters())  # none for FirstDims
         self.opt = torch.optim.Adam(params, lr=cfg.lr)
         self.gen = torch.Generator().manual_seed(cfg.seed + 7919 * world.rank)  # own batches
         self.mean, self.std = state_stats(self.train)
