@@ -38,8 +38,21 @@ class ExtraneousConfig(Strict):
         return self
 
 
+class CameraConfig(Strict):
+    """The sim camera: where it stands (``eye``), what it looks at, and its lens. The default
+    sees the whole table; a task may look closer (``camera:`` in its YAML)."""
+
+    eye: tuple[float, float, float] = (1.05, 0.0, 1.05)
+    target: tuple[float, float, float] = (0.48, 0.0, 0.12)
+    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    fov_deg: float = Field(50.0, gt=0, lt=180)
+    near: float = Field(0.05, gt=0)
+    far: float = Field(3.0, gt=0)
+
+
 class TaskConfig(Strict):
-    """What every task has: episode length, success threshold, action steps, extraneous."""
+    """What every task has: episode length, success threshold, action steps, extraneous,
+    and the camera that films it."""
 
     name: str
     episode_steps: int = Field(50, ge=1, le=1000)
@@ -48,6 +61,7 @@ class TaskConfig(Strict):
     step_m: dict[Literal["continuous", "discrete"], float] = {"continuous": 0.05, "discrete": 0.02}
     expert_max_step_m: float = Field(0.03, gt=0)
     extraneous: ExtraneousConfig = ExtraneousConfig()
+    camera: CameraConfig = CameraConfig()
 
 
 class ReachConfig(TaskConfig):

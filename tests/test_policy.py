@@ -260,6 +260,21 @@ def test_eval_cli_report_and_errors(data, tmp_path):
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
+def test_eval_refuses_a_policy_filmed_by_another_camera(tmp_path):
+    """Demos collected with a task file whose camera differs from the task's own: the
+    policy never saw the images the sim would show it, so evaluation refuses to start."""
+    from eil.policy.evaluate import EvalConfig, evaluate
+
+    task_file = tmp_path / "reach-closer.yaml"
+    task_file.write_text("camera:\n  eye: [0.9, 0.0, 0.9]\n  fov_deg: 40\n")
+    data = collect(make_config("reach", task_file, episodes=2, image_size=32), tmp_path / "c.h5")
+    train_policy(_cfg(data, epochs=1), tmp_path / "p")
+    cfg = EvalConfig(task="reach", policy=str(tmp_path / "p"), episodes=1, seeds=1, image_size=32)
+    with pytest.raises(EilError, match="camera"):
+        evaluate(cfg, tmp_path / "e")
+    assert not (tmp_path / "e").exists()
+
+
 def test_random_policy_eval(tmp_path):
     r = run_eil(
         "eval",

@@ -34,6 +34,7 @@ class PolicyAgent:
         self.std = blob["state_std"].to(device)
         self.step_m = float(blob["step_m"])
         self.task = blob.get("task")
+        self.camera = blob.get("camera")
         self.name = str(blob.get("path", "policy"))
         self.onnx = None
         if runtime == "onnx" or (runtime == "auto" and device == "cpu"):
@@ -94,6 +95,7 @@ class RandomAgent:
 
     name = "random"
     task = None
+    camera = None
     runtime = None
 
     def __init__(self, action_space: ActionSpace, image_size: int, seed: int = 0):

@@ -115,6 +115,8 @@ class BCTrainer:
             },
             "selection": str(cfg.selection) if cfg.selection else None,
             "task": attrs.get("task"),
+            # the sim camera the demos were filmed with (None: not recorded, or a real camera)
+            "camera": ((attrs.get("config") or {}).get("task") or {}).get("camera"),
             "step_m": float(attrs["step_m"]),
             "train_frames": len(self.train),
         }

@@ -2,24 +2,16 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from eil.config import CameraConfig
 from eil.sim.quiet import quiet_stdout
 
 with quiet_stdout():
     import pybullet as p
 
 
-@dataclass(frozen=True)
-class CameraConfig:
-    eye: tuple[float, float, float] = (1.05, 0.0, 1.05)
-    target: tuple[float, float, float] = (0.48, 0.0, 0.12)
-    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    fov_deg: float = 50.0
-    near: float = 0.05
-    far: float = 3.0
+__all__ = ["Camera", "CameraConfig"]
 
 
 class Camera:

@@ -66,7 +66,7 @@ class SimRobot(Robot):
             action_space = ActionSpace(kind, self.task_config.step_m[kind])
         super().__init__(action_space, safety, image_size)
         self.render_mode = render
-        self.camera_config = camera or CameraConfig()
+        self.camera_config = camera or self.task_config.camera
         self.physics_dt = physics_dt
         self.substeps = substeps
         self.control_dt = physics_dt * substeps
