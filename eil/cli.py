@@ -268,6 +268,7 @@ def embed_train(
     loss: str = typer.Option("tcc", help="tcc or tcn"),
     backbone: str = typer.Option("conv", help="conv (fast on CPU) or resnet18"),
     backbone_weights: Path = typer.Option(None, help="local ResNet-18 state dict"),
+    embed_dim: int = typer.Option(32, help="embedding width D"),
     steps: int = typer.Option(1500),
     batch_videos: int = typer.Option(4),
     frames: int = typer.Option(20, help="frames sampled per video each step"),

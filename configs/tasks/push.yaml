@@ -12,3 +12,10 @@ extraneous:
   away_steps: 10
   back_steps: 10
   start: [5, 30]
+# A closer camera than the other tasks' (which see the whole table): from there the 4 cm
+# cube is 2-3 pixels of an 84 px image and mostly hidden behind the gripper; from here it
+# is about 5.
+camera:
+  eye: [0.8, 0.0, 0.95]
+  target: [0.46, 0.0, 0.0]
+  fov_deg: 45

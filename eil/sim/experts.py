@@ -85,15 +85,17 @@ class PushExpert(Expert):
         delta = self._push_direction(state.goal[:2] - obj)
         dist = float(np.linalg.norm(delta))
         rel = ee[:2] - obj
-        if dist < self.done_m:  # done: back off the cube (lifting in contact drags it), lift
+        h, safe_z = cfg.push_height_m, cfg.cube_size_m + 0.04
+        if dist < self.done_m:  # done: back off the cube (lifting in contact drags it),
+            # rise to the clearance height and hold there (rising further would look like
+            # the upward extraneous excursions)
             if ee[2] < cfg.cube_size_m + 0.01 and np.linalg.norm(rel) < half + 0.035:
                 away = rel / max(float(np.linalg.norm(rel)), 1e-6)
                 return np.array([*(away * 0.012), 0.004])
-            return np.array([0.0, 0.0, self.max_step])
+            return np.array([0.0, 0.0, float(np.clip(safe_z - ee[2], 0.0, self.max_step))])
         u = delta / dist
         along = float(rel @ u)  # negative when the TCP is behind the cube
         lateral = float(np.linalg.norm(rel - along * u))
-        h, safe_z = cfg.push_height_m, cfg.cube_size_m + 0.04
         on_line = lateral < cfg.line_tolerance_m
         if on_line and along < -half and ee[2] < h + 0.012:  # push, steering onto the line
             target = obj + u * (along + min(cfg.push_speed_m, 0.5 * dist))
