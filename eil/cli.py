@@ -275,7 +275,8 @@ def embed_train(
     lr: float = typer.Option(3e-4),
     temperature: float = typer.Option(0.1, help="TCC softmax temperature"),
     aux: str = typer.Option(
-        "none", help="self-supervised auxiliary: none, progress, hindsight, remaining"
+        "none",
+        help="self-supervised auxiliary: none, progress, hindsight, hindsight-next, remaining",
     ),
     aux_weight: float = typer.Option(1.0, help="weight of --aux"),
     aux_readout: str = typer.Option(

@@ -120,6 +120,17 @@ def test_auxiliary_heads_train_resume_and_change_the_encoder(data, tmp_path, aux
         assert torch.equal(a["model"][k], r["model"][k]), k
 
 
+def test_hindsight_targets_from_this_frame_or_where_its_action_leads():
+    from eil.embed.train import _hindsight
+
+    pos = torch.tensor([[0.0, 0, 0], [0.1, 0, 0], [0.3, 0, 0], [0.6, 0, 0]])
+    idx = torch.tensor([0, 2, 3])
+    now = _hindsight(pos, idx, 0)[:, 0]
+    nxt = _hindsight(pos, idx, 1)[:, 0]  # the last frame has nowhere further to go
+    assert torch.allclose(now, torch.tensor([6.0, 3.0, 0.0]))
+    assert torch.allclose(nxt, torch.tensor([5.0, 0.0, 0.0]))
+
+
 def test_embedding_readout_puts_the_auxiliary_in_the_first_dimensions(data, tmp_path):
     """With ``aux_readout: embedding`` the hindsight target is regressed by the embedding's
     first three dimensions themselves: training brings them closer to it."""

@@ -49,7 +49,9 @@ class EmbedTrainConfig(Strict):
     # where its own demo ends (ee_pos[T-1] - ee_pos[t], from the recorded proprioception);
     # remaining: that displacement's length over its largest in the demo (the fraction of the
     # way still to go: the same scale in every demo, and it rises while a demo goes astray)
-    aux: Literal["none", "progress", "hindsight", "remaining"] = "none"
+    # hindsight-next: the same displacement from where this frame's action leads
+    # (ee_pos[T-1] - ee_pos[t+1]), so the action, not only the picture, decides it
+    aux: Literal["none", "progress", "hindsight", "hindsight-next", "remaining"] = "none"
     aux_weight: float = Field(1.0, ge=0)
     # how the auxiliary is read from the embedding: a learned linear head, or the first
     # dimensions of the embedding itself (so distances in the embedding, which UVA uses,
@@ -70,6 +72,13 @@ class FirstDims(torch.nn.Module):
 
     def forward(self, embs: torch.Tensor) -> torch.Tensor:
         return embs[..., : self.width]
+
+
+def _hindsight(positions: torch.Tensor, idx: torch.Tensor, ahead: int) -> torch.Tensor:
+    """(T, 3) gripper positions -> the displacement to the last one from frames
+    ``idx + ahead`` (clamped to the demo), in units of 0.1 m."""
+    later = (idx + ahead).clamp(max=len(positions) - 1)
+    return (positions[-1] - positions[later]) / 0.1
 
 
 def _remaining(positions: torch.Tensor) -> torch.Tensor:
@@ -111,7 +120,7 @@ class Trainer:
         if cfg.aux != "none":
             if world.distributed:
                 raise EilError(f"aux {cfg.aux!r} is not supported under torchrun")
-            width = 3 if cfg.aux == "hindsight" else 1
+            width = 3 if cfg.aux.startswith("hindsight") else 1
             if cfg.aux_readout == "linear":
                 self.aux_head = torch.nn.Linear(cfg.embed_dim, width).to(self.device)
             else:
@@ -162,8 +171,9 @@ class Trainer:
                 target = torch.stack([_remaining(d.states[:, :3])[idx] for d, idx in parts])
                 target = target[..., None].to(self.device)
             else:  # metres / 0.1: targets of order one
+                ahead = 1 if cfg.aux == "hindsight-next" else 0
                 target = torch.stack(
-                    [(d.states[-1, :3] - d.states[idx, :3]) / 0.1 for d, idx in parts]
+                    [_hindsight(d.states[:, :3], idx, ahead) for d, idx in parts]
                 ).to(self.device)
             pred = self.aux_head(embs)
             loss = loss + cfg.aux_weight * torch.nn.functional.mse_loss(pred, target)
