@@ -42,3 +42,13 @@ tasks:
       # back, and EIL trained on that (12.7 % success) fell below BC (54.7 %); with
       # remaining it keeps more of the way back than of the way out (62.0 %).
       aux: remaining
+  push:
+    embed:
+      # Push: gripper state as an input and the fraction of its way still to go, read from
+      # the embedding itself; an unbounded look-ahead (with 20 the walks kept 13 % extraneous
+      # frames, unbounded 1.9 %).
+      inputs: image-action-state
+      aux: remaining
+      aux_readout: embedding
+    align:
+      lookahead: null

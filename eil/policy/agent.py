@@ -110,7 +110,8 @@ class RandomAgent:
 
 
 def check_fits(agent, robot: Robot) -> None:
-    """Refuse a policy whose action space, step or image size differs from the robot's."""
+    """Refuse a policy whose action space, step, image size or (sim) camera differs from the
+    robot's."""
     mine, theirs = agent.action_space, robot.action_space
     if mine.kind != theirs.kind:
         raise EilError(
@@ -126,6 +127,13 @@ def check_fits(agent, robot: Robot) -> None:
         raise EilError(
             f"policy {agent.name} expects {agent.image_size} px images but the camera gives "
             f"{robot.image_size} px"
+        )
+    sim_camera = getattr(robot, "camera_config", None)  # the sim's camera pose and lens
+    filmed = sim_camera.model_dump(mode="json") if sim_camera is not None else None
+    if agent.camera is not None and filmed is not None and agent.camera != filmed:
+        raise EilError(
+            f"policy {agent.name} was trained on images from the camera {agent.camera}, "
+            f"but the {robot.name} robot films with {filmed}"
         )
 
 

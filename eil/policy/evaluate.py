@@ -61,12 +61,6 @@ def evaluate(
     agent = make_agent(cfg.policy, space, cfg.image_size, runtime=cfg.runtime)
     if agent.task is not None and agent.task != cfg.task:
         raise EilError(f"policy {cfg.policy} was trained on {agent.task}, not {cfg.task}")
-    camera = task_cfg.camera.model_dump(mode="json")
-    if agent.camera is not None and agent.camera != camera:
-        raise EilError(
-            f"policy {cfg.policy} was trained on images from the camera {agent.camera}, "
-            f"but the {cfg.task} task's camera is {camera}"
-        )
     robot = make_robot(
         "sim",
         task=task_cfg,
