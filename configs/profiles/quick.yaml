@@ -37,16 +37,23 @@ eval:
 tasks:
   reach:
     embed:
-      # Reach: the fraction of the way still to go instead of the displacement. With
-      # hindsight, UVA kept half of the strides away from the path and an eighth of the way
-      # back, and EIL trained on that (12.7 % success) fell below BC (54.7 %); with
-      # remaining it keeps more of the way back than of the way out (62.0 %).
-      aux: remaining
+      # Reach: gripper state as an input, and the hindsight displacement from where each
+      # frame's action leads (hindsight-next), read from the embedding's own first three
+      # dimensions with weight 100. The same UVA options then leave 3.7 % extraneous frames
+      # and keep 95.0 % of the task frames (a second Reach dataset, seed 5000, that the
+      # encoder never saw: 3.6 % / 94.7 %). Before: remaining (linear head) 10.3 % / 90.3 %;
+      # hindsight from the frame itself 6.6 % / 98.2 % (the first strides of an excursion
+      # stood where the path was).
+      inputs: image-action-state
+      aux: hindsight-next
+      aux_weight: 100.0
+      aux_readout: embedding
   push:
     embed:
       # Push: gripper state as an input and the fraction of its way still to go, read from
-      # the embedding itself; an unbounded look-ahead (with 20 the walks kept 13 % extraneous
-      # frames, unbounded 1.9 %).
+      # the embedding itself (held-out tau 0.52; hindsight with the old camera: 0.14), and an
+      # unbounded look-ahead (extraneous share after / task frames kept: 1.9 % / 37.5 %;
+      # with 20: 13.0 % / 49.4 %). Neither meets the paper's bar.
       inputs: image-action-state
       aux: remaining
       aux_readout: embedding
