@@ -18,8 +18,9 @@ embed:
   aux: hindsight
   aux_weight: 10.0
 align:
-  # UVA defaults (eil/align/uva.py) but a bounded look-ahead: 20 frames, longer than any
-  # extraneous stretch these datasets inject (17) and under a third of a demo. Unbounded,
+  # UVA defaults (eil/align/uva.py) but a bounded look-ahead: 20 frames, as long as the
+  # longest extraneous stretch in the Reach and Stir datasets (20 and 19 frames; Push's are
+  # up to 24, and Push looks ahead without bound, below) and under a third of a demo. Unbounded,
   # a demo's walk can jump far ahead on a near match and its stop rule then ends it early
   # (Stir: 69.5 % of task frames kept at 3.5 % share; with 20: 90.5 % at 1.3 %). Chosen
   # after looking at those label metrics.
