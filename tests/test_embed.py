@@ -120,6 +120,12 @@ def test_auxiliary_heads_train_resume_and_change_the_encoder(data, tmp_path, aux
         assert torch.equal(a["model"][k], r["model"][k]), k
 
 
+def test_embedding_readout_needs_room_for_the_auxiliary(data, tmp_path):
+    cfg = _cfg(data["cont"], aux="hindsight", aux_readout="embedding", embed_dim=3)
+    with pytest.raises(EilError, match="embed_dim > 3"):
+        train(cfg, tmp_path / "x")
+
+
 def test_hindsight_targets_from_this_frame_or_where_its_action_leads():
     from eil.embed.train import _hindsight
 
