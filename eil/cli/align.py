@@ -1,0 +1,51 @@
+"""`eil align`: keep masks from embeddings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from eil.cli import app
+
+
+@app.command()
+def align(
+    data: Path = typer.Option(..., "--data", help="dataset (.h5)"),
+    out: Path = typer.Option(..., "--out", help="run folder"),
+    method: str = typer.Option("uva", help="uva (no reference), nn or dtw (with --reference)"),
+    embeddings: Path = typer.Option(None, help="embeddings of --data (.npz, eil embed encode)"),
+    encoder: Path = typer.Option(None, help="encoder run: embed --data (and a .h5 reference)"),
+    reference: Path = typer.Option(None, help="perfect reference demos (.h5 or .npz)"),
+    reference_episode: int = typer.Option(0, help="which demo of --reference"),
+    reference_stat: str = typer.Option("mean", help="UVA: mean or median virtual reference"),
+    lookahead: int = typer.Option(None, help="UVA: frames selection may look ahead (all)"),
+    stop_ratio: float = typer.Option(3.0, help="UVA: end a walk this far off (<=0: never)"),
+    gap_ratio: float = typer.Option(0.5, help="UVA: keep skipped frames this near the way"),
+    max_voters: int = typer.Option(64, help="UVA: demos proposing each round (<=0: all)"),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Keep the frames the demos agree on, drop the extraneous ones (selection.npz)."""
+    from eil.align.stage import align as run_align
+    from eil.align.stage import report_table
+
+    options = {
+        "reference": reference_stat,
+        "lookahead": lookahead,
+        "stop_ratio": stop_ratio if stop_ratio > 0 else None,
+        "gap_ratio": gap_ratio,
+        "max_voters": max_voters if max_voters > 0 else None,
+    }
+    report = run_align(
+        data,
+        out,
+        method,
+        embeddings=embeddings,
+        encoder=encoder,
+        reference=reference,
+        reference_episode=reference_episode,
+        force=force,
+        options=options if method == "uva" else None,
+    )
+    print(report_table(report))
+    print(f"wrote {out}/selection.npz, report.json, alignment.png")

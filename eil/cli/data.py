@@ -1,0 +1,177 @@
+"""`eil collect`, `eil info`, `eil video`: datasets."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+
+from eil import EilError
+from eil.cli import LazyBar, app
+
+
+@app.command()
+def collect(
+    out: Path = typer.Option(..., "--out", help="HDF5 file to write"),
+    robot: str = typer.Option("sim", help="robot backend"),
+    task: str = typer.Option("reach", help="reach, push or stir"),
+    episodes: int = typer.Option(40, help="number of demonstrations"),
+    perfect: bool = typer.Option(False, "--perfect", help="no extraneous segments"),
+    action_space: str = typer.Option("continuous", help="continuous or discrete"),
+    step_m: float = typer.Option(None, help="action step in metres (default: the task's)"),
+    image_size: int = typer.Option(84, help="square image size in pixels"),
+    render: str = typer.Option("fast", help="fast (collision meshes) or visual (full meshes)"),
+    workers: int = typer.Option(1, help="collection processes"),
+    seed: int = typer.Option(0, help="base seed; episode i depends on (seed, i) only"),
+    task_config: Path = typer.Option(None, help="task YAML (default configs/tasks/TASK.yaml)"),
+    force: bool = typer.Option(False, "--force", help="overwrite an existing --out"),
+    teleop: str = typer.Option(None, help="keyboard, or replay (with --teleop-file)"),
+    teleop_file: Path = typer.Option(None, help="keys to replay (see eil/hw/teleop.py)"),
+    host: str = typer.Option("172.16.0.2", help="Franka controller IP (--robot franka)"),
+    camera: str = typer.Option("realsense", help="realsense or sim (--robot franka)"),
+) -> None:
+    """Collect demonstrations: scripted on the sim (with labelled extraneous segments), or
+    teleoperated (--teleop) on the Franka or the sim with the six discrete moves."""
+    from tqdm import tqdm
+
+    from eil.data.collect import collect as run_collect
+    from eil.data.collect import make_config
+    from eil.data.dataset import Dataset, check_writable
+    from eil.robots.registry import available_robots
+
+    if robot not in available_robots():
+        raise EilError(f"unknown robot {robot!r} (available: {', '.join(available_robots())})")
+    if teleop is not None:
+        _collect_teleop(
+            out, robot, task, episodes, teleop, teleop_file, host, camera, image_size, force
+        )
+        return
+    if robot != "sim":
+        raise EilError(f"scripted collection needs --robot sim (got {robot!r}); or use --teleop")
+    if episodes < 1:
+        raise EilError(f"--episodes must be at least 1, got {episodes}")
+    if workers < 1:
+        raise EilError(f"--workers must be at least 1, got {workers}")
+    check_writable(out, force)
+    config = make_config(
+        task,
+        task_config,
+        episodes=episodes,
+        perfect=perfect,
+        action_space=action_space,
+        step_m=step_m,
+        image_size=image_size,
+        render=render,
+        seed=seed,
+    )
+    with tqdm(total=episodes, unit="ep", desc=f"collect {task}", file=sys.stderr) as bar:
+        run_collect(config, out, workers=workers, force=force, progress=lambda ep: bar.update(1))
+    with Dataset(out) as ds:
+        _print_summary(ds.summary())
+
+
+def _collect_teleop(out, robot, task, episodes, teleop, teleop_file, host, camera, size, force):
+    from eil.config import load_task_config
+    from eil.data.dataset import Dataset, check_writable
+    from eil.hw.teleop import collect_teleop, keyboard_keys, replay_keys
+    from eil.robots.actions import ActionSpace
+    from eil.robots.registry import make_robot
+
+    check_writable(out, force)
+    if teleop == "replay":
+        if teleop_file is None:
+            raise EilError("--teleop replay needs --teleop-file FILE")
+        keys = replay_keys(teleop_file)
+    elif teleop == "keyboard":
+        keys = keyboard_keys()
+    else:
+        raise EilError(f"--teleop must be keyboard or replay, got {teleop!r}")
+    space = ActionSpace("discrete", load_task_config(task).step_m["discrete"])
+    if robot == "sim":
+        arm = make_robot("sim", task=task, action_space=space, image_size=size)
+    elif robot == "franka":
+        from eil.hw.camera import make_camera
+
+        cam = make_camera(camera, task, size)
+        arm = make_robot("franka", host=host, camera=cam, action_space=space, image_size=size)
+    else:
+        raise EilError(f"unknown robot {robot!r} (sim or franka)")
+    with LazyBar(unit="ep", desc="teleop") as bar:
+        collect_teleop(
+            arm,
+            keys,
+            out,
+            task,
+            max_episodes=episodes,
+            force=force,
+            on_episode=lambda n: bar.update(1),
+        )
+    with Dataset(out) as ds:
+        _print_summary(ds.summary())
+
+
+def _print_summary(s: dict) -> None:
+    rows = [
+        ("file", s["path"]),
+        ("task", s["task"]),
+        ("episodes", s["episodes"]),
+        ("frames", f"{s['frames']} ({s['length_min']}-{s['length_max']} per episode)"),
+        ("extraneous", f"{s['extraneous_frames']} frames, {100 * s['extraneous_share']:.1f} %"),
+        ("expert success", f"{100 * s['expert_success']:.1f} %"),
+        ("action space", f"{s['action_space']} (step {s['step_m']} m)"),
+        ("image size", f"{s['image_size']}x{s['image_size']}"),
+    ]
+    for k, v in rows:
+        print(f"{k:>15}: {v}")
+
+
+@app.command()
+def info(
+    path: Path = typer.Argument(..., help="dataset (.h5)"),
+    selection: Path = typer.Option(None, help="a selection.npz of this dataset: score it"),
+    as_json: bool = typer.Option(False, "--json", help="print JSON"),
+) -> None:
+    """Summarise a dataset: episodes, frames, extraneous share, expert success, spaces;
+    with --selection, how well that selection removes the labelled extraneous frames."""
+    from eil.data.dataset import Dataset
+
+    with Dataset(path) as ds:
+        s = ds.summary()
+        labels = [ds[i].extraneous if ds[i].has("extraneous") else None for i in range(len(ds))]
+    if selection is not None:
+        from eil.align.files import load_selection
+        from eil.align.metrics import format_table, selection_metrics
+
+        if any(lab is None for lab in labels):
+            raise EilError(f"{path}: has no extraneous labels to score --selection against")
+        s["selection"] = selection_metrics(load_selection(selection, path), labels)
+    if as_json:
+        print(json.dumps(s))
+        return
+    _print_summary(s)
+    if selection is not None:
+        print()
+        print(format_table({selection.parent.name or str(selection): s["selection"]["overall"]}))
+
+
+@app.command()
+def video(
+    path: Path = typer.Argument(..., help="dataset (.h5)"),
+    out: Path = typer.Option(..., "--out", help=".mp4/.gif video or .png contact sheet"),
+    episode: int = typer.Option(0, help="episode index"),
+    fps: int = typer.Option(10),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Write an episode's frames, extraneous ones framed in red."""
+    from eil.data.dataset import Dataset, check_writable
+    from eil.data.video import write_episode_video
+
+    check_writable(out, force)
+    if out.suffix.lower() not in (".mp4", ".gif", ".png"):
+        raise EilError(f"{out}: output must end in .mp4, .gif or .png")
+    with Dataset(path) as ds:
+        ep = ds[episode]
+        write_episode_video(ep.rgb[()], ep.extraneous, out, fps=fps)
+    print(f"wrote {out}")

@@ -1,0 +1,40 @@
+"""`eil deploy`: a policy on a robot."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from eil.cli import LazyBar, app
+
+
+@app.command()
+def deploy(
+    out: Path = typer.Option(..., "--out", help="run folder: steps.jsonl, sent.jsonl, report"),
+    robot: str = typer.Option("sim", help="sim or franka"),
+    policy: str = typer.Option(..., help="policy run folder or .pt, or 'random'"),
+    host: str = typer.Option("172.16.0.2", help="Franka controller IP (--robot franka)"),
+    camera: str = typer.Option(None, help="realsense or sim (franka; default realsense)"),
+    camera_serial: str = typer.Option(None, help="RealSense serial (default: the first)"),
+    task: str = typer.Option(None, help="scene for sim / sim camera (default: the policy's)"),
+    max_steps: int = typer.Option(None, help="default 1.2 x the task's demo length"),
+    dry_run: bool = typer.Option(False, "--dry-run", help="compute and log, never move"),
+    dynamics_factor: float = typer.Option(0.1, help="fraction of the arm's limits"),
+    action_space: str = typer.Option(None, help="for --policy random"),
+    seed: int = typer.Option(0),
+    runtime: str = typer.Option("auto", help="policy inference: auto, onnx or torch"),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Run a policy on the sim or the real arm through the evaluation control loop."""
+    from eil.config import validate_options
+    from eil.deploy import DeployConfig
+    from eil.deploy import deploy as run_deploy
+
+    cfg = validate_options(DeployConfig, locals(), "deploy options")
+    with LazyBar(unit="step", desc=f"deploy {robot}") as bar:
+        report = run_deploy(cfg, out, force=force, on_step=lambda n: bar.update(1))
+    print(json.dumps({k: v for k, v in report.items() if k != "metrics"}))
+    if "metrics" in report:
+        print("task metrics:", json.dumps(report["metrics"]))

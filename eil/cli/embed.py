@@ -1,0 +1,96 @@
+"""`eil embed train` and `eil embed encode`: frame embeddings."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import typer
+
+from eil import EilError
+from eil.cli import app
+
+embed_app = typer.Typer(no_args_is_help=True, help="Learn and apply frame embeddings.")
+app.add_typer(embed_app, name="embed")
+
+
+@embed_app.command("train")
+def embed_train(
+    data: Path = typer.Option(..., "--data", help="training dataset (.h5)"),
+    out: Path = typer.Option(..., "--out", help="run folder"),
+    val_data: Path = typer.Option(None, help="validation dataset (e.g. perfect demos)"),
+    val_demos: int = typer.Option(4, help="demos held out of --data without --val-data"),
+    inputs: str = typer.Option("image-action", help="image | image-action | image-action-state"),
+    loss: str = typer.Option("tcc", help="tcc or tcn"),
+    backbone: str = typer.Option("conv", help="conv (fast on CPU) or resnet18"),
+    backbone_weights: Path = typer.Option(None, help="local ResNet-18 state dict"),
+    embed_dim: int = typer.Option(32, help="embedding width D"),
+    steps: int = typer.Option(1500),
+    batch_videos: int = typer.Option(4),
+    frames: int = typer.Option(20, help="frames sampled per video each step"),
+    lr: float = typer.Option(3e-4),
+    temperature: float = typer.Option(0.1, help="TCC softmax temperature"),
+    aux: str = typer.Option(
+        "none",
+        help="self-supervised auxiliary: none, progress, hindsight, hindsight-next, remaining",
+    ),
+    aux_weight: float = typer.Option(1.0, help="weight of --aux"),
+    aux_readout: str = typer.Option(
+        "linear", help="linear (a learned head) or embedding (its first dimensions)"
+    ),
+    seed: int = typer.Option(0),
+    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    force: bool = typer.Option(False, "--force"),
+    resume: bool = typer.Option(False, "--resume"),
+) -> None:
+    """Train an encoder with TCC (or the TCN baseline) and report alignment metrics."""
+    from tqdm import tqdm
+
+    from eil.config import validate_options
+    from eil.embed.train import EmbedTrainConfig, train
+
+    cfg = validate_options(EmbedTrainConfig, locals(), "embed train options")
+    for path in (cfg.data, cfg.val_data):
+        if path is not None and not path.is_file():
+            raise EilError(f"{path}: no such file")
+    with tqdm(total=cfg.steps, unit="step", desc=f"embed {cfg.loss}", file=sys.stderr) as bar:
+
+        def step(i: int, value: float) -> None:
+            bar.n = i
+            bar.set_postfix(loss=f"{value:.4f}", refresh=False)
+            bar.refresh()
+
+        metrics = train(cfg, out, force=force, resume=resume, on_step=step)
+    val = metrics.get("val", {})
+    print(
+        f"encoder: {out}/encoder.pt  steps {metrics['steps']}  "
+        f"{metrics['train_seconds']:.0f} s  ({metrics['frames_per_s']:.0f} frames/s)"
+    )
+    if "kendall_tau" in val:
+        print(
+            f"held-out demos: cycle-consistency {val['cycle_consistency']:.3f}  "
+            f"Kendall's tau {val['kendall_tau']:.3f}"
+        )
+
+
+@embed_app.command("encode")
+def embed_encode(
+    encoder: Path = typer.Option(..., "--encoder", help="encoder run folder or .pt file"),
+    data: Path = typer.Option(..., "--data", help="dataset (.h5)"),
+    out: Path = typer.Option(..., "--out", help="embeddings (.npz)"),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Embed every frame of a dataset: one (T_i, D) array per demo."""
+    from tqdm import tqdm
+
+    from eil.data.dataset import Dataset, check_writable
+    from eil.embed.encode import encode, load_checked, save_embeddings
+
+    check_writable(out, force)
+    with Dataset(data) as ds:
+        n = len(ds)
+    loaded = load_checked(encoder, data)  # errors come before the progress bar
+    with tqdm(total=n, unit="demo", desc="encode", file=sys.stderr) as bar:
+        embs = encode(encoder, data, on_demo=lambda i: bar.update(1), loaded=loaded)
+    save_embeddings(out, embs, data, str(encoder))
+    print(f"wrote {out}: {len(embs)} demos, D = {embs[0].shape[1]}")

@@ -1,0 +1,27 @@
+"""`eil run`: the whole pipeline."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from eil.cli import app
+
+
+@app.command("run")
+def run_pipeline(
+    out: Path = typer.Option(..., "--out", help="run folder (stages reused on rerun)"),
+    task: str = typer.Option("reach", help="reach, push or stir"),
+    profile: str = typer.Option("quick", help="quick (this CPU), paper (GPU), tiny, or a YAML"),
+    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    force: bool = typer.Option(False, "--force", help="start over"),
+) -> None:
+    """The whole pipeline: collect, embed, align (UVA), train EIL/BC/Oracle, evaluate."""
+    from eil.pipeline import Pipeline, load_profile
+
+    prof = load_profile(profile)
+    result = Pipeline(task, prof, out, force=force, device=device).run()
+    print()
+    print(result["table"])
+    print(f"wrote {out}/results.md, results.json")

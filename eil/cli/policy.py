@@ -1,0 +1,86 @@
+"""`eil train` and `eil eval`: behaviour cloning and its evaluation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from eil import EilError
+from eil.cli import LazyBar, app
+
+
+@app.command()
+def train(
+    data: Path = typer.Option(..., "--data", help="dataset (.h5) to imitate"),
+    out: Path = typer.Option(..., "--out", help="run folder"),
+    selection: Path = typer.Option(None, help="selection.npz: train on the kept frames (EIL)"),
+    use_state: bool = typer.Option(False, "--use-state", help="also feed gripper pos/vel"),
+    state_velocity: bool = typer.Option(
+        True, "--state-velocity/--no-state-velocity", help="with --use-state: velocity too"
+    ),
+    backbone: str = typer.Option("resnet18", help="resnet18 (paper) or conv (quick CPU runs)"),
+    backbone_weights: Path = typer.Option(None, help="local ResNet-18 state dict"),
+    epochs: int = typer.Option(20),
+    steps: int = typer.Option(None, help="total optimizer steps (overrides --epochs)"),
+    batch_size: int = typer.Option(32),
+    lr: float = typer.Option(3e-4),
+    loss: str = typer.Option("l2", help="continuous actions: l2 (paper) or huber"),
+    val_demos: int = typer.Option(4, help="demos held out for validation"),
+    augment: bool = typer.Option(True, "--augment/--no-augment", help="crop + colour jitter"),
+    seed: int = typer.Option(0),
+    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    force: bool = typer.Option(False, "--force"),
+    resume: bool = typer.Option(False, "--resume"),
+) -> None:
+    """Behaviour cloning: all frames (BC), a selection (EIL) or perfect demos (Oracle)."""
+
+    from eil.config import validate_options
+    from eil.policy.train import BCTrainConfig, train_policy
+
+    cfg = validate_options(BCTrainConfig, locals(), "train options")
+    with LazyBar(unit="batch", desc="train") as bar:
+
+        def on_batch(epoch, b, loss):
+            bar.update(1, epoch=epoch + 1, loss=f"{loss:.4f}")
+
+        m = train_policy(cfg, out, force=force, resume=resume, on_batch=on_batch)
+    final = m["final"]
+    print(
+        f"trained {m['epochs']} epochs on {m['train_frames']} frames in {m['train_seconds']:.0f} s"
+        f" ({m['images_per_s']:.0f} images/s); val {final}; wrote {out}/best.pt, last.pt"
+    )
+
+
+@app.command("eval")
+def eval_(
+    out: Path = typer.Option(..., "--out", help="run folder"),
+    robot: str = typer.Option("sim", help="evaluation runs on the sim"),
+    task: str = typer.Option("reach"),
+    policy: str = typer.Option(..., help="policy run folder or .pt, or 'random'"),
+    episodes: int = typer.Option(50),
+    seeds: int = typer.Option(3),
+    videos: int = typer.Option(0, help="rollout videos to write (seed 0)"),
+    action_space: str = typer.Option(None, help="for --policy random: continuous or discrete"),
+    image_size: int = typer.Option(84, help="for --policy random"),
+    runtime: str = typer.Option("auto", help="policy inference: auto, onnx or torch"),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Success rate and minimum distance over seeds x episodes on the sim."""
+
+    from eil.config import validate_options
+    from eil.policy.evaluate import EvalConfig, evaluate, format_results
+
+    if robot != "sim":
+        raise EilError(f"eil eval runs on --robot sim (use eil deploy for {robot!r})")
+    if policy == "random" and action_space is None:
+        action_space = "continuous"
+    cfg = validate_options(
+        EvalConfig,
+        locals(),
+        "eval options",
+        action_space=action_space if policy == "random" else None,
+    )
+    with LazyBar(total=episodes * seeds, unit="ep", desc=f"eval {task}") as bar:
+        report = evaluate(cfg, out, force=force, on_episode=lambda i: bar.update(1))
+    print(format_results({policy: report}))
