@@ -44,7 +44,7 @@ class EmbedTrainConfig(Strict):
     tcn_negative_gap: int = Field(6, ge=2)
     tcn_margin: float = Field(0.2, gt=0)
     augment_shift: int = Field(0, ge=0)  # random image shift of up to this many pixels
-    # optional self-supervised auxiliary read out linearly from the embedding (no labels):
+    # optional self-supervised auxiliary regressed from the embedding (no labels):
     # progress: frame index / demo length; hindsight: the gripper's remaining displacement to
     # where its own demo ends (ee_pos[T-1] - ee_pos[t], from the recorded proprioception);
     # remaining: that displacement's length over its largest in the demo (the fraction of the

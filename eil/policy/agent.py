@@ -128,8 +128,7 @@ def check_fits(agent, robot: Robot) -> None:
             f"policy {agent.name} expects {agent.image_size} px images but the camera gives "
             f"{robot.image_size} px"
         )
-    sim_camera = getattr(robot, "camera_config", None)  # the sim's camera pose and lens
-    filmed = sim_camera.model_dump(mode="json") if sim_camera is not None else None
+    filmed = robot.camera_config.model_dump(mode="json") if robot.camera_config else None
     if agent.camera is not None and filmed is not None and agent.camera != filmed:
         raise EilError(
             f"policy {agent.name} was trained on images from the camera {agent.camera}, "

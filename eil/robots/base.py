@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eil import EilError
+from eil.config import CameraConfig
 from eil.robots.actions import ActionSpace, Spec
 from eil.robots.kinematics import PandaKinematics, default_kinematics
 from eil.robots.safety import SafetyLimits
@@ -50,6 +51,8 @@ class Robot(ABC):
     """A Panda-like arm with a camera, driven by end-effector displacement actions."""
 
     name = "robot"
+    # the simulated camera's pose and lens (a SimRobot's); None where a real camera films
+    camera_config: CameraConfig | None = None
 
     def __init__(
         self,
