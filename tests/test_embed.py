@@ -87,10 +87,10 @@ def test_training_is_deterministic_and_resumable(data, tmp_path):
 
 
 def test_remaining_fraction_target():
-    from eil.embed.train import _remaining
+    from eil.embed.targets import remaining
 
     pos = torch.tensor([[0.0, 0, 0], [0.3, 0, 0], [0.1, 0, 0], [1.0, 0, 0]])  # astray at 1
-    r = _remaining(pos)
+    r = remaining(pos)
     assert torch.allclose(r, torch.tensor([1.0, 0.7, 0.9, 0.0]))
 
 
@@ -101,6 +101,7 @@ def test_remaining_fraction_target():
         ("hindsight", "linear"),
         ("remaining", "linear"),
         ("hindsight", "embedding"),
+        ("contact", "linear"),
     ],
 )
 def test_auxiliary_heads_train_resume_and_change_the_encoder(data, tmp_path, aux, readout):
@@ -110,7 +111,8 @@ def test_auxiliary_heads_train_resume_and_change_the_encoder(data, tmp_path, aux
     assert np.isfinite(m["final_loss"]) and m["final_loss"] != plain["final_loss"]
     a = torch.load(tmp_path / "aux" / "encoder.pt", weights_only=True)
     if readout == "linear":
-        assert a["aux_head"]["weight"].shape == (3 if aux == "hindsight" else 1, 32)
+        width = {"hindsight": 3, "contact": 5}.get(aux, 1)
+        assert a["aux_head"]["weight"].shape == (width, 32)
     else:  # read from the embedding itself: nothing learned outside the encoder
         assert a["aux_head"] == {}
     train(_cfg(data["cont"], **kw, steps=3), tmp_path / "r")
@@ -127,14 +129,40 @@ def test_embedding_readout_needs_room_for_the_auxiliary(data, tmp_path):
 
 
 def test_hindsight_targets_from_this_frame_or_where_its_action_leads():
-    from eil.embed.train import _hindsight
+    from eil.embed.targets import hindsight
 
     pos = torch.tensor([[0.0, 0, 0], [0.1, 0, 0], [0.3, 0, 0], [0.6, 0, 0]])
     idx = torch.tensor([0, 2, 3])
-    now = _hindsight(pos, idx, 0)[:, 0]
-    nxt = _hindsight(pos, idx, 1)[:, 0]  # the last frame has nowhere further to go
+    now = hindsight(pos, idx, 0)[:, 0]
+    nxt = hindsight(pos, idx, 1)[:, 0]  # the last frame has nowhere further to go
     assert torch.allclose(now, torch.tensor([6.0, 3.0, 0.0]))
     assert torch.allclose(nxt, torch.tensor([5.0, 0.0, 0.0]))
+
+
+def test_contact_target_follows_the_approach_then_the_travel_at_the_table():
+    from eil.embed.targets import contact
+
+    # down from 0.2 m to the table (0.02 m) at frame 2, 0.3 m along it, then up again
+    pos = torch.tensor(
+        [
+            [0.0, 0, 0.2],
+            [0.0, 0, 0.1],
+            [0.0, 0, 0.02],
+            [0.1, 0, 0.02],
+            [0.3, 0, 0.02],
+            [0.3, 0, 0.1],
+        ]
+    )
+    t = contact(pos, torch.arange(6), height_m=0.035)
+    assert t.shape == (6, 5)
+    # approach: from where the action leads (the next frame) to the first frame at the table
+    assert torch.allclose(t[:, 2], torch.tensor([-0.8, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    assert torch.allclose(t[2:, :3], torch.zeros(4, 3))
+    # the travel at the table still to come: all of it until frame 2, none after frame 4
+    assert torch.allclose(t[:, 3], torch.tensor([1.0, 1.0, 1.0, 2 / 3, 0.0, 0.0]))
+    assert torch.allclose(t[:, 4], pos[:, 2] / 0.1)
+    never = contact(pos + torch.tensor([0, 0, 0.5]), torch.arange(6), height_m=0.035)
+    assert torch.allclose(never[:, 3], torch.ones(6))  # never at the table: none done
 
 
 def test_embedding_readout_puts_the_auxiliary_in_the_first_dimensions(data, tmp_path):

@@ -59,6 +59,24 @@ def test_expert_succeeds_quick(task, kind):
     assert wins >= 4
 
 
+def test_continuous_push_expert_pushes_in_one_bout():
+    """Coming down to the table once and staying there until the cube is home: going round
+    the cube at push height, not above it, keeps demos alike (a rise and descent in the
+    middle of a push looks like an upward extraneous excursion)."""
+    from eil.config import load_task_config
+
+    cfg = load_task_config("push")
+    collector = EpisodeCollector(make_config("push", episodes=6, perfect=True, seed=3))
+    try:
+        for i in range(6):
+            ep = collector.collect(i)
+            low = ep.obs["ee_pos"][:, 2] < cfg.push_height_m + 0.01
+            descents = int((np.diff(np.r_[0, low.astype(int)]) == 1).sum())
+            assert ep.attrs["success"] and descents == 1, (i, descents)
+    finally:
+        collector.close()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["continuous", "discrete"])
 @pytest.mark.parametrize("task", TASKS)

@@ -32,11 +32,15 @@ def embed_train(
     temperature: float = typer.Option(0.1, help="TCC softmax temperature"),
     aux: str = typer.Option(
         "none",
-        help="self-supervised auxiliary: none, progress, hindsight, hindsight-next, remaining",
+        help="self-supervised auxiliary: none, progress, hindsight, hindsight-next, remaining, "
+        "contact (see eil/embed/targets.py)",
     ),
     aux_weight: float = typer.Option(1.0, help="weight of --aux"),
     aux_readout: str = typer.Option(
         "linear", help="linear (a learned head) or embedding (its first dimensions)"
+    ),
+    contact_height_m: float = typer.Option(
+        0.035, "--contact-height", help="--aux contact: the gripper is at the table below this (m)"
     ),
     seed: int = typer.Option(0),
     device: str = typer.Option("auto", help="auto, cpu or cuda"),

@@ -19,6 +19,7 @@ from eil.embed import checkpoint
 from eil.embed.data import Demo, check_compatible, dataset_spec, load_demos, state_stats
 from eil.embed.encoders import Embedder, EncoderConfig, Inputs
 from eil.embed.metrics import alignment_metrics
+from eil.embed.targets import aux_target, target_width
 from eil.embed.tcc import tcc_loss, tcn_loss
 from eil.runs import RunDir
 from eil.training import plot_history, resolve_device, run_training
@@ -44,19 +45,16 @@ class EmbedTrainConfig(Strict):
     tcn_negative_gap: int = Field(6, ge=2)
     tcn_margin: float = Field(0.2, gt=0)
     augment_shift: int = Field(0, ge=0)  # random image shift of up to this many pixels
-    # optional self-supervised auxiliary regressed from the embedding (no labels):
-    # progress: frame index / demo length; hindsight: the gripper's remaining displacement to
-    # where its own demo ends (ee_pos[T-1] - ee_pos[t], from the recorded proprioception);
-    # remaining: that displacement's length over its largest in the demo (the fraction of the
-    # way still to go: the same scale in every demo, and it rises while a demo goes astray)
-    # hindsight-next: the same displacement from where this frame's action leads
-    # (ee_pos[T-1] - ee_pos[t+1]), so the action, not only the picture, decides it
-    aux: Literal["none", "progress", "hindsight", "hindsight-next", "remaining"] = "none"
+    # optional self-supervised auxiliary regressed from the embedding, from the recorded
+    # gripper positions (no labels); the targets are described in eil/embed/targets.py
+    aux: Literal["none", "progress", "hindsight", "hindsight-next", "remaining", "contact"] = "none"
     aux_weight: float = Field(1.0, ge=0)
     # how the auxiliary is read from the embedding: a learned linear head, or the first
     # dimensions of the embedding itself (so distances in the embedding, which UVA uses,
     # carry the auxiliary at its own scale instead of a subspace the head may amplify)
     aux_readout: Literal["linear", "embedding"] = "linear"
+    # aux contact: below this gripper height (m) the gripper is at the table
+    contact_height_m: float = Field(0.035, gt=0)
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
     eval_every: int = Field(250, ge=1)
@@ -72,19 +70,6 @@ class FirstDims(torch.nn.Module):
 
     def forward(self, embs: torch.Tensor) -> torch.Tensor:
         return embs[..., : self.width]
-
-
-def _hindsight(positions: torch.Tensor, idx: torch.Tensor, ahead: int) -> torch.Tensor:
-    """(T, 3) gripper positions -> the displacement to the last one from frames
-    ``idx + ahead`` (clamped to the demo), in units of 0.1 m."""
-    later = (idx + ahead).clamp(max=len(positions) - 1)
-    return (positions[-1] - positions[later]) / 0.1
-
-
-def _remaining(positions: torch.Tensor) -> torch.Tensor:
-    """(T, 3) gripper positions -> (T,) distance to the last one over the largest such."""
-    d = (positions[-1] - positions).norm(dim=-1)
-    return d / d.max().clamp_min(1e-6)
 
 
 class Trainer:
@@ -120,7 +105,7 @@ class Trainer:
         if cfg.aux != "none":
             if world.distributed:
                 raise EilError(f"aux {cfg.aux!r} is not supported under torchrun")
-            width = 3 if cfg.aux.startswith("hindsight") else 1
+            width = target_width(cfg.aux)
             if cfg.aux_readout == "linear":
                 self.aux_head = torch.nn.Linear(cfg.embed_dim, width).to(self.device)
             else:
@@ -165,16 +150,9 @@ class Trainer:
         embs, times = torch.stack(self._frames(parts)), torch.stack(times).to(self.device)
         loss = tcc_loss(embs, times, cfg.temperature, cfg.variance_lambda, cfg.tcc_kind)
         if self.aux_head is not None:
-            if cfg.aux == "progress":
-                target = times[..., None]
-            elif cfg.aux == "remaining":
-                target = torch.stack([_remaining(d.states[:, :3])[idx] for d, idx in parts])
-                target = target[..., None].to(self.device)
-            else:  # metres / 0.1: targets of order one
-                ahead = 1 if cfg.aux == "hindsight-next" else 0
-                target = torch.stack(
-                    [_hindsight(d.states[:, :3], idx, ahead) for d, idx in parts]
-                ).to(self.device)
+            h = cfg.contact_height_m
+            target = torch.stack([aux_target(cfg.aux, d.states[:, :3], i, h) for d, i in parts])
+            target = target.to(self.device)
             pred = self.aux_head(embs)
             loss = loss + cfg.aux_weight * torch.nn.functional.mse_loss(pred, target)
         return loss

@@ -60,6 +60,9 @@ class ReachExpert(Expert):
 class PushExpert(Expert):
     """Get behind the cube on the line towards the goal, descend, push along the line.
 
+    When the cube drifts off the line while it is pushed, continuous actions take the gripper
+    round it at push height (99 of 100 demos push in one bout); discrete axis moves cannot
+    follow that circle, so they rise, go round above the cube and come down again.
     With discrete actions the push goes along one base axis at a time (the larger offset
     first, kept until it is done), since axis moves cannot follow a diagonal line.
     """
@@ -103,10 +106,28 @@ class PushExpert(Expert):
         if on_line and along < -(half + 0.02):  # clear of the cube: descend onto the line
             target = obj + u * along
             return _limit(np.array([*(target - ee[:2]), h - ee[2]]), self.max_step)
+        if ee[2] < h + 0.012 and self.space.kind == "continuous":  # go round at push height
+            return self._round_the_cube(ee, obj, u, h)
         if ee[2] < safe_z - 0.01 and np.linalg.norm(rel) < half + 0.05:  # clear the cube first
             return np.array([0.0, 0.0, min(self.max_step, safe_z - ee[2])])
         behind = obj - u * (half + 0.03)
         return _limit(np.array([*(behind - ee[:2]), safe_z - ee[2]]), self.max_step)
+
+    def _round_the_cube(self, ee, obj, u, h):
+        """Back behind the cube without rising: out to a circle round it, along the circle to
+        the side facing away from the goal (rising and coming down again made demos push in
+        a different number of bouts, each like an upward excursion)."""
+        radius = self.task.config.cube_size_m / 2 + 0.035
+        rel = ee[:2] - obj
+        r = float(np.linalg.norm(rel))
+        if r < radius - 0.005:  # too close to go round: straight out first
+            target = obj + rel / max(r, 1e-6) * radius
+        else:
+            angle = np.arctan2(rel[1], rel[0])
+            turn = (np.arctan2(-u[1], -u[0]) - angle + np.pi) % (2 * np.pi) - np.pi
+            angle += np.sign(turn) * min(abs(turn), self.max_step / radius)
+            target = obj + radius * np.array([np.cos(angle), np.sin(angle)])
+        return _limit(np.array([*(target - ee[:2]), h - ee[2]]), self.max_step)
 
 
 class StirExpert(Expert):
