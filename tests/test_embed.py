@@ -139,6 +139,16 @@ def test_hindsight_targets_from_this_frame_or_where_its_action_leads():
     assert torch.allclose(nxt, torch.tensor([5.0, 0.0, 0.0]))
 
 
+def test_every_aux_option_has_a_target():
+    from typing import get_args
+
+    from eil.embed.targets import TARGETS
+    from eil.embed.train import EmbedTrainConfig
+
+    options = set(get_args(EmbedTrainConfig.model_fields["aux"].annotation))
+    assert options == {"none", *TARGETS}
+
+
 def test_contact_target_follows_the_approach_then_the_travel_at_the_table():
     from eil.embed.targets import contact
 

@@ -52,9 +52,10 @@ tasks:
   push:
     embed:
       # Push: gripper state as an input and the fraction of its way still to go, read from
-      # the embedding itself (held-out tau 0.52; hindsight with the old camera: 0.14), and an
-      # unbounded look-ahead (extraneous share after / task frames kept: 1.9 % / 37.5 %;
-      # with 20: 13.0 % / 49.4 %). Neither meets the paper's bar.
+      # the embedding itself (held-out tau 0.58), and an unbounded look-ahead (extraneous
+      # share after / task frames kept: 3.9 % / 41.7 %; with the expert that pushed in 2-3
+      # bouts 1.9 % / 37.5 %, and with look-ahead 20 13.0 % / 49.4 %). Neither meets the
+      # paper's bar; aux contact did worse (README, Status).
       inputs: image-action-state
       aux: remaining
       aux_readout: embedding
