@@ -74,12 +74,32 @@ def test_uva_path_is_causal_and_masks_have_demo_shapes():
         {"max_voters": 4},
         {"lookahead": 6, "reference": "median"},
         {"stop_ratio": None, "gap_ratio": 0},
+        {"normalize": "demo"},
     ],
 )
 def test_vectorised_uva_matches_the_plain_loop(options):
     embs, _ = synthetic_demos(9, length=25, where="random", seed=7)
     for a, b in zip(uva(embs, **options), uva_loop(embs, **options), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_demo_normalisation_ignores_each_demos_own_scale_and_offset():
+    """Each demo's embedding scaled and shifted by its own amount (how far its goal is, say):
+    plain UVA no longer finds the excursions; with ``normalize="demo"`` the result is the
+    same as on the untouched demos, and still good."""
+    embs, labels = synthetic_demos(20, where="random", seed=0)
+    rng = np.random.default_rng(100)
+    moved = [
+        (rng.uniform(0.5, 2.0) * e + rng.normal(0, 0.3, size=e.shape[1])).astype(np.float32)
+        for e in embs
+    ]
+    assert _scores(uva(moved), labels)[0] < 0.5
+    for a, b in zip(uva(moved, normalize="demo"), uva(embs, normalize="demo"), strict=True):
+        np.testing.assert_array_equal(a, b)
+    recall, kept = _scores(uva(moved, normalize="demo"), labels)
+    assert recall >= 0.8 and kept >= 0.9, (recall, kept)
+    with pytest.raises(EilError, match="normalize"):
+        uva(embs, normalize="global")
 
 
 def test_without_waiting_a_short_demo_loses_its_end():

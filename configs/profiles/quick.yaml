@@ -49,6 +49,13 @@ tasks:
       aux: hindsight-next
       aux_weight: 100.0
       aux_readout: embedding
+    align:
+      # each demo's embeddings rescaled to their own range before UVA: the displacement still
+      # to go is as long as this demo's goal is far, which differs between demos. Extraneous
+      # share after / task frames kept: 0.4 % / 92.3 % (without: 3.7 % / 95.0 %; on the
+      # seed-5000 Reach dataset 0.4 % / 90.8 % against 3.6 % / 94.7 %). Not for Stir (2.1 % /
+      # 92.3 % against 1.3 % / 90.5 %) or Push (3.3 % / 33.1 % against 3.9 % / 41.7 %).
+      normalize: demo
   push:
     embed:
       # Push: gripper state as an input and the fraction of its way still to go, read from

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from eil.align.uva import _keep_on_the_way, step_scale
+from eil.align.uva import _keep_on_the_way, normalize_demo, step_scale
 
 
 def _nearest(frames: np.ndarray, x: np.ndarray, start: int = 0, stop: int | None = None):
@@ -26,11 +26,14 @@ def uva_loop(
     lookahead: int | None = None,
     gap_ratio: float = 0.5,
     stop_ratio: float | None = 3.0,
+    normalize: str = "none",
     max_voters: int | None = 64,
     wait: bool = True,
     seed: int = 0,
 ) -> list[np.ndarray]:
     e = [np.asarray(x, np.float32) for x in embeddings]
+    if normalize == "demo":
+        e = [normalize_demo(x) for x in e]
     k = len(e)
     voters = list(range(k))
     if max_voters is not None and max_voters < k:

@@ -29,6 +29,10 @@ Choices the paper leaves open, as options (defaults in brackets):
   Without waiting, a demo with fewer frames than the others is pushed ahead of the reference
   a frame a round and loses its end; a round in which no demo would move is redone without
   waiting, so the walk always advances.
+- ``normalize``: ``"demo"`` rescales each demo's embeddings, dimension by dimension, so
+  that its 5th to 95th percentile span 0 to 1 (spans under 1e-3 count as 1e-3) before
+  anything else ["none"]. Features that differ in scale or offset between demos (how far
+  this demo's goal is, say) then compare as fractions of the demo's own range.
 - ``max_voters``: at most this many demos (a fixed random subset, ``seed``) propose in each
   round [64; None: all]. Votes then cost O(max_voters x K x T) a round instead of
   O(K^2 x T): with K = 1000 demos, 64 voters still give each demo 64 votes.
@@ -100,6 +104,7 @@ def uva_alignment(
     lookahead: int | None = None,
     gap_ratio: float = 0.5,
     stop_ratio: float | None = 3.0,
+    normalize: Literal["none", "demo"] = "none",
     max_voters: int | None = 64,
     wait: bool = True,
     seed: int = 0,
@@ -114,6 +119,10 @@ def uva_alignment(
         raise EilError(f"UVA lookahead must be at least 1 frame, got {lookahead}")
     if reference not in ("mean", "median"):
         raise EilError(f"UVA reference must be 'mean' or 'median', got {reference!r}")
+    if normalize not in ("none", "demo"):
+        raise EilError(f"UVA normalize must be 'none' or 'demo', got {normalize!r}")
+    if normalize == "demo":
+        embeddings = [normalize_demo(x) for x in embeddings]
     e, valid, lengths = _pad(embeddings)
     k, t, _ = e.shape
     sq = np.where(valid, (e**2).sum(-1), np.inf).astype(np.float32)  # (K, T); inf: padding
@@ -189,6 +198,13 @@ def uva_alignment(
         frames.append(f)
         dists.append(p[:, 2])
     return Alignment(keep, steps, frames, dists)
+
+
+def normalize_demo(e: np.ndarray) -> np.ndarray:
+    """One demo's (T, D) embeddings, each dimension mapped so that its 5th to 95th
+    percentile span 0 to 1 (spans under 1e-3 count as 1e-3)."""
+    lo, hi = np.percentile(e, [5, 95], axis=0)
+    return ((e - lo) / np.maximum(hi - lo, 1e-3)).astype(np.float32)
 
 
 def step_scale(embeddings: list[np.ndarray]) -> float:

@@ -22,6 +22,7 @@ def align(
     lookahead: int = typer.Option(None, help="UVA: frames selection may look ahead (all)"),
     stop_ratio: float = typer.Option(3.0, help="UVA: end a walk this far off (<=0: never)"),
     gap_ratio: float = typer.Option(0.5, help="UVA: keep skipped frames this near the way"),
+    normalize: str = typer.Option("none", help="UVA: none, or demo (each demo's own range)"),
     max_voters: int = typer.Option(64, help="UVA: demos proposing each round (<=0: all)"),
     force: bool = typer.Option(False, "--force"),
 ) -> None:
@@ -34,6 +35,7 @@ def align(
         "lookahead": lookahead,
         "stop_ratio": stop_ratio if stop_ratio > 0 else None,
         "gap_ratio": gap_ratio,
+        "normalize": normalize,
         "max_voters": max_voters if max_voters > 0 else None,
     }
     report = run_align(
