@@ -1,5 +1,7 @@
 """Alignment curves in the style of the paper's figure: per demo, frame index against
-reference progress; extraneous frames shaded red, kept frames solid, dropped ones dashed."""
+reference progress; extraneous frames shaded red, kept frames solid, dropped ones dashed,
+and a strip at the right edge that is green where frames are kept (so the selection can be
+read against the red bands without following the path)."""
 
 from __future__ import annotations
 
@@ -48,13 +50,24 @@ def plot_alignment(
             gap = keep[min(f0, f1) + 1 : max(f0, f1)]
             style = "--" if (~gap).any() else "-"
             ax.plot([s0, s1], [f0, f1], style, color="tab:blue", lw=1.2)
+        for a, b in _runs(keep):  # the selection itself, frame by frame
+            ax.axhspan(a - 0.5, b - 0.5, xmin=0.97, xmax=1.0, color="tab:green", lw=0)
+        ax.set_ylim(-0.5, len(keep) - 0.5)
+        ax.set_xlim(-0.5, 1.06 * max(int(steps.max()), 1) + 0.5)  # clear of the strip
         ax.set_title(f"demo {i}: kept {keep.sum()}/{len(keep)}", fontsize=9)
         ax.set_xlabel("reference progress", fontsize=8)
         ax.set_ylabel("frame", fontsize=8)
         ax.tick_params(labelsize=7)
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color="tab:green", label="kept frames (right edge)")]
+    if extraneous is not None:
+        handles.insert(0, Patch(color="tab:red", alpha=0.2, label="extraneous (labels)"))
+    handles.append(plt.Line2D([], [], color="tab:blue", ls="--", label="path over dropped"))
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.05, 1, 1))
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return Path(out)
