@@ -29,6 +29,7 @@ def plot_alignment(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     n = min(len(alignment.keep), max_demos)
     cols = min(n, 4)
@@ -58,8 +59,6 @@ def plot_alignment(
         ax.set_xlabel("reference progress", fontsize=8)
         ax.set_ylabel("frame", fontsize=8)
         ax.tick_params(labelsize=7)
-    from matplotlib.patches import Patch
-
     handles = [Patch(color="tab:green", label="kept frames (right edge)")]
     if extraneous is not None:
         handles.insert(0, Patch(color="tab:red", alpha=0.2, label="extraneous (labels)"))
