@@ -4,6 +4,8 @@
     data/perfect.h5      perfect demos (what the Oracle learns from)
     data/heldout.h5      perfect demos the encoder is validated on
     embed/               encoder run (TCC)            embeddings.npz: every frame embedded
+    temporal/            temporal head over the encoder (profiles with a ``temporal`` stage;
+                         embeddings.npz is then the head's outputs)
     align/               UVA selection, report, alignment.png
     policies/{eil,bc,oracle}/   policy runs           eval/{eil,bc,oracle,random}/  reports
     results.md, results.json    the table in the paper's format
@@ -41,11 +43,15 @@ class Profile(Strict):
     name: str
     collect: CollectStage = CollectStage()
     embed: dict[str, Any] = {}  # EmbedTrainConfig fields (data / out are the pipeline's)
+    # TemporalConfig fields; empty: no temporal head (UVA aligns the frame embeddings)
+    temporal: dict[str, Any] = {}
     align: dict[str, Any] = {}  # uva options
     policy: dict[str, Any] = {}  # BCTrainConfig fields
     eval: dict[str, Any] = {}  # EvalConfig fields: episodes, seeds, videos
     # per task, per stage: settings that replace the ones above for that task only
-    tasks: dict[str, dict[Literal["collect", "embed", "align", "policy", "eval"], dict]] = {}
+    tasks: dict[
+        str, dict[Literal["collect", "embed", "temporal", "align", "policy", "eval"], dict]
+    ] = {}
 
     @model_validator(mode="after")
     def _known_tasks(self) -> Profile:
@@ -168,11 +174,31 @@ class Pipeline:
             lambda: train(cfg, self.path("embed"), force=True),
         )
         data = self.path("data", "extraneous.h5")
+        encoder = "embed"
+        if self.profile.temporal:
+            from eil.embed.temporal import TemporalConfig, train_temporal
+
+            tcfg = validate(
+                TemporalConfig,
+                {
+                    **self.profile.temporal,
+                    "encoder": self.path("embed"),
+                    "data": data,
+                    "val_data": self.path("data", "heldout.h5"),
+                },
+                "profile temporal",
+            )
+            self._stage(
+                "embed temporal",
+                self.path("temporal", "temporal.pt"),
+                lambda: train_temporal(tcfg, self.path("temporal"), force=True),
+            )
+            encoder = "temporal"
         self._stage(
             "embed encode",
             self.path("embeddings.npz"),
             lambda: save_embeddings(
-                self.path("embeddings.npz"), encode(self.path("embed"), data), data, "embed"
+                self.path("embeddings.npz"), encode(self.path(encoder), data), data, encoder
             ),
         )
 

@@ -21,13 +21,15 @@ def resolve_device(name: str) -> str:
 
 
 def plot_history(history: dict, out: Path, curves: dict[str, str], ylim=None) -> None:
-    """Training loss (left) and the validation ``curves`` (label -> key of history["val"])."""
+    """Training loss (left) and the validation ``curves`` (label -> key of history["val"]);
+    with no curves, the loss alone."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    fig, axes = plt.subplots(1, 2 if curves else 1, figsize=(9 if curves else 5, 3.2))
+    axes = axes if curves else [axes]
     steps, losses = zip(*history["loss"], strict=True) if history["loss"] else ((), ())
     axes[0].plot(steps, losses, lw=0.8)
     axes[0].set(xlabel="step", ylabel="loss", title="training loss")
@@ -35,11 +37,12 @@ def plot_history(history: dict, out: Path, curves: dict[str, str], ylim=None) ->
         val = [v for v in history["val"] if key in v]
         if val:
             axes[1].plot([v["step"] for v in val], [v[key] for v in val], label=label)
-    if any(key in v for v in history["val"] for key in curves.values()):
-        axes[1].legend()
-    axes[1].set(xlabel="step", title="validation (held-out demos)")
-    if ylim is not None:
-        axes[1].set_ylim(*ylim)
+    if curves:
+        if any(key in v for v in history["val"] for key in curves.values()):
+            axes[1].legend()
+        axes[1].set(xlabel="step", title="validation (held-out demos)")
+        if ylim is not None:
+            axes[1].set_ylim(*ylim)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)

@@ -147,6 +147,9 @@ def test_every_aux_option_has_a_target():
 
     options = set(get_args(EmbedTrainConfig.model_fields["aux"].annotation))
     assert options == {"none", *TARGETS}
+    from eil.embed.temporal import TemporalConfig
+
+    assert set(get_args(TemporalConfig.model_fields["target"].annotation)) == set(TARGETS)
 
 
 def test_contact_target_follows_the_approach_then_the_travel_at_the_table():
@@ -298,3 +301,91 @@ def test_cli_errors_are_one_line(data, tmp_path):
         str(tmp_path / "e.npz"),
     )
     assert r.returncode == 0 and (tmp_path / "e.npz").exists()
+
+
+# ---- temporal head (eil/embed/temporal.py) ------------------------------------------------
+
+
+def test_temporal_head_is_causal():
+    from eil.embed.temporal import TemporalHead
+
+    torch.manual_seed(0)
+    head = TemporalHead(4, 8, 2)
+    x = torch.randn(1, 10, 4)
+    later = x.clone()
+    later[:, 6:] += 1.0
+    with torch.no_grad():
+        a, b = head(x), head(later)
+    assert torch.equal(a[:, :6], b[:, :6])  # a frame's output sees only it and the past
+    assert not torch.allclose(a[:, 6:], b[:, 6:])
+
+
+def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path):
+    """Fitted on a dataset, the head regresses its target far better than the target's own
+    spread; its run encodes datasets and aligns them like a frame encoder's."""
+    from eil.embed.encode import encode
+    from eil.embed.temporal import TemporalConfig, encode_temporal, train_temporal
+
+    train(_cfg(data["cont"]), tmp_path / "enc")
+    cfg = TemporalConfig(
+        encoder=tmp_path / "enc", data=data["cont"], val_data=data["cont"], steps=300, hidden=32
+    )
+    m = train_temporal(cfg, tmp_path / "tmp")
+    assert len(m["rmse"]) == 5 and all(np.isfinite(m["rmse"]))
+    assert np.mean(m["rmse"]) < 0.5 * np.mean(m["target_std"]), m
+    assert np.allclose(m["val_rmse"], m["rmse"], atol=1e-5)  # the same demos
+    for name in ("temporal.pt", "metrics.json", "config.json", "loss.png", "fit.png"):
+        assert (tmp_path / "tmp" / name).is_file(), name
+    embs = encode(tmp_path / "tmp", data["cont"])
+    frames = encode(tmp_path / "enc", data["cont"])
+    assert [e.shape for e in embs] == [(len(f), 5) for f in frames]
+    again = encode_temporal(tmp_path / "tmp" / "temporal.pt", data["cont"], frames)
+    assert all(np.array_equal(a, b) for a, b in zip(embs, again, strict=True))
+    r = run_eil(
+        "align",
+        "--data",
+        data["cont"],
+        "--encoder",
+        tmp_path / "tmp",
+        "--out",
+        tmp_path / "al",
+        "--stop-ratio",
+        "0",
+    )
+    assert r.returncode == 0, r.stderr
+    assert np.load(tmp_path / "al" / "selection.npz")["demo_0"].shape == (len(frames[0]),)
+
+
+def test_temporal_head_on_state_alone_and_its_errors(data, tmp_path):
+    from eil.embed.encode import encode
+    from eil.embed.temporal import TemporalConfig, train_temporal
+
+    train(_cfg(data["cont"]), tmp_path / "enc")
+    cfg = TemporalConfig(
+        encoder=tmp_path / "enc", data=data["cont"], inputs="state", target="remaining", steps=5
+    )
+    train_temporal(cfg, tmp_path / "st")
+    assert [e.shape[1] for e in encode(tmp_path / "st", data["cont"])] == [1] * 4
+    with pytest.raises(EilError, match="is a temporal run"):
+        train_temporal(cfg.model_copy(update={"encoder": tmp_path / "st"}), tmp_path / "x")
+    with pytest.raises(EilError, match="discrete actions, but the encoder"):
+        train_temporal(cfg.model_copy(update={"data": data["disc"]}), tmp_path / "x")
+    with pytest.raises(EilError, match="no such file"):
+        train_temporal(cfg.model_copy(update={"val_data": tmp_path / "no.h5"}), tmp_path / "x")
+    assert not (tmp_path / "x").exists()  # refused before any folder is made
+    with pytest.raises(EilError, match="discrete actions, but the encoder"):
+        encode(tmp_path / "st", data["disc"])
+    r = run_eil(
+        "embed",
+        "temporal",
+        "--encoder",
+        tmp_path / "enc",
+        "--data",
+        data["cont"],
+        "--target",
+        "speed",
+        "--out",
+        tmp_path / "y",
+    )
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+    assert "target" in r.stderr and not (tmp_path / "y").exists()

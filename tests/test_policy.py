@@ -76,9 +76,13 @@ def test_profile_task_overrides():
         Profile(name="x", tasks={"reach": {"embedd": {}}})
     with pytest.raises(Exception, match="unknown task"):
         Profile(name="x", tasks={"reech": {"embed": {}}})
+    from eil.embed.temporal import TemporalConfig
+
     for name in ("quick", "paper", "tiny"):  # every shipped profile resolves for every task
         for task in ("reach", "push", "stir"):
-            load_profile(name).for_task(task)
+            prof = load_profile(name).for_task(task)
+            if prof.temporal:  # its temporal stage's settings are valid
+                TemporalConfig(**prof.temporal, encoder=".", data=".")
 
 
 def test_resnet18_policy_forward():
@@ -304,6 +308,7 @@ def test_pipeline_end_to_end_tiny(tmp_path):
         "data/perfect.h5",
         "data/heldout.h5",
         "embed/encoder.pt",
+        "temporal/temporal.pt",
         "embeddings.npz",
         "align/selection.npz",
         "align/report.json",

@@ -59,12 +59,24 @@ tasks:
   push:
     embed:
       # Push: gripper state as an input and the fraction of its way still to go, read from
-      # the embedding itself (held-out tau 0.58), and an unbounded look-ahead (extraneous
-      # share after / task frames kept: 3.9 % / 41.7 %; with the expert that pushed in 2-3
-      # bouts 1.9 % / 37.5 %, and with look-ahead 20 13.0 % / 49.4 %). Neither meets the
-      # paper's bar; aux contact did worse (README, Status).
+      # the embedding itself (held-out tau 0.58). UVA on these frame embeddings leaves 3.9 %
+      # extraneous frames and keeps only 41.7 % of the task frames: coming back down from an
+      # upward excursion looks like the first approach to the cube in any one frame.
       inputs: image-action-state
       aux: remaining
       aux_readout: embedding
+    temporal:
+      # so a causal GRU reads each demo's frame embeddings and gripper state in order and is
+      # fitted to the contact target (eil/embed/targets.py: the way to the first touch of
+      # the table, the share of the travel there still to come, the height; from recorded
+      # proprioception, no labels). UVA on its outputs: 4.6 % / 87.6 % (seeds 1, 2: 3.8 % /
+      # 89.8 %, 4.3 % / 89.4 %). The gripper state alone does as well (4.5 % / 90.3 %),
+      # the frame embeddings alone a little worse (4.1 % / 86.6 %); README, Status.
+      target: contact
+      inputs: embedding-state
     align:
+      # without bound, and no stop rule: the head's outputs match near-exactly, so the
+      # median match distance is small and the stop rule (3 x it) ends walks early
+      # (5.8 % / 64.0 % with it)
       lookahead: null
+      stop_ratio: null

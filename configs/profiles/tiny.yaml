@@ -1,4 +1,5 @@
-# tiny: a smoke test of every stage and artifact in about a minute (tests use it).
+# tiny: a smoke test of every stage and artifact (the temporal head included) in about a
+# minute (tests use it).
 name: tiny
 collect:
   episodes: 4
@@ -14,6 +15,9 @@ embed:
   frames: 6
   eval_every: 2
   checkpoint_every: 2
+temporal:
+  steps: 5
+  hidden: 8
 align: {}
 policy:
   backbone: conv

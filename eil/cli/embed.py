@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from eil import EilError
-from eil.cli import app
+from eil.cli import LazyBar, app
 
 embed_app = typer.Typer(no_args_is_help=True, help="Learn and apply frame embeddings.")
 app.add_typer(embed_app, name="embed")
@@ -77,9 +77,46 @@ def embed_train(
         )
 
 
+@embed_app.command("temporal")
+def embed_temporal(
+    encoder: Path = typer.Option(..., "--encoder", help="frame encoder run (eil embed train)"),
+    data: Path = typer.Option(..., "--data", help="demos to fit on: those to align (.h5)"),
+    out: Path = typer.Option(..., "--out", help="run folder"),
+    val_data: Path = typer.Option(None, help="demos to score the fit on (.h5)"),
+    target: str = typer.Option(
+        "contact", help="progress, hindsight, hindsight-next, remaining or contact"
+    ),
+    inputs: str = typer.Option("embedding-state", help="embedding, embedding-state or state"),
+    hidden: int = typer.Option(64, help="GRU width"),
+    steps: int = typer.Option(1500),
+    lr: float = typer.Option(3e-3),
+    contact_height: float = typer.Option(0.035, help="target contact: table height (m)"),
+    seed: int = typer.Option(0),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Fit a causal GRU over a frame encoder's embeddings to a self-supervised target; the
+    run is an encoder for eil embed encode / eil align --encoder."""
+    from eil.config import validate_options
+    from eil.embed.temporal import TemporalConfig, train_temporal
+
+    cfg = validate_options(
+        TemporalConfig, locals(), "embed temporal options", contact_height_m=contact_height
+    )
+    with LazyBar(total=cfg.steps, unit="step", desc=f"temporal {cfg.target}") as bar:
+        m = train_temporal(
+            cfg, out, force=force, on_step=lambda i, v: bar.update(1, loss=f"{v:.4f}")
+        )
+    rmse = " ".join(f"{v:.3f}" for v in m["rmse"])
+    spread = " ".join(f"{v:.3f}" for v in m["target_std"])
+    print(f"temporal head: {out}/temporal.pt  {m['train_seconds']:.0f} s  rmse {rmse}")
+    print(f"target spread (std) {spread}")
+    if "val_rmse" in m:
+        print("held-out rmse " + " ".join(f"{v:.3f}" for v in m["val_rmse"]))
+
+
 @embed_app.command("encode")
 def embed_encode(
-    encoder: Path = typer.Option(..., "--encoder", help="encoder run folder or .pt file"),
+    encoder: Path = typer.Option(..., "--encoder", help="encoder or temporal run, or its .pt"),
     data: Path = typer.Option(..., "--data", help="dataset (.h5)"),
     out: Path = typer.Option(..., "--out", help="embeddings (.npz)"),
     force: bool = typer.Option(False, "--force"),

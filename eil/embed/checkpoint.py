@@ -52,7 +52,10 @@ def load_blob(path: Path) -> dict:
 
 
 def load_model(path: Path, device: str = "cpu") -> tuple[Embedder, dict]:
-    blob = load_blob(path)
+    return model_from_blob(load_blob(path), device)
+
+
+def model_from_blob(blob: dict, device: str = "cpu") -> tuple[Embedder, dict]:
     config = EncoderConfig.model_validate(blob["encoder_config"])
     model = Embedder(config)
     model.load_state_dict(blob["model"])

@@ -1,4 +1,7 @@
-"""Encode every frame of a dataset with a trained encoder: one (T_i, D) array per demo."""
+"""Encode every frame of a dataset with a trained encoder: one (T_i, D) array per demo.
+
+The encoder is a frame encoder (``eil embed train``) or a temporal head over one
+(``eil embed temporal``, see ``eil/embed/temporal.py``)."""
 
 from __future__ import annotations
 
@@ -12,11 +15,18 @@ from eil import EilError
 from eil.data.dataset import save_demo_arrays
 from eil.embed import checkpoint
 from eil.embed.data import check_compatible, dataset_spec, load_demos
+from eil.embed.temporal import encode_temporal, is_temporal, load_blob
 
 
 def load_checked(run: Path, dataset: Path, device: str = "cpu") -> tuple:
-    """The encoder of ``run``, after checking it fits ``dataset`` (actions, image size)."""
-    model, blob = checkpoint.load_model(run, device)
+    """The frame encoder of ``run`` (of a temporal run: the one its head reads), after
+    checking it fits ``dataset`` (actions, image size)."""
+    if is_temporal(run):
+        outer = load_blob(run)
+        blob = {**outer["encoder"], "path": outer["path"]}
+    else:
+        blob = checkpoint.load_blob(run)
+    model, blob = checkpoint.model_from_blob(blob, device)
     where = f"encoder {blob['path']}"
     check_compatible(model.config, Path(dataset), dataset_spec(dataset), where)
     return model, blob
@@ -47,7 +57,7 @@ def encode(
         out.append(torch.cat(parts).numpy().astype(np.float32))
         if on_demo is not None:
             on_demo(i)
-    return out
+    return encode_temporal(run, dataset, out) if is_temporal(run) else out
 
 
 def save_embeddings(path: Path, embeddings: list[np.ndarray], dataset: Path, encoder: str) -> Path:

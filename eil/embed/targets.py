@@ -62,17 +62,26 @@ def contact(positions: torch.Tensor, idx: torch.Tensor, height_m: float) -> torc
     return torch.cat([approach, to_come[idx, None], height[idx, None]], dim=1)
 
 
-# name -> (width, target(positions, idx, contact_height_m))
-TARGETS: dict[str, tuple[int, Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor]]] = {
-    "progress": (1, lambda p, i, h: progress(p, i)),
-    "hindsight": (3, lambda p, i, h: hindsight(p, i, 0)),
-    "hindsight-next": (3, lambda p, i, h: hindsight(p, i, 1)),
-    "remaining": (1, lambda p, i, h: remaining(p)[i, None]),
-    "contact": (5, contact),
+# name -> (what each of its numbers is, target(positions, idx, contact_height_m))
+TARGETS: dict[
+    str, tuple[tuple[str, ...], Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor]]
+] = {
+    "progress": (("progress",), lambda p, i, h: progress(p, i)),
+    "hindsight": (("to go x", "to go y", "to go z"), lambda p, i, h: hindsight(p, i, 0)),
+    "hindsight-next": (("to go x", "to go y", "to go z"), lambda p, i, h: hindsight(p, i, 1)),
+    "remaining": (("fraction to go",), lambda p, i, h: remaining(p)[i, None]),
+    "contact": (
+        ("approach x", "approach y", "approach z", "table travel to come", "height"),
+        contact,
+    ),
 }
 
 
 def target_width(name: str) -> int:
+    return len(TARGETS[name][0])
+
+
+def target_parts(name: str) -> tuple[str, ...]:
     return TARGETS[name][0]
 
 
