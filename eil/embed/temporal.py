@@ -173,13 +173,14 @@ def train_temporal(
             on_step(step, loss.item())
     seconds = time.perf_counter() - t0
 
+    fitted = _apply(head, seqs)
     metrics = {
         "steps": cfg.steps,
         "train_seconds": seconds,
         "final_loss": history["loss"][-1][1],
         "demos": len(seqs),
         "target_std": np.concatenate([t.numpy() for t in targets]).std(0).tolist(),
-        "rmse": _rmse(_apply(head, seqs), targets),
+        "rmse": _rmse(fitted, targets),
     }
     blob = {
         "format": FORMAT,
@@ -201,8 +202,7 @@ def train_temporal(
     run.write_json("metrics.json", metrics)
     run.write_json("history.json", history)
     plot_history(history, run.file("loss.png"), {})
-    labels = _labels(cfg.data)
-    plot_fit(_apply(head, seqs), targets, labels, run.file("fit.png"), cfg.target)
+    plot_fit(fitted, targets, _labels(cfg.data), run.file("fit.png"), cfg.target)
     run.log(f"fitted a temporal head ({cfg.target}) on {cfg.data}: rmse {metrics['rmse']}")
     return metrics
 
