@@ -105,6 +105,7 @@ class Pipeline:
         profile = profile.for_task(task)
         self.task, self.profile, self.out = task, profile, Path(out)
         self.device, self.say = device, log
+        self._check_settings()  # a bad key fails now, not after the stages before it ran
         if force and self.out.exists():
             shutil.rmtree(self.out)
         self.out.mkdir(parents=True, exist_ok=True)
@@ -123,6 +124,87 @@ class Pipeline:
 
     def path(self, *parts: str) -> Path:
         return self.out.joinpath(*parts)
+
+    # ---- each stage's settings, built (and so checked) in one place -----------------------
+    POLICIES = ("eil", "bc", "oracle")
+
+    def _check_settings(self) -> None:
+        self._embed_config()
+        if self.profile.temporal:
+            self._temporal_config()
+        self._align_options()
+        for name in self.POLICIES:
+            self._policy_config(name)
+        for name in (*self.POLICIES, "random"):
+            self._eval_config(name)
+
+    def _embed_config(self):
+        from eil.embed.train import EmbedTrainConfig
+
+        return validate(
+            EmbedTrainConfig,
+            {
+                **self.profile.embed,
+                "data": self.path("data", "extraneous.h5"),
+                "val_data": self.path("data", "heldout.h5"),
+                "device": self.device,
+            },
+            "profile embed",
+        )
+
+    def _temporal_config(self):
+        from eil.embed.temporal import TemporalConfig
+
+        return validate(
+            TemporalConfig,
+            {
+                **self.profile.temporal,
+                "encoder": self.path("embed"),
+                "data": self.path("data", "extraneous.h5"),
+                "val_data": self.path("data", "heldout.h5"),
+            },
+            "profile temporal",
+        )
+
+    def _align_options(self) -> dict:
+        import inspect
+
+        from eil.align.uva import uva_alignment
+
+        known = set(inspect.signature(uva_alignment).parameters) - {"embeddings"}
+        unknown = sorted(set(self.profile.align) - known)
+        if unknown:
+            raise EilError(
+                f"profile align: unknown UVA option(s) {unknown} (known: {sorted(known)})"
+            )
+        return self.profile.align
+
+    def _policy_config(self, name: str):
+        from eil.policy.train import BCTrainConfig
+
+        data = self.path("data", "perfect.h5" if name == "oracle" else "extraneous.h5")
+        selection = self.path("align", "selection.npz") if name == "eil" else None
+        return validate(
+            BCTrainConfig,
+            {**self.profile.policy, "data": data, "selection": selection, "device": self.device},
+            "profile policy",
+        )
+
+    def _eval_config(self, name: str):
+        from eil.policy.evaluate import EvalConfig
+
+        c = self.profile.collect
+        return validate(
+            EvalConfig,
+            {
+                **self.profile.eval,
+                "task": self.task,
+                "policy": "random" if name == "random" else str(self.path("policies", name)),
+                "action_space": c.action_space if name == "random" else None,
+                "image_size": c.image_size,
+            },
+            "profile eval",
+        )
 
     def _stage(self, name: str, output: Path, fn: Callable[[], Any]) -> None:
         if _done(output):
@@ -156,18 +238,9 @@ class Pipeline:
 
     def embed(self) -> None:
         from eil.embed.encode import encode, save_embeddings
-        from eil.embed.train import EmbedTrainConfig, train
+        from eil.embed.train import train
 
-        cfg = validate(
-            EmbedTrainConfig,
-            {
-                **self.profile.embed,
-                "data": self.path("data", "extraneous.h5"),
-                "val_data": self.path("data", "heldout.h5"),
-                "device": self.device,
-            },
-            "profile embed",
-        )
+        cfg = self._embed_config()
         self._stage(
             "embed train",
             self.path("embed", "encoder.pt"),
@@ -176,18 +249,9 @@ class Pipeline:
         data = self.path("data", "extraneous.h5")
         encoder = "embed"
         if self.profile.temporal:
-            from eil.embed.temporal import TemporalConfig, train_temporal
+            from eil.embed.temporal import train_temporal
 
-            tcfg = validate(
-                TemporalConfig,
-                {
-                    **self.profile.temporal,
-                    "encoder": self.path("embed"),
-                    "data": data,
-                    "val_data": self.path("data", "heldout.h5"),
-                },
-                "profile temporal",
-            )
+            tcfg = self._temporal_config()
             self._stage(
                 "embed temporal",
                 self.path("temporal", "temporal.pt"),
@@ -214,29 +278,15 @@ class Pipeline:
                 "uva",
                 embeddings=self.path("embeddings.npz"),
                 force=True,
-                options=self.profile.align,
+                options=self._align_options(),
             ),
         )
 
     def policies(self) -> None:
-        from eil.policy.train import BCTrainConfig, train_policy
+        from eil.policy.train import train_policy
 
-        runs = {
-            "eil": (self.path("data", "extraneous.h5"), self.path("align", "selection.npz")),
-            "bc": (self.path("data", "extraneous.h5"), None),
-            "oracle": (self.path("data", "perfect.h5"), None),
-        }
-        for name, (data, selection) in runs.items():
-            cfg = validate(
-                BCTrainConfig,
-                {
-                    **self.profile.policy,
-                    "data": data,
-                    "selection": selection,
-                    "device": self.device,
-                },
-                "profile policy",
-            )
+        for name in self.POLICIES:
+            cfg = self._policy_config(name)
             out = self.path("policies", name)
             self._stage(
                 f"train {name}",
@@ -245,22 +295,10 @@ class Pipeline:
             )
 
     def evaluate(self) -> None:
-        from eil.policy.evaluate import EvalConfig, evaluate
+        from eil.policy.evaluate import evaluate
 
-        c = self.profile.collect
-        for name in ("eil", "bc", "oracle", "random"):
-            policy = "random" if name == "random" else str(self.path("policies", name))
-            cfg = validate(
-                EvalConfig,
-                {
-                    **self.profile.eval,
-                    "task": self.task,
-                    "policy": policy,
-                    "action_space": c.action_space if name == "random" else None,
-                    "image_size": c.image_size,
-                },
-                "profile eval",
-            )
+        for name in (*self.POLICIES, "random"):
+            cfg = self._eval_config(name)
             out = self.path("eval", name)
             self._stage(
                 f"eval {name}",

@@ -298,6 +298,32 @@ def test_random_policy_eval(tmp_path):
     assert "deviation" in report and report["success_rate"]["mean"] == 0.0
 
 
+@pytest.mark.parametrize(
+    "stage, settings, message",
+    [
+        ("policy", {"stepz": 5}, "stepz"),
+        ("align", {"lookahed": 20}, "lookahed"),
+        ("temporal", {"target": "speed"}, "target"),
+        ("eval", {"episodes": 0}, "episodes"),
+    ],
+)
+def test_pipeline_refuses_bad_settings_before_any_stage(tmp_path, stage, settings, message):
+    """A profile's bad setting for a late stage fails at once, naming it, before the data
+    are collected (not after the stages before it have run for minutes)."""
+    import yaml
+
+    from eil.config import CONFIG_DIR
+
+    raw = yaml.safe_load((CONFIG_DIR / "profiles" / "tiny.yaml").read_text())
+    raw["tasks"] = {"reach": {stage: settings}}
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    r = run_eil("run", "--task", "reach", "--profile", path, "--out", tmp_path / "run")
+    assert r.returncode == 2, r.stderr[-2000:]
+    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "run" / "data").exists()
+
+
 def test_pipeline_end_to_end_tiny(tmp_path):
     """Every stage on the tiny profile: artifacts, the table, and reuse on rerun."""
     out = tmp_path / "run"
