@@ -37,6 +37,10 @@ class LazyBar:
             self.bar.set_postfix(refresh=False, **postfix)
         self.bar.update(n)
 
+    def update_to(self, n: int, **postfix) -> None:
+        """Move to position ``n`` (a resumed run starts past 0)."""
+        self.update(n - (self.bar.n if self.bar is not None else 0), **postfix)
+
     def __enter__(self):
         return self
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import typer
@@ -34,8 +33,6 @@ def collect(
 ) -> None:
     """Collect demonstrations: scripted on the sim (with labelled extraneous segments), or
     teleoperated (--teleop) on the Franka or the sim with the six discrete moves."""
-    from tqdm import tqdm
-
     from eil.data.collect import collect as run_collect
     from eil.data.collect import make_config
     from eil.data.dataset import Dataset, check_writable
@@ -66,7 +63,7 @@ def collect(
         render=render,
         seed=seed,
     )
-    with tqdm(total=episodes, unit="ep", desc=f"collect {task}", file=sys.stderr) as bar:
+    with LazyBar(total=episodes, unit="ep", desc=f"collect {task}") as bar:
         run_collect(config, out, workers=workers, force=force, progress=lambda ep: bar.update(1))
     with Dataset(out) as ds:
         _print_summary(ds.summary())

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import typer
@@ -48,8 +47,6 @@ def embed_train(
     resume: bool = typer.Option(False, "--resume"),
 ) -> None:
     """Train an encoder with TCC (or the TCN baseline) and report alignment metrics."""
-    from tqdm import tqdm
-
     from eil.config import validate_options
     from eil.embed.train import EmbedTrainConfig, train
 
@@ -57,12 +54,10 @@ def embed_train(
     for path in (cfg.data, cfg.val_data):
         if path is not None and not path.is_file():
             raise EilError(f"{path}: no such file")
-    with tqdm(total=cfg.steps, unit="step", desc=f"embed {cfg.loss}", file=sys.stderr) as bar:
+    with LazyBar(total=cfg.steps, unit="step", desc=f"embed {cfg.loss}") as bar:
 
         def step(i: int, value: float) -> None:
-            bar.n = i
-            bar.set_postfix(loss=f"{value:.4f}", refresh=False)
-            bar.refresh()
+            bar.update_to(i, loss=f"{value:.4f}")
 
         metrics = train(cfg, out, force=force, resume=resume, on_step=step)
     val = metrics.get("val", {})
@@ -122,8 +117,6 @@ def embed_encode(
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Embed every frame of a dataset: one (T_i, D) array per demo."""
-    from tqdm import tqdm
-
     from eil.data.dataset import Dataset, check_writable
     from eil.embed.encode import encode, load_checked, save_embeddings
 
@@ -131,7 +124,7 @@ def embed_encode(
     with Dataset(data) as ds:
         n = len(ds)
     loaded = load_checked(encoder, data)  # errors come before the progress bar
-    with tqdm(total=n, unit="demo", desc="encode", file=sys.stderr) as bar:
+    with LazyBar(total=n, unit="demo", desc="encode") as bar:
         embs = encode(encoder, data, on_demo=lambda i: bar.update(1), loaded=loaded)
     save_embeddings(out, embs, data, str(encoder))
     print(f"wrote {out}: {len(embs)} demos, D = {embs[0].shape[1]}")
