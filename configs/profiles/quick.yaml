@@ -66,12 +66,13 @@ tasks:
       aux: remaining
       aux_readout: embedding
     temporal:
-      # so a causal GRU reads each demo's frame embeddings and gripper state in order and is
-      # fitted to the contact target (eil/embed/targets.py: the way to the first touch of
-      # the table, the share of the travel there still to come, the height; from recorded
-      # proprioception, no labels). UVA on its outputs: 4.6 % / 87.6 % (seeds 1, 2: 3.8 % /
-      # 89.8 %, 4.3 % / 89.4 %). The gripper state alone does as well (4.5 % / 90.3 %),
-      # the frame embeddings alone a little worse (4.1 % / 86.6 %); README, Status.
+      # A causal GRU (eil/embed/temporal.py) therefore reads each demo's frame embeddings
+      # and gripper state in order and is fitted to the contact target (eil/embed/targets.py:
+      # the way to the first touch of the table, the share of the travel there still to
+      # come, the height; from recorded proprioception, no labels). UVA on its outputs:
+      # 4.6 % / 87.6 % (seeds 1, 2: 3.8 % / 89.8 %, 4.3 % / 89.4 %). The gripper state alone
+      # does as well (4.5 % / 90.3 %), the frame embeddings alone a little worse (4.1 % /
+      # 86.6 %); README, Status.
       target: contact
       inputs: embedding-state
     align:
