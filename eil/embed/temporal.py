@@ -151,6 +151,8 @@ def train_temporal(
     mean, std = allstates.mean(0), np.maximum(allstates.std(0), 1e-6)
     seqs = _inputs(cfg.inputs, embs, states, mean, std)
     targets = _targets(cfg, states)
+    # padding comes after each demo's last frame, and the GRU is causal: it never reaches
+    # the output of a real frame (and the loss leaves padded frames out)
     x, valid = _padded(seqs)
     y, _ = _padded(targets)
 
