@@ -147,8 +147,10 @@ def test_every_aux_option_has_a_target():
 
     options = set(get_args(EmbedTrainConfig.model_fields["aux"].annotation))
     assert options == {"none", *TARGETS}
+    from eil.embed.targets import TargetName
     from eil.embed.temporal import TemporalConfig
 
+    assert set(get_args(TargetName)) == set(TARGETS)
     assert set(get_args(TemporalConfig.model_fields["target"].annotation)) == set(TARGETS)
 
 
@@ -324,7 +326,7 @@ def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path):
     """Fitted on a dataset, the head regresses its target far better than the target's own
     spread; its run encodes datasets and aligns them like a frame encoder's."""
     from eil.embed.encode import encode
-    from eil.embed.temporal import TemporalConfig, encode_temporal, train_temporal
+    from eil.embed.temporal import TemporalConfig, encode_temporal, load_blob, train_temporal
 
     train(_cfg(data["cont"]), tmp_path / "enc")
     cfg = TemporalConfig(
@@ -339,7 +341,7 @@ def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path):
     embs = encode(tmp_path / "tmp", data["cont"])
     frames = encode(tmp_path / "enc", data["cont"])
     assert [e.shape for e in embs] == [(len(f), 5) for f in frames]
-    again = encode_temporal(tmp_path / "tmp" / "temporal.pt", data["cont"], frames)
+    again = encode_temporal(load_blob(tmp_path / "tmp" / "temporal.pt"), data["cont"], frames)
     assert all(np.array_equal(a, b) for a, b in zip(embs, again, strict=True))
     r = run_eil(
         "align",

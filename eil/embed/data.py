@@ -46,6 +46,11 @@ def check_compatible(config: EncoderConfig, path: Path, spec: dict, what: str) -
         )
 
 
+def gripper_states(ep) -> np.ndarray:
+    """(T, 6) float32: one episode's gripper position and velocity (raw)."""
+    return np.concatenate([ep.obs("ee_pos"), ep.obs("ee_vel")], axis=1).astype(np.float32)
+
+
 def load_demos(path: Path, need_actions: bool, indices: list[int] | None = None) -> list[Demo]:
     demos = []
     with Dataset(path) as ds:
@@ -54,12 +59,12 @@ def load_demos(path: Path, need_actions: bool, indices: list[int] | None = None)
             if need_actions and not ep.has("actions"):
                 raise EilError(f"{path}: demo_{i} has no actions (needed by these inputs)")
             actions = torch.from_numpy(ep.actions) if ep.has("actions") else None
-            states = np.concatenate([ep.obs("ee_pos"), ep.obs("ee_vel")], axis=1)
+            states = gripper_states(ep)
             demos.append(
                 Demo(
                     rgb=torch.from_numpy(ep.rgb[()]),
                     actions=actions,
-                    states=torch.from_numpy(states.astype(np.float32)),
+                    states=torch.from_numpy(states),
                     extraneous=ep.extraneous if ep.has("extraneous") else None,
                 )
             )

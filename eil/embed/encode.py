@@ -21,9 +21,9 @@ from eil.embed.temporal import encode_temporal, is_temporal, load_blob
 def load_checked(run: Path, dataset: Path, device: str = "cpu") -> tuple:
     """The frame encoder of ``run`` (of a temporal run: the one its head reads), after
     checking it fits ``dataset`` (actions, image size)."""
-    if is_temporal(run):
+    if is_temporal(run):  # the head rides along, so encode() need not load it again
         outer = load_blob(run)
-        blob = {**outer["encoder"], "path": outer["path"]}
+        blob = {**outer["encoder"], "path": outer["path"], "temporal": outer}
     else:
         blob = checkpoint.load_blob(run)
     model, blob = checkpoint.model_from_blob(blob, device)
@@ -57,7 +57,9 @@ def encode(
         out.append(torch.cat(parts).numpy().astype(np.float32))
         if on_demo is not None:
             on_demo(i)
-    return encode_temporal(run, dataset, out) if is_temporal(run) else out
+    if "temporal" in blob:
+        return encode_temporal(blob["temporal"], dataset, out)
+    return out
 
 
 def save_embeddings(path: Path, embeddings: list[np.ndarray], dataset: Path, encoder: str) -> Path:

@@ -23,8 +23,12 @@ targets are of order one.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Literal
 
 import torch
+
+# the names of the targets below, for configs (a test keeps them equal to TARGETS' keys)
+TargetName = Literal["progress", "hindsight", "hindsight-next", "remaining", "contact"]
 
 UNIT_M = 0.1
 

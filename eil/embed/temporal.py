@@ -32,20 +32,19 @@ from eil import EilError, __version__
 from eil import checkpoint as files
 from eil.config import Strict
 from eil.data.dataset import Dataset, checksum
-from eil.embed.targets import aux_target, target_parts, target_width
+from eil.embed.data import check_compatible, dataset_spec, gripper_states
+from eil.embed.targets import TargetName, aux_target, target_parts, target_width
 from eil.runs import RunDir
 
 FORMAT = "eil-temporal/1"
 FILE = "temporal.pt"
-
-Target = Literal["progress", "hindsight", "hindsight-next", "remaining", "contact"]
 
 
 class TemporalConfig(Strict):
     encoder: Path  # the frame encoder's run folder or .pt
     data: Path  # the demos to fit the head on (those to be aligned)
     val_data: Path | None = None  # demos to score the fit on (RMSE only)
-    target: Target = "contact"
+    target: TargetName = "contact"
     # what the GRU reads each frame: the frame embedding, the gripper state (position and
     # velocity, standardised), or both
     inputs: Literal["embedding", "embedding-state", "state"] = "embedding-state"
@@ -78,10 +77,7 @@ def is_temporal(path: Path) -> bool:
 def _states(dataset: Path) -> list[np.ndarray]:
     """Per demo (T, 6): gripper position and velocity."""
     with Dataset(dataset) as ds:
-        return [
-            np.concatenate([ep.obs("ee_pos"), ep.obs("ee_vel")], axis=1).astype(np.float32)
-            for ep in ds
-        ]
+        return [gripper_states(ep) for ep in ds]
 
 
 def _inputs(kind: str, embs: list[np.ndarray], states: list[np.ndarray], mean, std) -> list:
@@ -140,7 +136,8 @@ def train_temporal(
         raise EilError(f"{cfg.encoder}: is a temporal run; give the frame encoder it was fitted on")
     loaded = load_checked(cfg.encoder, cfg.data)  # errors before the run folder exists
     if cfg.val_data is not None:
-        load_checked(cfg.encoder, cfg.val_data)
+        where = f"encoder {loaded[1]['path']}"
+        check_compatible(loaded[0].config, cfg.val_data, dataset_spec(cfg.val_data), where)
     states = _states(cfg.data)
     if len(states) < 2:
         raise EilError(f"{cfg.data}: needs at least 2 demos, got {len(states)}")
@@ -245,11 +242,10 @@ def load_blob(path: Path) -> dict:
     return files.read(path, FORMAT, "temporal head", FILE)
 
 
-def encode_temporal(path: Path, dataset: Path, frame_embeddings: list[np.ndarray]) -> list:
-    """The head's outputs for every demo of ``dataset``, from the demos' embeddings by the
-    frame encoder the head carries (``eil.embed.encode.encode`` computes them and calls
-    this)."""
-    blob = load_blob(path)
+def encode_temporal(blob: dict, dataset: Path, frame_embeddings: list[np.ndarray]) -> list:
+    """The outputs of the head in ``blob`` (``load_blob``) for every demo of ``dataset``,
+    from the demos' embeddings by the frame encoder the head carries
+    (``eil.embed.encode.encode`` computes them and calls this)."""
     cfg = blob["config"]
     head = TemporalHead(blob["in_dim"], cfg["hidden"], target_width(cfg["target"]))
     head.load_state_dict(blob["head"])

@@ -19,7 +19,7 @@ from eil.embed import checkpoint
 from eil.embed.data import Demo, check_compatible, dataset_spec, load_demos, state_stats
 from eil.embed.encoders import Embedder, EncoderConfig, Inputs
 from eil.embed.metrics import alignment_metrics
-from eil.embed.targets import aux_target, target_width
+from eil.embed.targets import TargetName, aux_target, target_width
 from eil.embed.tcc import tcc_loss, tcn_loss
 from eil.runs import RunDir
 from eil.training import plot_history, resolve_device, run_training
@@ -47,7 +47,7 @@ class EmbedTrainConfig(Strict):
     augment_shift: int = Field(0, ge=0)  # random image shift of up to this many pixels
     # optional self-supervised auxiliary regressed from the embedding, from the recorded
     # gripper positions (no labels); the targets are described in eil/embed/targets.py
-    aux: Literal["none", "progress", "hindsight", "hindsight-next", "remaining", "contact"] = "none"
+    aux: Literal["none", TargetName] = "none"
     aux_weight: float = Field(1.0, ge=0)
     # how the auxiliary is read from the embedding: a learned linear head, or the first
     # dimensions of the embedding itself (so distances in the embedding, which UVA uses,
