@@ -1,7 +1,9 @@
 import os
 import signal
 import subprocess
+import sys
 import time
+import weakref
 
 import h5py
 import pytest
@@ -99,6 +101,26 @@ def test_ctrl_c_leaves_nothing_behind(tmp_path):
     time.sleep(0.5)
     ps = subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout
     assert str(out) not in ps
+
+
+def test_ctrl_c_that_python_swallows_still_stops_the_work(monkeypatch):
+    """Python drops an exception raised in a weakref callback; a Ctrl-C landing there (seen
+    in CI, in the executor's bookkeeping) must still stop the next progress update."""
+    import eil.cli as cli
+
+    monkeypatch.setattr(cli, "_interrupted", False)
+    dropped = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda info: dropped.append(info.exc_type))
+
+    class Owner:
+        pass
+
+    owner = Owner()
+    ref = weakref.ref(owner, lambda _: cli._on_sigint(signal.SIGINT, None))
+    del owner  # the callback raises KeyboardInterrupt, which Python drops
+    assert ref() is None and dropped == [KeyboardInterrupt]
+    with cli.LazyBar(total=3, disable=True) as bar, pytest.raises(KeyboardInterrupt):
+        bar.update()
 
 
 def test_help_lists_commands():

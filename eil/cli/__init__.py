@@ -6,6 +6,7 @@ Ctrl-C exits with 130 after cleaning up.
 
 from __future__ import annotations
 
+import signal
 import sys
 
 import typer
@@ -21,6 +22,30 @@ app = typer.Typer(
 )
 
 
+_interrupted = False
+
+
+def _on_sigint(signum, frame) -> None:
+    """Ctrl-C: remember it, then raise as Python does. Python drops an exception raised
+    inside a weakref callback or a ``__del__`` (it prints "Exception ignored"), so a Ctrl-C
+    that lands there would be lost; the flag lets the next progress update raise it again."""
+    global _interrupted
+    _interrupted = True
+    raise KeyboardInterrupt
+
+
+def _unraisable(info) -> None:
+    """The swallowed Ctrl-C is handled by the flag; say nothing of it (other dropped
+    exceptions print as Python prints them)."""
+    if not (_interrupted and isinstance(info.exc_value, KeyboardInterrupt)):
+        sys.__unraisablehook__(info)
+
+
+def raise_if_interrupted() -> None:
+    if _interrupted:
+        raise KeyboardInterrupt
+
+
 class LazyBar:
     """A tqdm bar that appears on its first update, so that input errors, found before any
     work starts, print alone."""
@@ -31,6 +56,7 @@ class LazyBar:
     def update(self, n: int = 1, **postfix) -> None:
         from tqdm import tqdm
 
+        raise_if_interrupted()  # a Ctrl-C that Python swallowed stops the work here
         if self.bar is None:
             self.bar = tqdm(file=sys.stderr, **self.kw)
         if postfix:
@@ -56,9 +82,13 @@ from eil.cli import data, embed, align, policy, deploy, pipeline  # noqa: E402, 
 
 
 def main() -> None:
+    signal.signal(signal.SIGINT, _on_sigint)
+    sys.unraisablehook = _unraisable
     try:
         # non-standalone: typer returns an exit code (130 after Ctrl-C) instead of exiting
         code = app(standalone_mode=False)
+        if _interrupted:  # swallowed, and the work ended before a progress update saw it
+            code = 130
         if isinstance(code, int) and code != 0:
             if code == 130:
                 print("interrupted (no half-written file is left behind)", file=sys.stderr)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from eil.cli import app
+from eil.cli import app, raise_if_interrupted
 
 
 @app.command("run")
@@ -20,8 +20,12 @@ def run_pipeline(
     """The whole pipeline: collect, embed, align (UVA), train EIL/BC/Oracle, evaluate."""
     from eil.pipeline import Pipeline, load_profile
 
+    def say(line: str) -> None:
+        raise_if_interrupted()  # between stages: a Ctrl-C that Python swallowed stops here
+        print(line)
+
     prof = load_profile(profile)
-    result = Pipeline(task, prof, out, force=force, device=device).run()
+    result = Pipeline(task, prof, out, force=force, device=device, log=say).run()
     print()
     print(result["table"])
     print(f"wrote {out}/results.md, results.json")
