@@ -57,6 +57,12 @@ class TaskConfig(Strict):
     name: str
     episode_steps: int = Field(50, ge=1, le=1000)
     success_threshold_m: float = Field(0.05, gt=0)
+    # Reach and Push: "reached" succeeds when the distance falls under the threshold at any
+    # step within the time limit, as in panda-gym (whose 0.05 m threshold the paper uses:
+    # its episodes end there) and the paper's real-robot runs ("reach a success state within
+    # the time limit"); "final" only when it is under the threshold at the last step (a cube
+    # pushed through the goal and on fails). Both are reported. Stir has its own rule.
+    success_at: Literal["reached", "final"] = "reached"
     centre: tuple[float, float, float] = (0.5, 0.0, 0.0)
     step_m: dict[Literal["continuous", "discrete"], float] = {"continuous": 0.05, "discrete": 0.02}
     expert_max_step_m: float = Field(0.03, gt=0)

@@ -327,7 +327,11 @@ class Pipeline:
             "task": self.task,
             "profile": self.profile.name,
             "methods": {
-                k: {"success_rate": v["success_rate"], "min_distance": v["min_distance"]}
+                k: {
+                    key: v[key]
+                    for key in ("success_rate", "final_success_rate", "min_distance", "deviation")
+                    if key in v
+                }
                 for k, v in reports.items()
             },
             "alignment": overall,

@@ -243,6 +243,12 @@ def test_eval_cli_report_and_errors(data, tmp_path):
     assert "| method | success (%) | min distance (cm) |" in r.stdout
     report = json.loads((tmp_path / "e" / "report.json").read_text())
     assert len(report["success_rate"]["per_seed"]) == 2 and len(report["per_episode"]) == 4
+    assert report["success_at"] == "reached" and "success at the end (%)" in r.stdout
+    ends = [e["success_final"] for e in report["per_episode"]]
+    assert report["final_success_rate"]["per_seed"] == [
+        float(ends[0] + ends[1]) / 2,
+        float(ends[2] + ends[3]) / 2,
+    ]
     assert report["max_steps"] == 60  # 1.2 x Reach's 50 steps
     assert (tmp_path / "e" / "rollout_00.mp4").stat().st_size > 0
     # a continuous policy on another task, and a corrupt checkpoint: clear errors, no run
@@ -355,6 +361,8 @@ def test_pipeline_end_to_end_tiny(tmp_path):
         assert row in table
     results = json.loads((out / "results.json").read_text())
     assert set(results["methods"]) == {"Random", "BC", "EIL", "Oracle"}
+    assert all("final_success_rate" in m for m in results["methods"].values())  # Reach
+    assert "success at the end (%)" in table
     # EIL trained on what UVA kept, BC on everything
     eil = json.loads((out / "policies/eil/metrics.json").read_text())["train_frames"]
     bc = json.loads((out / "policies/bc/metrics.json").read_text())["train_frames"]

@@ -113,10 +113,21 @@ def test_reach_and_push_metrics():
     traj = np.array([[0.3, 0, 0], [0.01, 0, 0], [0.04, 0, 0]])
     m = reach.metrics(traj, None)
     assert m["success"] and m["min_distance"] == pytest.approx(0.01)
+    assert m["reached"] and m["success_final"]
+    # the cube passes the goal (its height does not count) and is pushed on: reached, but not
+    # there at the end; which one is "success" is the task's success_at
+    through = np.array([[0.2, 0, 0], [0.03, 0, 0.1], [0.06, 0, 0]])
     push = Push(load_task_config("push"))
     push.goal = np.zeros(3)
-    m = push.metrics(np.zeros((3, 3)), np.array([[0.2, 0, 0], [0.03, 0, 0.1], [0.06, 0, 0]]))
-    assert not m["success"] and m["min_distance"] == pytest.approx(0.03)
+    m = push.metrics(np.zeros((3, 3)), through)
+    assert m["success"] and m["reached"] and not m["success_final"]
+    assert m["min_distance"] == pytest.approx(0.03) and m["final_distance"] == pytest.approx(0.06)
+    strict = Push(load_task_config("push").model_copy(update={"success_at": "final"}))
+    strict.goal = np.zeros(3)
+    m = strict.metrics(np.zeros((3, 3)), through)
+    assert not m["success"] and m["reached"]
+    never = push.metrics(np.zeros((2, 3)), np.array([[0.2, 0, 0], [0.07, 0, 0]]))
+    assert not never["success"] and not never["reached"]
 
 
 def test_task_config_errors_name_the_key(tmp_path):

@@ -109,6 +109,11 @@ def evaluate(
         "runtime": agent.runtime,
         "per_episode": [e for eps in per_seed for e in eps],
     }
+    if "success_final" in per_seed[0][0]:  # Reach, Push: the stricter reading as well
+        report["success_at"] = task_cfg.success_at
+        report["final_success_rate"] = _summary(
+            [np.mean([e["success_final"] for e in eps]) for eps in per_seed]
+        )
     if cfg.task == "stir":
         report["deviation"] = _summary([np.mean([e["deviation"] for e in eps]) for eps in per_seed])
     run.write_json("config.json", cfg.model_dump())
@@ -123,14 +128,19 @@ def _pm(s: dict, scale: float = 1.0, digits: int = 1) -> str:
 
 def format_results(reports: dict[str, dict], extraneous: dict[str, str] | None = None) -> str:
     """Markdown table in the paper's format: success (%) and minimum distance (cm), mean +-
-    std over seeds (Stir: deviation (cm) as well); optionally the extraneous share."""
+    std over seeds (Reach, Push: success at the last step as well; Stir: deviation (cm));
+    optionally the extraneous share."""
     stir = any("deviation" in r for r in reports.values())
+    final = any("final_success_rate" in r for r in reports.values())
     cols = ["method", "success (%)", "min distance (cm)"]
+    cols += ["success at the end (%)"] if final else []
     cols += ["deviation (cm)"] if stir else []
     cols += ["extraneous share"] if extraneous else []
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for name, r in reports.items():
         cells = [name, _pm(r["success_rate"], 100), _pm(r["min_distance"], 100, 2)]
+        if final:
+            cells.append(_pm(r["final_success_rate"], 100) if "final_success_rate" in r else "-")
         if stir:
             cells.append(_pm(r["deviation"], 100, 2) if "deviation" in r else "-")
         if extraneous:

@@ -55,9 +55,14 @@ class Task(ABC):
         return None
 
     def _distance_metrics(self, d: np.ndarray) -> dict:
-        """Goal-reaching metrics from distances (T,): success at the end, minimum, final."""
+        """Goal-reaching metrics from distances (T,): success (``success_at``: reached at
+        any step, or at the last), both readings, the minimum and the final distance."""
+        threshold = self.config.success_threshold_m
+        reached, final = bool(d.min() < threshold), bool(d[-1] < threshold)
         return {
-            "success": bool(d[-1] < self.config.success_threshold_m),
+            "success": reached if self.config.success_at == "reached" else final,
+            "reached": reached,
+            "success_final": final,
             "min_distance": float(d.min()),
             "final_distance": float(d[-1]),
         }
