@@ -1,3 +1,5 @@
+import re
+
 import h5py
 import numpy as np
 import pytest
@@ -152,6 +154,10 @@ def test_every_aux_option_has_a_target():
 
     assert set(get_args(TargetName)) == set(TARGETS)
     assert set(get_args(TemporalConfig.model_fields["target"].annotation)) == set(TARGETS)
+    # the CLI's help names them by hand (importing torch there would slow every command)
+    for command in ("train", "temporal"):
+        words = set(re.split(r"[^\w-]+", run_eil("embed", command, "--help").stdout))
+        assert set(TARGETS) <= words, (command, set(TARGETS) - words)
 
 
 def test_contact_target_follows_the_approach_then_the_travel_at_the_table():
