@@ -12,10 +12,12 @@ extraneous:
   away_steps: 10
   back_steps: 10
   start: [5, 30]
-# A closer camera than the other tasks' (which see the whole table): from there the 4 cm
-# cube is 2-3 pixels of an 84 px image and mostly hidden behind the gripper; from here it
-# is about 5.
+# A low camera in front of the table, not the other tasks' (which see the whole table from
+# above: there the 4 cm cube is 2-3 pixels of an 84 px image, mostly hidden behind the
+# gripper). From here it is seen beside the gripper while it is pushed. The quick profile's
+# Oracle succeeds in 24.0 % of episodes with it, against 10.7 % with the closer camera above
+# the table used before (eye [0.8, 0, 0.95]); BC 13.3 % against 0 % (README, Status).
 camera:
-  eye: [0.8, 0.0, 0.95]
+  eye: [1.1, 0.0, 0.5]
   target: [0.46, 0.0, 0.0]
   fov_deg: 45
