@@ -59,9 +59,12 @@ tasks:
   push:
     embed:
       # Push: gripper state as an input and the fraction of its way still to go, read from
-      # the embedding itself (held-out tau 0.58). UVA on these frame embeddings leaves 3.9 %
-      # extraneous frames and keeps only 41.7 % of the task frames: coming back down from an
-      # upward excursion looks like the first approach to the cube in any one frame.
+      # the embedding itself (held-out tau 0.58). The figures in this section were measured
+      # with the camera Push had before (above the table); with push.yaml's low front
+      # camera, UVA on the temporal head's outputs gives 4.2 % / 89.0 %. UVA on these frame
+      # embeddings leaves 3.9 % extraneous frames and keeps only 41.7 % of the task frames:
+      # coming back down from an upward excursion looks like the first approach to the cube
+      # in any one frame.
       inputs: image-action-state
       aux: remaining
       aux_readout: embedding
