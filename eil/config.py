@@ -57,12 +57,6 @@ class TaskConfig(Strict):
     name: str
     episode_steps: int = Field(50, ge=1, le=1000)
     success_threshold_m: float = Field(0.05, gt=0)
-    # Reach and Push: "reached" succeeds when the distance falls under the threshold at any
-    # step within the time limit, as in panda-gym (whose 0.05 m threshold the paper uses:
-    # its episodes end there) and the paper's real-robot runs ("reach a success state within
-    # the time limit"); "final" only when it is under the threshold at the last step (a cube
-    # pushed through the goal and on fails). Both are reported. Stir has its own rule.
-    success_at: Literal["reached", "final"] = "reached"
     centre: tuple[float, float, float] = (0.5, 0.0, 0.0)
     step_m: dict[Literal["continuous", "discrete"], float] = {"continuous": 0.05, "discrete": 0.02}
     expert_max_step_m: float = Field(0.03, gt=0)
@@ -70,7 +64,18 @@ class TaskConfig(Strict):
     camera: CameraConfig = CameraConfig()
 
 
-class ReachConfig(TaskConfig):
+class GoalTaskConfig(TaskConfig):
+    """A task whose success is a distance to a goal under ``success_threshold_m`` (Reach,
+    Push)."""
+
+    # "reached": under the threshold at any step within the time limit, as in panda-gym
+    # (whose 0.05 m threshold the paper uses: its episodes end there) and the paper's
+    # real-robot runs ("reach a success state within the time limit"); "final": under it at
+    # the last step (a cube pushed through the goal and on fails). Both are reported.
+    success_at: Literal["reached", "final"] = "reached"
+
+
+class ReachConfig(GoalTaskConfig):
     name: Literal["reach"] = "reach"
     goal_low: tuple[float, float, float] = (-0.15, -0.15, 0.05)
     goal_high: tuple[float, float, float] = (0.15, 0.15, 0.30)
@@ -82,7 +87,7 @@ class ReachConfig(TaskConfig):
     arrive_fraction: float = Field(0.85, gt=0, le=1)
 
 
-class PushConfig(TaskConfig):
+class PushConfig(GoalTaskConfig):
     name: Literal["push"] = "push"
     cube_size_m: float = 0.04
     cube_mass_kg: float = 0.5

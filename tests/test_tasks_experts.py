@@ -143,3 +143,9 @@ def test_task_config_errors_name_the_key(tmp_path):
         load_task_config("reach", bad)
     with pytest.raises(EilError, match="unknown task"):
         load_task_config("fold")
+    bad.write_text("success_at: sometime\n")
+    with pytest.raises(EilError, match="key 'success_at'"):
+        load_task_config("reach", bad)
+    bad.write_text("success_at: final\n")  # Stir's success is its own rule
+    with pytest.raises(EilError, match="unknown key 'success_at'"):
+        load_task_config("stir", bad)
