@@ -13,7 +13,7 @@ import numpy as np
 from pydantic import Field
 
 from eil import EilError
-from eil.config import Strict, load_task_config
+from eil.config import GoalTaskConfig, Strict, load_task_config
 from eil.data.collect import episode_seeds
 from eil.robots.actions import ActionSpace
 from eil.robots.loop import run_episode
@@ -109,7 +109,7 @@ def evaluate(
         "runtime": agent.runtime,
         "per_episode": [e for eps in per_seed for e in eps],
     }
-    if "success_final" in per_seed[0][0]:  # Reach, Push: the stricter reading as well
+    if isinstance(task_cfg, GoalTaskConfig):  # Reach, Push: the stricter reading as well
         report["success_at"] = task_cfg.success_at
         report["final_success_rate"] = _summary(
             [np.mean([e["success_final"] for e in eps]) for eps in per_seed]

@@ -11,7 +11,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from eil.config import PushConfig, ReachConfig, StirConfig, TaskConfig
+from eil.config import GoalTaskConfig, PushConfig, ReachConfig, StirConfig, TaskConfig
+
+
+def goal_metrics(d: np.ndarray, config: GoalTaskConfig) -> dict:
+    """Reach and Push metrics from distances to the goal (T,): success (``success_at``:
+    reached at any step, or at the last), both readings, the minimum and the final distance."""
+    threshold = config.success_threshold_m
+    reached, final = bool(d.min() < threshold), bool(d[-1] < threshold)
+    return {
+        "success": reached if config.success_at == "reached" else final,
+        "reached": reached,
+        "success_final": final,
+        "min_distance": float(d.min()),
+        "final_distance": float(d[-1]),
+    }
 
 
 @dataclass
@@ -54,19 +68,6 @@ class Task(ABC):
     def object_position(self) -> np.ndarray | None:
         return None
 
-    def _distance_metrics(self, d: np.ndarray) -> dict:
-        """Goal-reaching metrics from distances (T,): success (``success_at``: reached at
-        any step, or at the last), both readings, the minimum and the final distance."""
-        threshold = self.config.success_threshold_m
-        reached, final = bool(d.min() < threshold), bool(d[-1] < threshold)
-        return {
-            "success": reached if self.config.success_at == "reached" else final,
-            "reached": reached,
-            "success_final": final,
-            "min_distance": float(d.min()),
-            "final_distance": float(d[-1]),
-        }
-
     @abstractmethod
     def metrics(self, ee_pos: np.ndarray, object_pos: np.ndarray | None) -> dict:
         """Episode metrics from trajectories ``ee_pos`` (T, 3) and ``object_pos`` (T, 3)."""
@@ -101,7 +102,7 @@ class Reach(Task):
         return {"goal": self.goal.copy()}
 
     def metrics(self, ee_pos, object_pos):
-        return self._distance_metrics(np.linalg.norm(ee_pos - self.goal, axis=1))
+        return goal_metrics(np.linalg.norm(ee_pos - self.goal, axis=1), self.config)
 
 
 class Push(Task):
@@ -146,7 +147,8 @@ class Push(Task):
         return TaskState(goal=self.goal.copy(), object_pos=self.object_position())
 
     def metrics(self, ee_pos, object_pos):
-        return self._distance_metrics(np.linalg.norm(object_pos[:, :2] - self.goal[:2], axis=1))
+        d = np.linalg.norm(object_pos[:, :2] - self.goal[:2], axis=1)
+        return goal_metrics(d, self.config)
 
 
 class Stir(Task):
