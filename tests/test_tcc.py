@@ -41,7 +41,9 @@ def test_tcc_matches_numpy_reference():
         assert abs(ours - ref) / abs(ref) < 1e-6
 
 
-def test_progress_ordered_embeddings_score_lower_than_shuffled():
+def test_regression_loss_prefers_progress_order_to_a_shuffle():
+    """The regression form predicts a frame's time: shuffling frames within a video (same
+    points, other times) must cost more than the order that follows progress."""
     rng = np.random.default_rng(1)
     b, f = 4, 16
     times = np.tile(np.linspace(0, 1, f, endpoint=False), (b, 1))
@@ -52,9 +54,29 @@ def test_progress_ordered_embeddings_score_lower_than_shuffled():
     good = tcc_loss(torch.tensor(ordered), t, 0.1, 1e-3).item()
     bad = tcc_loss(torch.tensor(shuffled), t, 0.1, 1e-3).item()
     assert good < bad
-    good_c = tcc_loss(torch.tensor(ordered), t, 0.1, 1e-3, kind="classification").item()
-    bad_c = tcc_loss(torch.tensor(shuffled), t, 0.1, 1e-3, kind="classification").item()
-    assert good_c < bad_c
+
+
+def test_classification_loss_falls_as_videos_are_brought_together():
+    """The classification form's target is the frame's identity, not its time, so it cannot
+    see a within-video shuffle; what it rewards is frames of different videos at the same
+    progress lying close. Pull each video towards the videos' mean curve: the loss falls."""
+    rng = np.random.default_rng(2)
+    b, f = 4, 16
+    times = np.tile(np.linspace(0, 1, f, endpoint=False), (b, 1))
+    curve = np.stack([np.cos(3 * times), np.sin(3 * times), times], axis=-1)
+    videos = curve + 0.3 * rng.normal(size=curve.shape)
+    mean = videos.mean(axis=0, keepdims=True)
+    t = torch.tensor(times)
+    losses = [
+        tcc_loss(torch.tensor(mean + s * (videos - mean)), t, 0.1, kind="classification").item()
+        for s in (1.0, 0.5, 0.25, 0.1)
+    ]
+    assert all(a > b for a, b in zip(losses, losses[1:])), losses
+    # within-video order is invisible to it (a property, checked so the test above cannot
+    # be passed by a loss that secretly reads time)
+    shuffled = np.stack([videos[i, rng.permutation(f)] for i in range(b)])
+    same = tcc_loss(torch.tensor(shuffled), t, 0.1, kind="classification").item()
+    assert abs(same - losses[0]) < 1e-9 * abs(losses[0]) + 1e-12
 
 
 def test_tcn_loss_prefers_temporal_neighbours():
