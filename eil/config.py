@@ -18,7 +18,8 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # unknown keys and NaN / inf numbers are refused (an option of nan passes every bound)
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class ExtraneousConfig(Strict):
@@ -155,16 +156,74 @@ def validate_options(
 
 
 def read_yaml(path: Path) -> dict[str, Any]:
+    """The mapping a YAML config file holds (an empty file: {}), refused with one line
+    naming the file when it is not UTF-8 text, not valid YAML, not one mapping at the top
+    level, or expands (aliases) to more than ``MAX_YAML_NODES`` nodes."""
     path = Path(path)
     if not path.is_file():
         raise EilError(f"config file not found: {path}")
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise EilError(f"{path}: not a text file (byte {err.start} is not UTF-8)") from None
+    try:
+        loader = yaml.SafeLoader(text)  # refuses control characters here
+        try:
+            node = loader.get_single_node()
+            if node is not None:
+                _check_expansion(node, path)
+            data = loader.construct_document(node) if node is not None else None
+        finally:
+            loader.dispose()
     except yaml.YAMLError as err:
-        raise EilError(f"{path}: not valid YAML ({err.__class__.__name__})") from None
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise EilError(f"{path}: not valid YAML ({err.__class__.__name__}{where})") from None
+    except RecursionError:
+        raise EilError(f"{path}: nested too deeply to be a config") from None
+    if data is None:
+        return {}
     if not isinstance(data, dict):
-        raise EilError(f"{path}: expected a mapping at the top level")
+        raise EilError(f"{path}: expected a mapping at the top level, got a {type(data).__name__}")
     return data
+
+
+# A config's nodes once YAML aliases are expanded: the profiles and tasks have a few
+# hundred; 469 bytes of nested aliases ("billion laughs") expand to billions.
+MAX_YAML_NODES = 10_000
+
+
+def _check_expansion(root: yaml.Node, path: Path) -> None:
+    """Refuse a document that expands to more than ``MAX_YAML_NODES`` nodes or refers to
+    itself, counted on the composed graph (each alias once) without expanding it."""
+    size: dict[int, int] = {}  # id(node) -> nodes under it, itself included, expanded
+    on_path: set[int] = set()  # the nodes being counted, from the root down
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        children = _children(node)
+        if children_done:
+            on_path.discard(id(node))
+            size[id(node)] = 1 + sum(size[id(c)] for c in children)
+            if size[id(node)] > MAX_YAML_NODES:
+                raise EilError(
+                    f"{path}: expands to more than {MAX_YAML_NODES} YAML nodes (aliases "
+                    "repeating aliases?); a config is far smaller"
+                )
+        elif id(node) not in size:
+            if id(node) in on_path:
+                raise EilError(f"{path}: a YAML alias refers to the node it stands in")
+            on_path.add(id(node))
+            stack.append((node, True))
+            stack.extend((c, False) for c in children if id(c) not in size)
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
 
 
 def load_task_config(name: str, path: Path | None = None) -> TaskConfig:

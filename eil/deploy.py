@@ -3,8 +3,9 @@ control loop as evaluation, logging every command and an observation summary per
 
 The policy's action space, step and image size are checked against the robot and camera
 before anything connects. ``dry_run`` computes and logs every command (IK, safety clamps
-included) and sends none. Ctrl-C stops the arm and disconnects; the log written so far is
-kept.
+included) and sends none. Ctrl-C (and SIGTERM, through the CLI) stops the arm and
+disconnects; the log written so far is kept. Every exchange with the arm has a deadline
+(``DeployConfig``'s ``*_timeout_s``; motions: ``eil.hw.franka.motion_deadline_s``).
 """
 
 from __future__ import annotations
@@ -37,8 +38,14 @@ class DeployConfig(Strict):
     image_size: int = Field(84, ge=16)  # --policy random only
     dynamics_factor: float = Field(0.1, gt=0, le=1)
     fk_tolerance_m: float = Field(0.005, gt=0)
+    # deadlines talking to the arm (s): TCP connect, libfranka's handshake reply, franky's
+    # whole connect; a motion's own bound follows from its distance and dynamics_factor
+    connect_timeout_s: float = Field(3.0, gt=0, le=60)
+    handshake_timeout_s: float = Field(5.0, gt=0, le=60)
+    franky_connect_timeout_s: float = Field(10.0, gt=0, le=60)
     camera_serial: str | None = None
     runtime: Literal["auto", "onnx", "torch"] = "auto"  # policy inference (policy/agent.py)
+    allow_incomplete: bool = False  # a policy whose training did not finish: warn, not refuse
 
 
 def build(cfg: DeployConfig, command_log: Path | None = None):
@@ -51,7 +58,14 @@ def build(cfg: DeployConfig, command_log: Path | None = None):
         task_cfg = load_task_config(cfg.task or "reach")
         kind = cfg.action_space or "continuous"
         space = ActionSpace(kind, task_cfg.step_m[kind])
-    agent = make_agent(cfg.policy, space, cfg.image_size, seed=cfg.seed, runtime=cfg.runtime)
+    agent = make_agent(
+        cfg.policy,
+        space,
+        cfg.image_size,
+        seed=cfg.seed,
+        runtime=cfg.runtime,
+        allow_incomplete=cfg.allow_incomplete,
+    )
     task = cfg.task or agent.task or "reach"
     if agent.task is not None and agent.task != task:
         raise EilError(f"policy {cfg.policy} was trained on {agent.task}, not {task}")
@@ -75,6 +89,9 @@ def build(cfg: DeployConfig, command_log: Path | None = None):
             dynamics_factor=cfg.dynamics_factor,
             fk_tolerance_m=cfg.fk_tolerance_m,
             command_log=command_log,
+            connect_timeout_s=cfg.connect_timeout_s,
+            handshake_timeout_s=cfg.handshake_timeout_s,
+            franky_connect_timeout_s=cfg.franky_connect_timeout_s,
         )
     agent.check(robot)  # a mismatch is refused here, before any connection
     robot.dry_run = cfg.dry_run
@@ -100,9 +117,15 @@ def _step_record(i: int, step: Step) -> dict:
 
 
 def deploy(cfg: DeployConfig, out: Path, *, force: bool = False, on_step=None) -> dict:
-    run_path = Path(out)
     agent, robot, task = build(cfg, command_log=None)
-    run = RunDir(run_path, force=force)
+    policy = None if cfg.policy == "random" else Path(cfg.policy)
+    with RunDir(Path(out), force=force, inputs=(policy,)) as run:
+        report = _deploy(cfg, run, agent, robot, task, on_step)
+        run.mark_complete()
+    return report
+
+
+def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step) -> dict:
     if cfg.robot == "franka":
         robot.command_log = run.file("sent.jsonl")  # every command that reaches the arm
     run.write_json("config.json", cfg.model_dump())

@@ -16,18 +16,17 @@ stopped); ``force`` starts over. Profiles (``configs/profiles/*.yaml``) size eve
 
 from __future__ import annotations
 
-import json
-import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import Field, model_validator
 
 from eil import EilError
-from eil.config import CONFIG_DIR, Strict, validate
+from eil.config import CONFIG_DIR, Strict, read_yaml, validate
+from eil.files import atomic_output
+from eil.runs import RunDir, is_complete, read_json
 
 
 class CollectStage(Strict):
@@ -77,18 +76,16 @@ def load_profile(name_or_path: str) -> Profile:
     if not path.is_file():
         known = sorted(p.stem for p in (CONFIG_DIR / "profiles").glob("*.yaml"))
         raise EilError(f"unknown profile {name_or_path!r} (known: {', '.join(known)})")
-    try:
-        raw = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as err:
-        raise EilError(f"{path}: not valid YAML ({err})") from None
-    return validate(Profile, raw, str(path))
+    return validate(Profile, read_yaml(path), str(path))
 
 
 METHODS = {"random": "Random", "bc": "BC", "eil": "EIL", "oracle": "Oracle"}
 
 
-def _done(path: Path) -> bool:
-    return path.exists()
+def _done(output: Path) -> bool:
+    """A stage's file output exists (files are written atomically), or its run folder is
+    complete (a stage killed halfway is done again)."""
+    return output.exists() if output.suffix else is_complete(output)
 
 
 class Pipeline:
@@ -101,25 +98,32 @@ class Pipeline:
         force: bool = False,
         device: str = "auto",
         log: Callable[[str], None] = print,
+        inputs: tuple[Path, ...] = (),
     ):
+        """``inputs``: files the run reads besides its own (a profile YAML), which
+        ``force`` never deletes."""
         profile = profile.for_task(task)
         self.task, self.profile, self.out = task, profile, Path(out)
         self.device, self.say = device, log
         self._check_settings()  # a bad key fails now, not after the stages before it ran
-        if force and self.out.exists():
-            shutil.rmtree(self.out)
-        self.out.mkdir(parents=True, exist_ok=True)
+        info = {"task": task, "profile": profile.model_dump(mode="json")}
         marker = self.out / "pipeline.json"
-        info = {"task": task, "profile": profile.model_dump()}
-        if marker.exists():
-            previous = json.loads(marker.read_text())
+        again = self.out.is_dir() and any(self.out.iterdir()) and not force
+        if again:  # a rerun continues: checked before the folder is touched
+            if not marker.is_file():
+                raise EilError(
+                    f"{self.out} already exists and holds no eil run (no pipeline.json); "
+                    "choose another --out"
+                )
+            previous = read_json(marker)
             if previous != info:
                 raise EilError(
                     f"{self.out} holds a run of another task or profile "
-                    f"({previous['task']}, {previous['profile']['name']}); "
+                    f"({previous.get('task')}, {(previous.get('profile') or {}).get('name')}); "
                     "use --force or another --out"
                 )
-        marker.write_text(json.dumps(info, indent=2) + "\n")
+        self.folder = RunDir(self.out, force=force, resume=again, inputs=inputs)
+        self.folder.write_json("pipeline.json", info)
         self.timings: dict[str, float] = {}
 
     def path(self, *parts: str) -> Path:
@@ -243,7 +247,7 @@ class Pipeline:
         cfg = self._embed_config()
         self._stage(
             "embed train",
-            self.path("embed", "encoder.pt"),
+            self.path("embed"),
             lambda: train(cfg, self.path("embed"), force=True),
         )
         data = self.path("data", "extraneous.h5")
@@ -254,7 +258,7 @@ class Pipeline:
             tcfg = self._temporal_config()
             self._stage(
                 "embed temporal",
-                self.path("temporal", "temporal.pt"),
+                self.path("temporal"),
                 lambda: train_temporal(tcfg, self.path("temporal"), force=True),
             )
             encoder = "temporal"
@@ -271,7 +275,7 @@ class Pipeline:
 
         self._stage(
             "align",
-            self.path("align", "selection.npz"),
+            self.path("align"),
             lambda: align(
                 self.path("data", "extraneous.h5"),
                 self.path("align"),
@@ -290,7 +294,7 @@ class Pipeline:
             out = self.path("policies", name)
             self._stage(
                 f"train {name}",
-                out / "metrics.json",
+                out,
                 lambda cfg=cfg, out=out: train_policy(cfg, out, force=True),
             )
 
@@ -302,7 +306,7 @@ class Pipeline:
             out = self.path("eval", name)
             self._stage(
                 f"eval {name}",
-                out / "report.json",
+                out,
                 lambda cfg=cfg, out=out: evaluate(cfg, out, force=True),
             )
 
@@ -310,10 +314,10 @@ class Pipeline:
         from eil.policy.evaluate import format_results
 
         reports = {
-            label: json.loads(self.path("eval", name, "report.json").read_text())
+            label: read_json(self.path("eval", name, "report.json"))
             for name, label in METHODS.items()
         }
-        align = json.loads(self.path("align", "report.json").read_text())
+        align = read_json(self.path("align", "report.json"))
         overall = align["metrics"]["overall"]
         before = f"{100 * overall['extraneous_share_before']:.1f} %"
         after = f"{100 * overall['extraneous_share_after']:.1f} %"
@@ -322,7 +326,8 @@ class Pipeline:
         kept = 100 * overall["task_kept"]
         head = f"{self.task} ({self.profile.name} profile); UVA kept {kept:.1f} % of task frames"
         text = f"{head}\n\n{table}\n"
-        self.path("results.md").write_text(text)
+        with atomic_output(self.path("results.md"), replace=True) as f:
+            f.write(text.encode())
         summary = {
             "task": self.task,
             "profile": self.profile.name,
@@ -337,13 +342,18 @@ class Pipeline:
             "alignment": overall,
             "stage_seconds": self.timings,
         }
-        (self.path("results.json")).write_text(json.dumps(summary, indent=2) + "\n")
+        self.folder.write_json("results.json", summary)
         return {"table": text, **summary}
 
     def run(self) -> dict:
-        self.collect()
-        self.embed()
-        self.align()
-        self.policies()
-        self.evaluate()
-        return self.results()
+        try:
+            self.collect()
+            self.embed()
+            self.align()
+            self.policies()
+            self.evaluate()
+            result = self.results()
+            self.folder.mark_complete()
+            return result
+        finally:
+            self.folder.close()

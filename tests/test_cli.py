@@ -7,7 +7,7 @@ import weakref
 
 import h5py
 import pytest
-from cli_runner import EIL, run_eil
+from cli_runner import EIL, run_eil, writing_into
 
 
 def test_collect_info_video(tmp_path):
@@ -87,11 +87,10 @@ def test_ctrl_c_leaves_nothing_behind(tmp_path):
         preexec_fn=_terminal_like,
     )
     deadline = time.time() + 120
-    while time.time() < deadline and not any(
-        p.name.startswith(".big.h5.tmp") for p in tmp_path.iterdir()
-    ):
+    while time.time() < deadline and not writing_into(proc.pid, tmp_path):
+        assert proc.poll() is None, proc.communicate()[1]
         time.sleep(0.2)
-    time.sleep(2.0)  # a few episodes into the temporary file
+    time.sleep(2.0)  # a few episodes into the (anonymous) output file
     os.killpg(proc.pid, signal.SIGINT)  # as a terminal does: the whole process group
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err

@@ -14,6 +14,8 @@ def _episode(t=5, seed=0):
         obs={
             "rgb": rng.integers(0, 255, (t, 8, 8, 3), dtype=np.uint8),
             "ee_pos": rng.normal(size=(t, 3)).astype(np.float32),
+            "ee_vel": rng.normal(size=(t, 3)).astype(np.float32),
+            "joint_pos": rng.normal(size=(t, 7)).astype(np.float32),
         },
         actions=rng.normal(size=(t, 3)).astype(np.float32),
         extraneous=np.arange(t) % 2 == 0,
@@ -22,10 +24,13 @@ def _episode(t=5, seed=0):
     )
 
 
+ATTRS = {"task": "reach", "action_space": "continuous", "image_size": 8}
+
+
 def test_round_trip(tmp_path):
     path = tmp_path / "d.h5"
     eps = [_episode(5, 0), _episode(7, 1)]
-    with DatasetWriter(path, {"task": "reach", "image_size": 8, "config": {"x": 1}}) as w:
+    with DatasetWriter(path, {**ATTRS, "config": {"x": 1}}) as w:
         for e in eps:
             w.add(e)
     with Dataset(path) as ds:
@@ -59,7 +64,7 @@ def test_existing_target_refused_unless_forced(tmp_path):
     with pytest.raises(DatasetError, match="already exists"):
         DatasetWriter(path, {})
     assert path.read_text() == "precious"
-    with DatasetWriter(path, {}, force=True) as w:
+    with DatasetWriter(path, ATTRS, force=True) as w:
         w.add(_episode())
     assert len(Dataset(path)) == 1
 

@@ -252,9 +252,12 @@ def test_image_action_needs_actions(data, tmp_path):
     shutil.copy(data["cont"], bare)
     with h5py.File(bare, "a") as f:
         del f["data/demo_1/actions"]
-    with pytest.raises(EilError, match="demo_1 has no actions"):
-        train(_cfg(bare), tmp_path / "r")
-    train(_cfg(bare, inputs="image", val_demos=0, steps=1), tmp_path / "img")
+    # every eil dataset records actions: one without them is refused when opened, whatever
+    # the encoder's inputs
+    for inputs in ("image-action", "image"):
+        with pytest.raises(EilError, match="demo_1 has no actions"):
+            train(_cfg(bare, inputs=inputs), tmp_path / "r")
+        assert not (tmp_path / "r").exists()
 
 
 def test_cli_errors_are_one_line(data, tmp_path):

@@ -120,14 +120,15 @@ def test_training_is_deterministic_and_resumes(data, tmp_path):
     assert all(torch.equal(a[k], c[k]) for k in a)
 
 
-def test_steps_budget_sets_the_epochs_from_the_data_size(data, tmp_path):
-    m = train_policy(_cfg(data["cont"], steps=5, epochs=50), tmp_path / "s")
+def test_steps_budget_is_the_exact_number_of_updates(data, tmp_path):
+    m = train_policy(_cfg(data["cont"], steps=3, epochs=50), tmp_path / "s")
     per_epoch = -(-m["train_frames"] // 16)
-    assert m["epochs"] == -(-5 // per_epoch) and m["steps"] == m["epochs"] * per_epoch >= 5
-    # a resume with a larger step budget trains on to it
-    more = 3 * per_epoch + 1
+    assert per_epoch > 3  # so the budget ends inside the first epoch
+    assert m["steps"] == 3 and m["epochs"] == 1
+    # a resume with a larger step budget trains on to exactly it
+    more = 2 * per_epoch + 1
     r = train_policy(_cfg(data["cont"], steps=more, epochs=50), tmp_path / "s", resume=True)
-    assert r["epochs"] == 4 and r["steps"] == 4 * per_epoch
+    assert r["steps"] == more
 
 
 def test_selection_trains_on_kept_frames_only(data, tmp_path):

@@ -71,7 +71,7 @@ def test_classification_loss_falls_as_videos_are_brought_together():
         tcc_loss(torch.tensor(mean + s * (videos - mean)), t, 0.1, kind="classification").item()
         for s in (1.0, 0.5, 0.25, 0.1)
     ]
-    assert all(a > b for a, b in zip(losses, losses[1:])), losses
+    assert all(a > b for a, b in zip(losses[:-1], losses[1:], strict=True)), losses
     # within-video order is invisible to it (a property, checked so the test above cannot
     # be passed by a loss that secretly reads time)
     shuffled = np.stack([videos[i, rng.permutation(f)] for i in range(b)])

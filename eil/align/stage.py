@@ -19,8 +19,15 @@ from eil.runs import RunDir
 METHODS = ("uva", "nn", "dtw")
 
 
-def _embed(data: Path, embeddings: Path | None, encoder: Path | None) -> list[np.ndarray]:
+def _embed(
+    data: Path, embeddings: Path | None, encoder: Path | None, reference: Path | None
+) -> list[np.ndarray]:
     if embeddings is not None:
+        if encoder is not None and (reference is None or Path(reference).suffix == ".npz"):
+            raise EilError(
+                "give --embeddings or --encoder, not both (--encoder with --embeddings only "
+                "embeds a .h5 --reference)"
+            )
         return load_embeddings(embeddings, data)
     if encoder is None:
         raise EilError("give --embeddings or --encoder")
@@ -72,13 +79,12 @@ def align(
     if method == "uva" and reference is not None:
         raise EilError("--method uva uses no reference; drop --reference")
     data = Path(data)
-    embs = _embed(data, embeddings, encoder)
+    embs = _embed(data, embeddings, encoder, reference)
     if method == "uva":
         alignment = uva_alignment(embs, **(options or {}))
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
         alignment = (nn_alignment if method == "nn" else dtw_alignment)(embs, ref)
-    run = RunDir(out, force=force)
     with Dataset(data) as ds:
         labels = [ds[i].extraneous if ds[i].has("extraneous") else None for i in range(len(ds))]
     report = {
@@ -95,15 +101,17 @@ def align(
     }
     if all(lab is not None for lab in labels):
         report["metrics"] = selection_metrics(alignment.keep, labels)
-    save_selection(run.file("selection.npz"), alignment.keep, data, method)
-    run.write_json("report.json", report)
-    plot_alignment(
-        alignment,
-        run.file("alignment.png"),
-        labels if "metrics" in report else None,
-        title=f"{method.upper()} on {data.name}",
-    )
-    run.log(f"aligned {data} with {method}: kept {report['kept_frames']}/{report['frames']}")
+    with RunDir(out, force=force, inputs=(data, embeddings, encoder, reference)) as run:
+        save_selection(run.file("selection.npz"), alignment.keep, data, method)
+        run.write_json("report.json", report)
+        plot_alignment(
+            alignment,
+            run.file("alignment.png"),
+            labels if "metrics" in report else None,
+            title=f"{method.upper()} on {data.name}",
+        )
+        run.log(f"aligned {data} with {method}: kept {report['kept_frames']}/{report['frames']}")
+        run.mark_complete()
     return report
 
 

@@ -48,6 +48,7 @@ move or take part in the reference. A single demo cannot vote: UVA needs at leas
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -69,7 +70,9 @@ class Alignment:
 
 
 def check_embeddings(embeddings: list[np.ndarray], what: str = "embeddings") -> list[np.ndarray]:
-    """Refuse empty, ragged-width or non-finite embeddings; returns them as float32."""
+    """Refuse empty, ragged-width, non-finite or constant embeddings (every frame of a demo
+    the same point: nothing to align, the mark of an untrained or broken encoder); returns
+    them as float32."""
     if len(embeddings) == 0:
         raise EilError(f"{what}: no demos")
     out = []
@@ -83,6 +86,10 @@ def check_embeddings(embeddings: list[np.ndarray], what: str = "embeddings") -> 
             )
         if not np.isfinite(e).all():
             raise EilError(f"{what}: demo_{i} contains NaN or inf")
+        if not e.any() or (len(e) > 1 and (e == e[0]).all()):
+            raise EilError(
+                f"{what}: embeddings of demo_{i} are constant: an untrained or broken encoder"
+            )
         out.append(e)
     return out
 
@@ -117,6 +124,10 @@ def uva_alignment(
         )
     if lookahead is not None and lookahead < 1:
         raise EilError(f"UVA lookahead must be at least 1 frame, got {lookahead}")
+    if not (math.isfinite(gap_ratio) and gap_ratio >= 0):
+        raise EilError(f"UVA gap_ratio must be a finite number >= 0, got {gap_ratio}")
+    if stop_ratio is not None and not (math.isfinite(stop_ratio) and stop_ratio > 0):
+        raise EilError(f"UVA stop_ratio must be a finite number > 0 (or none), got {stop_ratio}")
     if reference not in ("mean", "median"):
         raise EilError(f"UVA reference must be 'mean' or 'median', got {reference!r}")
     if normalize not in ("none", "demo"):

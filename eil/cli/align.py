@@ -6,11 +6,12 @@ from pathlib import Path
 
 import typer
 
-from eil.cli import app
+from eil.cli import app, refuse_unused
 
 
 @app.command()
 def align(
+    ctx: typer.Context,
     data: Path = typer.Option(..., "--data", help="dataset (.h5)"),
     out: Path = typer.Option(..., "--out", help="run folder"),
     method: str = typer.Option("uva", help="uva (no reference), nn or dtw (with --reference)"),
@@ -30,10 +31,21 @@ def align(
     from eil.align.stage import align as run_align
     from eil.align.stage import report_table
 
+    not_uva = None if method == "uva" else f"to --method {method} (UVA options)"
+    refuse_unused(
+        ctx,
+        reference_stat=not_uva,
+        lookahead=not_uva,
+        stop_ratio=not_uva,
+        gap_ratio=not_uva,
+        normalize=not_uva,
+        max_voters=not_uva,
+        reference_episode=None if reference is not None else "without --reference",
+    )
     options = {
         "reference": reference_stat,
         "lookahead": lookahead,
-        "stop_ratio": stop_ratio if stop_ratio > 0 else None,
+        "stop_ratio": None if stop_ratio <= 0 else stop_ratio,  # NaN stays, and is refused
         "gap_ratio": gap_ratio,
         "normalize": normalize,
         "max_voters": max_voters if max_voters > 0 else None,

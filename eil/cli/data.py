@@ -131,12 +131,20 @@ def info(
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
     """Summarise a dataset: episodes, frames, extraneous share, expert success, spaces;
-    with --selection, how well that selection removes the labelled extraneous frames."""
-    from eil.data.dataset import Dataset
+    with --selection, how well that selection removes the labelled extraneous frames.
+    A dataset that breaks the format is not summarised: every problem is listed (exit 2)."""
+    from eil.data.dataset import Dataset, dataset_problems
 
+    problems = dataset_problems(path)
+    if problems:
+        if as_json:
+            print(json.dumps({"path": str(path), "problems": problems}))
+        for problem in problems:
+            typer.echo(f"error: {problem}", err=True)
+        raise typer.Exit(2)
     with Dataset(path) as ds:
         s = ds.summary()
-        labels = [ds[i].extraneous if ds[i].has("extraneous") else None for i in range(len(ds))]
+        labels = [ep.extraneous for ep in ds]
     if selection is not None:
         from eil.align.files import load_selection
         from eil.align.metrics import format_table, selection_metrics
@@ -169,6 +177,8 @@ def video(
     if out.suffix.lower() not in (".mp4", ".gif", ".png"):
         raise EilError(f"{out}: output must end in .mp4, .gif or .png")
     with Dataset(path) as ds:
+        if not 0 <= episode < len(ds):
+            raise EilError(f"--episode {episode}: {path} has episodes 0..{len(ds) - 1}")
         ep = ds[episode]
         write_episode_video(ep.rgb[()], ep.extraneous, out, fps=fps)
     print(f"wrote {out}")

@@ -25,6 +25,12 @@ def deploy(
     action_space: str = typer.Option(None, help="for --policy random"),
     seed: int = typer.Option(0),
     runtime: str = typer.Option("auto", help="policy inference: auto, onnx or torch"),
+    handshake_timeout_s: float = typer.Option(
+        5.0, "--handshake-timeout", help="s to wait for the controller's libfranka reply"
+    ),
+    allow_incomplete: bool = typer.Option(
+        False, "--allow-incomplete", help="a policy whose training did not finish: warn only"
+    ),
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Run a policy on the sim or the real arm through the evaluation control loop."""

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from eil import EilError
-from eil.cli import LazyBar, app
+from eil.cli import LazyBar, app, given_options, refuse_unused
 
 embed_app = typer.Typer(no_args_is_help=True, help="Learn and apply frame embeddings.")
 app.add_typer(embed_app, name="embed")
@@ -15,6 +15,7 @@ app.add_typer(embed_app, name="embed")
 
 @embed_app.command("train")
 def embed_train(
+    ctx: typer.Context,
     data: Path = typer.Option(..., "--data", help="training dataset (.h5)"),
     out: Path = typer.Option(..., "--out", help="run folder"),
     val_data: Path = typer.Option(None, help="validation dataset (e.g. perfect demos)"),
@@ -50,6 +51,15 @@ def embed_train(
     from eil.config import validate_options
     from eil.embed.train import EmbedTrainConfig, train
 
+    no_aux = "without --aux" if aux == "none" else None
+    refuse_unused(
+        ctx,
+        aux_weight=no_aux,
+        aux_readout=no_aux,
+        contact_height_m=None if aux == "contact" else "without --aux contact",
+        temperature=None if loss == "tcc" else "to --loss tcn",
+        val_demos=None if val_data is None else "with --val-data (no demos are held out)",
+    )
     cfg = validate_options(EmbedTrainConfig, locals(), "embed train options")
     for path in (cfg.data, cfg.val_data):
         if path is not None and not path.is_file():
@@ -59,7 +69,9 @@ def embed_train(
         def step(i: int, value: float) -> None:
             bar.update_to(i, loss=f"{value:.4f}")
 
-        metrics = train(cfg, out, force=force, resume=resume, on_step=step)
+        metrics = train(
+            cfg, out, force=force, resume=resume, on_step=step, given=given_options(ctx)
+        )
     val = metrics.get("val", {})
     print(
         f"encoder: {out}/encoder.pt  steps {metrics['steps']}  "

@@ -25,7 +25,8 @@ def run_pipeline(
         print(line)
 
     prof = load_profile(profile)
-    result = Pipeline(task, prof, out, force=force, device=device, log=say).run()
+    inputs = (Path(profile),) if Path(profile).suffix else ()  # a YAML of the user's
+    result = Pipeline(task, prof, out, force=force, device=device, log=say, inputs=inputs).run()
     print()
     print(result["table"])
     print(f"wrote {out}/results.md, results.json")

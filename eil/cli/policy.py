@@ -7,11 +7,12 @@ from pathlib import Path
 import typer
 
 from eil import EilError
-from eil.cli import LazyBar, app
+from eil.cli import LazyBar, app, given_options, refuse_unused
 
 
 @app.command()
 def train(
+    ctx: typer.Context,
     data: Path = typer.Option(..., "--data", help="dataset (.h5) to imitate"),
     out: Path = typer.Option(..., "--out", help="run folder"),
     selection: Path = typer.Option(None, help="selection.npz: train on the kept frames (EIL)"),
@@ -38,13 +39,20 @@ def train(
     from eil.config import validate_options
     from eil.policy.train import BCTrainConfig, train_policy
 
+    refuse_unused(
+        ctx,
+        state_velocity=None if use_state else "without --use-state",
+        epochs=None if steps is None else "with --steps (which sets the length)",
+    )
     cfg = validate_options(BCTrainConfig, locals(), "train options")
     with LazyBar(unit="batch", desc="train") as bar:
 
         def on_batch(epoch, b, loss):
             bar.update(1, epoch=epoch + 1, loss=f"{loss:.4f}")
 
-        m = train_policy(cfg, out, force=force, resume=resume, on_batch=on_batch)
+        m = train_policy(
+            cfg, out, force=force, resume=resume, on_batch=on_batch, given=given_options(ctx)
+        )
     final = m["final"]
     print(
         f"trained {m['epochs']} epochs on {m['train_frames']} frames in {m['train_seconds']:.0f} s"
@@ -64,6 +72,9 @@ def eval_(
     action_space: str = typer.Option(None, help="for --policy random: continuous or discrete"),
     image_size: int = typer.Option(84, help="for --policy random"),
     runtime: str = typer.Option("auto", help="policy inference: auto, onnx or torch"),
+    allow_incomplete: bool = typer.Option(
+        False, "--allow-incomplete", help="a policy whose training did not finish: warn only"
+    ),
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Success rate and minimum distance over seeds x episodes on the sim."""

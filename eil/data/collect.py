@@ -5,8 +5,11 @@ whatever the number of workers."""
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
+import os
 import signal
+import sys
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -82,7 +85,8 @@ class EpisodeCollector:
         if len(log) == 0:
             raise EilError(f"episode {index}: the expert produced no steps")
         ee = np.stack([st.obs.ee_pos for st in log.steps] + [log.final_obs.ee_pos])
-        objects = dem.object_trace + [robot.task_state().object_pos]
+        # the demonstrator also saw the state it ended in (a call that returned no action)
+        objects = dem.object_trace[: len(log)] + [robot.task_state().object_pos]
         object_pos = None if objects[0] is None else np.stack(objects)
         metrics = robot.task.metrics(ee.astype(np.float64), object_pos)
         attrs = {"episode": index, "seed": scene_seed, **robot.episode_attrs}
@@ -125,11 +129,28 @@ def _plain(v):
 
 
 _collector: EpisodeCollector | None = None
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
-def _init_worker(config: CollectConfig) -> None:
+def die_with_parent(parent_pid: int) -> None:
+    """Have the kernel SIGKILL this process when its parent dies (Linux ``prctl``), so that
+    no worker outlives a killed ``eil collect``; exit at once if the parent is already gone
+    (it may die before the request is made, and then this process has a new parent)."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        sig = ctypes.c_ulong(int(signal.SIGKILL))
+        zero = ctypes.c_ulong(0)
+        if libc.prctl(PR_SET_PDEATHSIG, sig, zero, zero, zero) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    if os.getppid() != parent_pid:
+        os._exit(1)
+
+
+def _init_worker(config: CollectConfig, parent_pid: int) -> None:
     global _collector
+    die_with_parent(parent_pid)
     # Ctrl-C reaches the whole process group: the parent handles it and stops the workers
+    # (SIGTERM stays fatal: the executor stops a broken pool's workers with it)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _collector = EpisodeCollector(config)
 
@@ -149,7 +170,10 @@ def iter_episodes(config: CollectConfig, workers: int = 1) -> Iterator[EpisodeDa
             collector.close()
         return
     executor = ProcessPoolExecutor(
-        workers, mp_context=mp.get_context("spawn"), initializer=_init_worker, initargs=(config,)
+        workers,
+        mp_context=mp.get_context("spawn"),
+        initializer=_init_worker,
+        initargs=(config, os.getpid()),
     )
     try:
         # map yields in index order, so the file is the same for any number of workers
@@ -157,10 +181,12 @@ def iter_episodes(config: CollectConfig, workers: int = 1) -> Iterator[EpisodeDa
     except BrokenProcessPool:
         raise EilError("a collection worker died (out of memory or failed to start)") from None
     finally:
-        executor.shutdown(wait=False, cancel_futures=True)
         # shutdown() lets running episodes finish; after Ctrl-C or an error, stop them now
-        # (private attribute: ProcessPoolExecutor has no public terminate before 3.14)
-        for proc in list((executor._processes or {}).values()):
+        # (private attribute: ProcessPoolExecutor has no public terminate before 3.14; it is
+        # None once shutdown() has run, so take the processes first)
+        procs = list((executor._processes or {}).values())
+        executor.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
             proc.terminate()
 
 

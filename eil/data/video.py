@@ -3,12 +3,15 @@ framed in red (the ground-truth label)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import imageio.v3 as iio
+import imageio_ffmpeg
 import numpy as np
 
 from eil import EilError
+from eil.files import atomic_output
 
 RED = np.array([220, 30, 30], dtype=np.uint8)
 
@@ -42,30 +45,47 @@ def contact_sheet(frames: np.ndarray, columns: int = 10) -> np.ndarray:
 def write_episode_video(
     rgb: np.ndarray, extraneous: np.ndarray, out: Path, fps: int = 10, scale: int = 4
 ) -> Path:
-    """MP4 (or GIF) when ``out`` ends in .mp4/.gif, a contact sheet when it ends in .png."""
+    """MP4 (or GIF) when ``out`` ends in .mp4/.gif, a contact sheet when it ends in .png;
+    written atomically (``eil.files.atomic_output``: all of it or nothing, even on a kill)."""
     out = Path(out)
     suffix = out.suffix.lower()
-    if suffix == ".png":
-        iio.imwrite(out, contact_sheet(mark_frames(rgb, extraneous, scale=max(1, scale // 2))))
-    elif suffix in (".mp4", ".gif"):
-        frames = mark_frames(rgb, extraneous, scale=scale)
-        if suffix == ".mp4":  # H.264 wants even sizes
-            frames = np.pad(
-                frames,
-                ((0, 0), (0, frames.shape[1] % 2), (0, frames.shape[2] % 2), (0, 0)),
-                constant_values=255,
-            )
-            _write_mp4(out, frames, fps)
-        else:
-            iio.imwrite(out, frames, duration=1000 / fps, loop=0)
-    else:
+    if suffix not in (".mp4", ".gif", ".png"):
         raise EilError(f"{out}: output must end in .mp4, .gif or .png")
+    if suffix == ".png":
+        frames = contact_sheet(mark_frames(rgb, extraneous, scale=max(1, scale // 2)))
+    else:
+        frames = mark_frames(rgb, extraneous, scale=scale)
+    with atomic_output(out, replace=True) as f:
+        if suffix == ".png":
+            f.write(iio.imwrite("<bytes>", frames, extension=".png"))
+        elif suffix == ".gif":
+            f.write(iio.imwrite("<bytes>", frames, extension=".gif", duration=1000 / fps, loop=0))
+        else:
+            _write_mp4(f, frames, fps)
     return out
 
 
-def _write_mp4(out: Path, frames: np.ndarray, fps: int) -> None:
-    import imageio.v2 as iio2
-
-    with iio2.get_writer(out, fps=fps, codec="libx264", quality=8, macro_block_size=1) as w:
-        for f in frames:
-            w.append_data(f)
+def _write_mp4(f, frames: np.ndarray, fps: int) -> None:
+    """H.264 into the open file ``f``: ffmpeg (a child process) writes through our /proc
+    link to it, so the encoded video lands in the atomic output too."""
+    frames = np.pad(  # H.264 wants even sizes
+        frames,
+        ((0, 0), (0, frames.shape[1] % 2), (0, frames.shape[2] % 2), (0, 0)),
+        constant_values=255,
+    )
+    f.flush()
+    writer = imageio_ffmpeg.write_frames(
+        f"/proc/{os.getpid()}/fd/{f.fileno()}",
+        (frames.shape[2], frames.shape[1]),
+        fps=fps,
+        codec="libx264",
+        quality=8,
+        macro_block_size=1,
+        output_params=["-f", "mp4"],  # the path has no .mp4 to tell ffmpeg the container
+    )
+    writer.send(None)  # starts ffmpeg
+    try:
+        for frame in frames:
+            writer.send(np.ascontiguousarray(frame))
+    finally:
+        writer.close()  # waits for ffmpeg to finish the file

@@ -7,11 +7,15 @@ from pathlib import Path
 
 import torch
 
-from eil import __version__
+from eil import EilError, __version__
 from eil import checkpoint as files
+from eil.config import validate
 from eil.embed.encoders import Embedder, EncoderConfig
 
 FORMAT = "eil-encoder/1"
+# what every reader of an encoder checkpoint uses, and what resuming its training adds
+KEYS = ("encoder_config", "model", "state_mean", "state_std")
+RESUME_KEYS = ("optimizer", "generator", "step")
 
 
 def save(
@@ -47,8 +51,10 @@ def save(
     return files.write(path, blob)
 
 
-def load_blob(path: Path) -> dict:
-    return files.read(path, FORMAT, "encoder", "encoder.pt")
+def load_blob(path: Path, required: tuple[str, ...] = KEYS) -> dict:
+    """The encoder checkpoint at ``path``, refused unless it holds ``required`` (resuming
+    training needs ``KEYS + RESUME_KEYS``)."""
+    return files.read(path, FORMAT, "encoder", "encoder.pt", required=required)
 
 
 def load_model(path: Path, device: str = "cpu") -> tuple[Embedder, dict]:
@@ -56,7 +62,15 @@ def load_model(path: Path, device: str = "cpu") -> tuple[Embedder, dict]:
 
 
 def model_from_blob(blob: dict, device: str = "cpu") -> tuple[Embedder, dict]:
-    config = EncoderConfig.model_validate(blob["encoder_config"])
+    """The encoder a checkpoint blob describes (also one carried inside a temporal head's
+    checkpoint, hence the key check here too)."""
+    where = f"{blob.get('path', 'checkpoint')}: encoder"
+    files.check_keys(blob, KEYS, where)
+    config = validate(EncoderConfig, blob["encoder_config"], f"{where} config")
     model = Embedder(config)
-    model.load_state_dict(blob["model"])
+    try:
+        model.load_state_dict(blob["model"])
+    except (RuntimeError, TypeError, AttributeError) as err:
+        first = str(err).strip().splitlines()[0]
+        raise EilError(f"{where} weights do not fit its config ({first})") from None
     return model.to(device).eval(), blob

@@ -28,14 +28,20 @@ def dataset_spec(path: Path) -> dict:
     with Dataset(path) as ds:
         a = ds.attrs
         return {
+            "task": a.get("task"),
             "action_space": a.get("action_space"),
             "image_size": a.get("image_size"),
             "episodes": len(ds),
         }
 
 
-def check_compatible(config: EncoderConfig, path: Path, spec: dict, what: str) -> None:
-    """Refuse a dataset whose action space or image size does not fit ``config``."""
+def check_compatible(
+    config: EncoderConfig, path: Path, spec: dict, what: str, task: str | None = None
+) -> None:
+    """Refuse a dataset whose action space or image size does not fit ``config``, or whose
+    task is not ``task`` (the task the encoder learns or learned; None: not known)."""
+    if task is not None and spec.get("task") is not None and spec["task"] != task:
+        raise EilError(f"{path}: {spec['task']} demos, but the {what} is of {task}")
     if config.uses_action and spec["action_space"] != config.action_space:
         raise EilError(
             f"{path}: {spec['action_space']} actions, but the {what} is {config.action_space}"

@@ -28,7 +28,8 @@ def load_checked(run: Path, dataset: Path, device: str = "cpu") -> tuple:
         blob = checkpoint.load_blob(run)
     model, blob = checkpoint.model_from_blob(blob, device)
     where = f"encoder {blob['path']}"
-    check_compatible(model.config, Path(dataset), dataset_spec(dataset), where)
+    task = (blob.get("data") or {}).get("task")
+    check_compatible(model.config, Path(dataset), dataset_spec(dataset), where, task)
     return model, blob
 
 

@@ -97,9 +97,17 @@ def resnet18_backbone(weights: Path | None = None) -> nn.Module:
     if weights is not None:
         try:
             state = torch.load(weights, map_location="cpu", weights_only=True)
-        except (OSError, RuntimeError) as err:
-            raise EilError(f"cannot read ResNet-18 weights {weights}: {err}") from None
-        missing, _ = net.load_state_dict(state, strict=False)
+        except OSError as err:
+            raise EilError(f"cannot read ResNet-18 weights {weights}: {err.strerror}") from None
+        except Exception as err:  # empty, truncated, pickle garbage, not a torch file
+            kind = type(err).__name__
+            raise EilError(f"{weights}: not a readable torch weights file ({kind})") from None
+        if not isinstance(state, dict):
+            raise EilError(f"{weights}: not a state dict (got {type(state).__name__})")
+        try:
+            missing, _ = net.load_state_dict(state, strict=False)
+        except RuntimeError:  # tensors of other shapes
+            raise EilError(f"{weights}: not ResNet-18 weights (tensor shapes differ)") from None
         if any(not k.startswith("fc.") for k in missing):
             raise EilError(f"{weights}: not ResNet-18 weights (missing {missing[:3]})")
     net.fc = nn.Identity()

@@ -35,6 +35,7 @@ from eil.data.dataset import Dataset, checksum
 from eil.embed.data import check_compatible, dataset_spec, gripper_states
 from eil.embed.targets import TargetName, aux_target, target_parts, target_width
 from eil.runs import RunDir
+from eil.training import check_finite, plot_history
 
 FORMAT = "eil-temporal/1"
 FILE = "temporal.pt"
@@ -126,8 +127,7 @@ def train_temporal(
     on_step: Callable[[int, float], None] | None = None,
 ) -> dict:
     """Fit a temporal head on ``cfg.data`` into the run folder ``out``; returns metrics."""
-    from eil.embed.encode import encode, load_checked
-    from eil.training import plot_history
+    from eil.embed.encode import load_checked  # encode imports this module
 
     for path in (cfg.data, cfg.val_data):
         if path is not None and not Path(path).is_file():
@@ -137,11 +137,20 @@ def train_temporal(
     loaded = load_checked(cfg.encoder, cfg.data)  # errors before the run folder exists
     if cfg.val_data is not None:
         where = f"encoder {loaded[1]['path']}"
-        check_compatible(loaded[0].config, cfg.val_data, dataset_spec(cfg.val_data), where)
+        task = (loaded[1].get("data") or {}).get("task")
+        check_compatible(loaded[0].config, cfg.val_data, dataset_spec(cfg.val_data), where, task)
     states = _states(cfg.data)
     if len(states) < 2:
         raise EilError(f"{cfg.data}: needs at least 2 demos, got {len(states)}")
-    run = RunDir(out, force=force)
+    with RunDir(out, force=force, inputs=(cfg.encoder, cfg.data, cfg.val_data)) as run:
+        metrics = _fit(cfg, run, loaded, states, on_step)
+        run.mark_complete()
+    return metrics
+
+
+def _fit(cfg: TemporalConfig, run: RunDir, loaded, states, on_step) -> dict:
+    from eil.embed.encode import encode  # encode imports this module
+
     run.write_json("config.json", cfg.model_dump(mode="json"))
     embs = encode(cfg.encoder, cfg.data, loaded=loaded)
     allstates = np.concatenate(states)
@@ -167,9 +176,10 @@ def train_temporal(
         opt.zero_grad()
         loss.backward()
         opt.step()
-        history["loss"].append([step, loss.item()])
+        value = check_finite(loss.item(), step, "temporal head training")
+        history["loss"].append([step, value])
         if on_step is not None:
-            on_step(step, loss.item())
+            on_step(step, value)
     seconds = time.perf_counter() - t0
 
     fitted = _apply(head, seqs)
@@ -239,7 +249,8 @@ def plot_fit(pred, targets, labels, out: Path, name: str, demos: int = 3) -> Non
 
 
 def load_blob(path: Path) -> dict:
-    return files.read(path, FORMAT, "temporal head", FILE)
+    keys = ("config", "encoder", "in_dim", "state_mean", "state_std", "head")
+    return files.read(path, FORMAT, "temporal head", FILE, required=keys)
 
 
 def encode_temporal(blob: dict, dataset: Path, frame_embeddings: list[np.ndarray]) -> list:

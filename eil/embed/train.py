@@ -22,7 +22,7 @@ from eil.embed.metrics import alignment_metrics
 from eil.embed.targets import TargetName, aux_target, target_width
 from eil.embed.tcc import tcc_loss, tcn_loss
 from eil.runs import RunDir
-from eil.training import plot_history, resolve_device, run_training
+from eil.training import check_finite, plot_history, resolve_device, run_training
 
 
 class EmbedTrainConfig(Strict):
@@ -87,7 +87,11 @@ class Trainer:
         n = spec["episodes"]
         if cfg.val_data is not None:
             check_compatible(
-                self.encoder_config, cfg.val_data, dataset_spec(cfg.val_data), "training data"
+                self.encoder_config,
+                cfg.val_data,
+                dataset_spec(cfg.val_data),
+                "training data",
+                spec["task"],
             )
             self.train = load_demos(cfg.data, need)
             self.val = load_demos(cfg.val_data, need)
@@ -231,11 +235,11 @@ class Trainer:
         t0, start = time.perf_counter(), self.step
         while self.step < cfg.steps:
             loss = batch()
+            value = check_finite(loss.item(), self.step + 1, "embedding training")
             self.opt.zero_grad()
             loss.backward()
             self.opt.step()
             self.step += 1
-            value = loss.item()
             history["loss"].append([self.step, value])
             if on_step is not None:
                 on_step(self.step, value)
@@ -293,9 +297,11 @@ def train(
     force: bool = False,
     resume: bool = False,
     on_step: Callable[[int, float], None] | None = None,
+    given: set[str] | None = None,
 ) -> dict:
     """Train an encoder into the run folder ``out``; returns its metrics. Under torchrun,
-    every rank trains on its own batches and rank 0 alone writes the folder."""
+    every rank trains on its own batches and rank 0 alone writes the folder. ``given``: the
+    options set explicitly, which ``resume`` checks against the stored run's."""
 
     def last(folder: Path) -> Path | None:
         ckpts = sorted(folder.glob("checkpoint_*.pt"))
@@ -310,4 +316,5 @@ def train(
         make_trainer=lambda c, world: Trainer(c, None, world),
         last_checkpoint=last,
         callback=on_step,
+        given=given,
     )

@@ -15,6 +15,14 @@ joint-limit and joint-step checks):
   most ``max_retries`` times, then the robot stops with a clear message.
 - ``close()`` (also on Ctrl-C, through the context manager) stops any motion and
   disconnects. Every command sent is appended to ``sent`` (and to ``command_log`` if set).
+
+Deadlines, so that nothing waits on the arm for ever and Ctrl-C / SIGTERM act within a
+second: TCP connect (``connect_timeout_s``); the libfranka handshake, probed in Python before
+franky is given the host (libfranka itself waits for ever on a host that accepts TCP and
+never answers; ``handshake_timeout_s``); franky's own connect, run off the main thread
+(``franky_connect_timeout_s``); every motion, started asynchronously and joined in short
+slices, bounded by ``motion_deadline_s`` (then the arm is stopped); error recovery and stop.
+State reads are bounded by libfranka's own 1 s UDP timeout.
 """
 
 from __future__ import annotations
@@ -22,7 +30,10 @@ from __future__ import annotations
 import contextlib
 import json
 import socket
+import struct
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -36,22 +47,170 @@ from eil.robots.safety import SafetyLimits
 
 HOME_TCP = (0.45, 0.0, 0.18)  # the sim's home: the same start pose on both backends
 FCI_PORT = 1337  # libfranka's command connection
+# The libfranka wire format (research_interface, little-endian): every TCP message starts
+# with (command uint32, command id uint32, size uint32, header included); Connect (command 0)
+# carries (protocol version uint16, UDP port uint16). Version 10 is what the libfranka in
+# franky-control 2.0 (libfranka 0.21.2) sends, read off its Connect request.
+LIBFRANKA_VERSION = 10
+CONNECT_COMMAND = 0
+_HEADER = struct.Struct("<III")
+_CONNECT = struct.Struct("<HH")
+# Panda / FR3 joint limits (rad/s, rad/s^2, rad/s^3; what franky reports), scaled by the
+# dynamics factor for the motion deadline
+JOINT_VEL_LIMIT = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
+JOINT_ACC_LIMIT = (15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0)
+JOINT_JERK_LIMIT = (7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0)
+POLL_S = 0.01  # how often a running motion is polled (Python sleeps between polls)
+CALL_TIMEOUT_S = 5.0  # error recovery, stop: request-reply exchanges with the controller
 
 
 class FrankaError(EilError):
     """The arm refused, faulted or cannot be reached; the message says what to do."""
 
 
-def check_reachable(host: str, timeout_s: float = 3.0) -> None:
-    """Fail fast (instead of libfranka's long connect timeout) when nothing listens."""
+def _open_fci(host: str, timeout_s: float) -> socket.socket:
     try:
-        with socket.create_connection((host, FCI_PORT), timeout=timeout_s):
-            pass
+        return socket.create_connection((host, FCI_PORT), timeout=timeout_s)
     except OSError as err:
         raise FrankaError(
             f"cannot reach a Franka controller at {host}:{FCI_PORT} ({err.strerror or err}); "
             "check the IP, the network cable and that FCI is enabled in Desk"
         ) from None
+
+
+def check_reachable(host: str, timeout_s: float = 3.0) -> None:
+    """Fail fast (instead of libfranka's long connect timeout) when nothing listens."""
+    _open_fci(host, timeout_s).close()
+
+
+def connect_request(udp_port: int, command_id: int = 0, version: int = LIBFRANKA_VERSION) -> bytes:
+    """libfranka's Connect request: header, then protocol version and our UDP port."""
+    size = _HEADER.size + _CONNECT.size
+    return _HEADER.pack(CONNECT_COMMAND, command_id, size) + _CONNECT.pack(version, udp_port)
+
+
+def check_reply_header(data: bytes, command_id: int, where: str) -> None:
+    """Refuse a reply header that is not the answer to our Connect request."""
+    command, reply_id, size = _HEADER.unpack(data)
+    if command != CONNECT_COMMAND or reply_id != command_id or size < _HEADER.size:
+        raise FrankaError(
+            f"{where} answered the libfranka handshake with something else (command "
+            f"{command}, id {reply_id}, size {size}; expected command {CONNECT_COMMAND}, id "
+            f"{command_id}); is it a Franka controller?"
+        )
+
+
+def check_handshake(
+    host: str, connect_timeout_s: float = 3.0, handshake_timeout_s: float = 5.0
+) -> float:
+    """Connect to ``host``'s FCI port, send libfranka's Connect request and require the
+    reply's header within ``handshake_timeout_s``; returns the seconds the reply took.
+
+    libfranka waits for that reply without a deadline, so a host that accepts TCP and never
+    answers (another program on the port, a hung controller) would hang franky for ever.
+    """
+    where = f"{host}:{FCI_PORT}"
+    tcp = _open_fci(host, connect_timeout_s)
+    with tcp, socket.socket(tcp.family, socket.SOCK_DGRAM) as udp:
+        udp.bind((tcp.getsockname()[0], 0))  # where a controller would stream the state
+        start = time.monotonic()
+        try:
+            tcp.settimeout(handshake_timeout_s)
+            tcp.sendall(connect_request(udp.getsockname()[1]))
+            reply = _recv_exactly(tcp, _HEADER.size, start + handshake_timeout_s)
+        except TimeoutError:
+            raise FrankaError(
+                f"{where} accepted TCP but did not answer the libfranka handshake within "
+                f"{handshake_timeout_s:g} s; is it a Franka controller with FCI enabled (and "
+                "not another program listening on that port)?"
+            ) from None
+        except ConnectionError as err:
+            raise FrankaError(
+                f"{where} accepted TCP but closed the connection without answering the "
+                f"libfranka handshake ({err.strerror or err}); is it a Franka controller with "
+                "FCI enabled, and is no other program connected to it?"
+            ) from None
+        except OSError as err:
+            raise FrankaError(
+                f"{where}: the libfranka handshake failed ({err.strerror or err})"
+            ) from None
+        check_reply_header(reply, 0, where)
+        return time.monotonic() - start
+
+
+def _recv_exactly(sock: socket.socket, n: int, deadline: float) -> bytes:
+    """``n`` bytes from ``sock`` before the monotonic ``deadline`` (else TimeoutError)."""
+    data = b""
+    while len(data) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        sock.settimeout(left)
+        chunk = sock.recv(n - len(data))
+        if not chunk:
+            raise ConnectionError("connection closed")
+        data += chunk
+    return data
+
+
+def motion_deadline_s(
+    q_from: np.ndarray,
+    q_to: np.ndarray,
+    dynamics_factor: float,
+    slack: float = 3.0,
+    margin_s: float = 2.0,
+) -> float:
+    """The longest a rest-to-rest joint motion from ``q_from`` to ``q_to`` may take: the
+    slowest joint's time-optimal duration under the arm's velocity, acceleration and jerk
+    limits scaled by ``dynamics_factor`` (trapezoid, or triangle when the move is too short
+    to reach full speed, plus the jerk ramps), times ``slack``, plus ``margin_s``."""
+    d = np.abs(np.asarray(q_to, np.float64) - np.asarray(q_from, np.float64))
+    v = np.array(JOINT_VEL_LIMIT) * dynamics_factor
+    a = np.array(JOINT_ACC_LIMIT) * dynamics_factor
+    j = np.array(JOINT_JERK_LIMIT) * dynamics_factor
+    ramps = 2 * a / j
+    t = np.where(d >= v * v / a, d / v + v / a, 2 * np.sqrt(d / a)) + ramps
+    return slack * float(t.max()) + margin_s
+
+
+def call_with_deadline(fn: Callable, timeout_s: float, what: str, release=None):
+    """``fn()`` run on a helper thread, its result or its exception; TimeoutError when it
+    takes longer than ``timeout_s``. The calling (main) thread waits interruptibly, so that
+    Ctrl-C and SIGTERM act at once even while a blocking C++ call runs; a result that comes
+    after the caller gave up is handed to ``release`` (e.g. to drop a late connection)."""
+    done = threading.Event()
+    box: dict = {}
+    lock = threading.Lock()
+
+    def run() -> None:
+        try:
+            box["value"] = fn()
+        except BaseException as err:  # handed to the caller
+            box["error"] = err
+        with lock:
+            done.set()
+            late = box.get("abandoned", False)
+        if late and release is not None and "value" in box:
+            with contextlib.suppress(Exception):
+                release(box.pop("value"))
+
+    threading.Thread(target=run, name=f"eil-{what}", daemon=True).start()
+    interrupted = True
+    try:
+        done.wait(timeout_s)  # interruptible: signal handlers run meanwhile
+        interrupted = False
+    finally:
+        with lock:
+            finished = done.is_set()
+            box["abandoned"] = interrupted or not finished
+        if interrupted and finished and release is not None and "value" in box:
+            with contextlib.suppress(Exception):
+                release(box.pop("value"))
+    if not finished:
+        raise TimeoutError(f"{what} took longer than {timeout_s:g} s")
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
 
 
 class FrankaRobot(Robot):
@@ -72,10 +231,24 @@ class FrankaRobot(Robot):
         still_rad_s: float = 0.01,
         command_log: Path | None = None,
         dry_run: bool = False,
+        connect_timeout_s: float = 3.0,
+        handshake_timeout_s: float = 5.0,
+        franky_connect_timeout_s: float = 10.0,
+        motion_slack: float = 3.0,
     ):
         super().__init__(action_space, safety, image_size)
         if not 0 < dynamics_factor <= 1:
             raise EilError(f"dynamics_factor must be in (0, 1], got {dynamics_factor}")
+        deadlines = {
+            "connect_timeout_s": connect_timeout_s,
+            "handshake_timeout_s": handshake_timeout_s,
+            "franky_connect_timeout_s": franky_connect_timeout_s,
+        }
+        for name, value in deadlines.items():
+            if not 0 < value <= 60:
+                raise EilError(f"{name} must be in (0, 60] s, got {value}")
+        if not 1 <= motion_slack <= 100:
+            raise EilError(f"motion_slack must be in [1, 100], got {motion_slack}")
         if camera is not None and camera.image_size != self.image_size:
             raise EilError(
                 f"camera gives {camera.image_size} px images, the robot is set up for "
@@ -88,6 +261,8 @@ class FrankaRobot(Robot):
         self.max_retries, self.settle_s, self.still_rad_s = max_retries, settle_s, still_rad_s
         self.command_log = Path(command_log) if command_log else None
         self.dry_run = dry_run  # Robot.act then never calls _execute; homing is skipped too
+        self.connect_timeout_s, self.handshake_timeout_s = connect_timeout_s, handshake_timeout_s
+        self.franky_connect_timeout_s, self.motion_slack = franky_connect_timeout_s, motion_slack
         self.home_q = self.kinematics.ik(np.array(HOME_TCP), DEFAULT_Q)
         self.sent: list[dict] = []
         self.arm = None
@@ -99,9 +274,19 @@ class FrankaRobot(Robot):
     def _connect(self) -> None:
         import franky
 
-        check_reachable(self.host)
-        try:
-            self.arm = franky.Robot(self.host, realtime_config=franky.RealtimeConfig.Ignore)
+        check_handshake(self.host, self.connect_timeout_s, self.handshake_timeout_s)
+        try:  # off the main thread: libfranka's blocking connect would hold off Ctrl-C
+            self.arm = call_with_deadline(
+                lambda: franky.Robot(self.host, realtime_config=franky.RealtimeConfig.Ignore),
+                self.franky_connect_timeout_s,
+                "franky-connect",
+                release=lambda arm: arm.stop(),  # a connection that came too late: drop it
+            )
+        except TimeoutError:
+            raise FrankaError(
+                f"the Franka at {self.host} answered the handshake, but libfranka did not "
+                f"finish connecting within {self.franky_connect_timeout_s:g} s"
+            ) from None
         except Exception as err:  # libfranka: incompatible version, network, busy
             raise FrankaError(f"cannot connect to the Franka at {self.host}: {err}") from None
         self.arm.relative_dynamics_factor = self.dynamics_factor
@@ -110,8 +295,7 @@ class FrankaRobot(Robot):
 
     def _close(self) -> None:
         if self.arm is not None:
-            with contextlib.suppress(Exception):  # already stopped, or the connection is gone
-                self.arm.stop()
+            self._stop_motion()
             self.arm = None
         if self.camera is not None:
             self.camera.stop()
@@ -189,9 +373,10 @@ class FrankaRobot(Robot):
 
     # ---- actuation ---------------------------------------------------------------------
     def _stop_motion(self) -> None:
+        """Stop the arm, bounded (already stopped, or the connection gone: nothing to do)."""
         if self.arm is not None:
             with contextlib.suppress(Exception):
-                self.arm.stop()
+                call_with_deadline(self.arm.stop, CALL_TIMEOUT_S, "franky-stop")
 
     def _record(self, entry: dict) -> None:
         self.sent.append(entry)
@@ -209,7 +394,7 @@ class FrankaRobot(Robot):
         for attempt in range(self.max_retries + 1):
             self._record({**entry, "attempt": attempt})
             try:
-                self.arm.move(franky.JointMotion(q_target.tolist()))
+                self._run_motion(franky.JointMotion(q_target.tolist()), q_target)
                 break
             except franky.ControlException as err:
                 if attempt == self.max_retries:
@@ -218,7 +403,9 @@ class FrankaRobot(Robot):
                         f"motion failed {attempt + 1} times ({err}); stopped. Clear the "
                         "cause (contact, limits) and recover in Desk before retrying."
                     ) from None
-                self._call("the error state", self.arm.recover_from_errors)
+                self._recover()
+            except FrankaError:
+                raise
             except Exception as err:
                 self._stop_motion()
                 raise FrankaError(
@@ -226,6 +413,47 @@ class FrankaRobot(Robot):
                 ) from None
         self._settle()
         return {"attempts": attempt + 1}
+
+    def _run_motion(self, motion, q_target: np.ndarray) -> None:
+        """Start ``motion`` asynchronously and poll it, sleeping in Python between polls,
+        within ``motion_deadline_s``; past it the arm is stopped.
+
+        Not franky's ``join_motion(timeout)``: a Ctrl-C that lands while it waits becomes a
+        stopped motion ("Move command preempted", a ControlException that looks like a reflex
+        and would be retried) and the KeyboardInterrupt is lost (measured, franky 2.0 on
+        franky-sim). Here a signal lands in ``time.sleep`` and stops the arm (``close``)."""
+        q_now = self._measured_joints()
+        limit = motion_deadline_s(q_now, q_target, self.dynamics_factor, self.motion_slack)
+        deadline = time.monotonic() + limit
+        try:
+            self.arm.move(motion, asynchronous=True)
+            while not self.arm.poll_motion():  # True once finished; raises its errors
+                time.sleep(POLL_S)
+                if time.monotonic() > deadline:
+                    self._stop_motion()
+                    far = float(np.abs(q_target - q_now).max())
+                    raise FrankaError(
+                        f"motion did not finish within {limit:.1f} s (the bound for "
+                        f"{far:.3f} rad at dynamics factor {self.dynamics_factor:g}); arm "
+                        "stopped"
+                    )
+        except BaseException as err:  # Ctrl-C, SIGTERM or an error: never leave it moving
+            if not isinstance(err, FrankaError):
+                self._stop_motion()
+            raise
+
+    def _recover(self) -> None:
+        try:
+            call_with_deadline(self.arm.recover_from_errors, CALL_TIMEOUT_S, "franky-recover")
+        except TimeoutError:
+            raise FrankaError(
+                f"the Franka at {self.host} did not answer the error recovery within "
+                f"{CALL_TIMEOUT_S:g} s"
+            ) from None
+        except Exception as err:
+            raise FrankaError(
+                f"lost the Franka at {self.host} while reading the error state: {err}"
+            ) from None
 
     def _settle(self) -> None:
         """Wait (at most ``settle_s``) until the joints are still, so that the next

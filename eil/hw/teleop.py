@@ -35,16 +35,20 @@ class Discard(Exception):
 
 
 def replay_keys(path: Path) -> Iterator[str]:
-    """Keys from a file; anything that is not a known key is an error naming it."""
+    """Keys from a file, checked whole before the first is used (before the arm moves):
+    a file that is not UTF-8 text, or a token that is not a known key, is an error
+    naming it."""
     try:
-        tokens = Path(path).read_text().split()
+        text = Path(path).read_bytes().decode("utf-8")
     except OSError as err:
         raise EilError(f"--teleop replay {path}: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise EilError(f"{path}: not a text key file (byte {err.start} is not UTF-8)") from None
+    tokens = text.split()
     for i, tok in enumerate(tokens):
         if tok not in MOVE_KEYS and tok not in CONTROL_KEYS:
             raise EilError(f"{path}: token {i} is {tok!r}, not a teleop key ({HELP})")
-    yield from tokens
-    yield "q"  # the file ran out: finish
+    return iter([*tokens, "q"])  # the file ran out: finish
 
 
 def keyboard_keys() -> Iterator[str]:

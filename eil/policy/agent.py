@@ -13,6 +13,7 @@ import torch
 from eil import EilError
 from eil.robots.actions import ActionSpace
 from eil.robots.base import Observation, Robot
+from eil.runs import require_complete
 
 RUNTIMES = ("auto", "onnx", "torch")
 
@@ -142,10 +143,14 @@ def make_agent(
     image_size: int,
     seed: int = 0,
     runtime: str = "auto",
+    allow_incomplete: bool = False,
 ):
-    """``"random"`` (needs the action space) or a policy run folder / .pt file."""
+    """``"random"`` (needs the action space) or a policy run folder / .pt file, whose
+    training must have finished (``allow_incomplete``: a warning instead)."""
     if str(policy) == "random":
         if action_space is None:
             raise EilError("--policy random needs the action space")
         return RandomAgent(action_space, image_size, seed)
-    return PolicyAgent.load(Path(policy), runtime=runtime)
+    agent = PolicyAgent.load(Path(policy), runtime=runtime)  # a corrupt file fails first
+    require_complete(Path(policy), "policy", allow_incomplete)
+    return agent

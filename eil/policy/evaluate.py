@@ -33,6 +33,7 @@ class EvalConfig(Strict):
     image_size: int = Field(84, ge=16)
     render: str = "fast"
     runtime: Literal["auto", "onnx", "torch"] = "auto"  # policy inference (agent.py)
+    allow_incomplete: bool = False  # a policy whose training did not finish: warn, not refuse
 
 
 def _summary(values: list[float]) -> dict:
@@ -47,7 +48,6 @@ def evaluate(
     force: bool = False,
     on_episode: Callable[[int], None] | None = None,
 ) -> dict:
-    from eil.data.video import write_episode_video
     from eil.policy.agent import make_agent
     from eil.robots.registry import make_robot
 
@@ -58,7 +58,13 @@ def evaluate(
         if kind not in ("continuous", "discrete"):
             raise EilError(f"--action-space must be continuous or discrete, got {kind!r}")
         space = ActionSpace(kind, task_cfg.step_m[kind])
-    agent = make_agent(cfg.policy, space, cfg.image_size, runtime=cfg.runtime)
+    agent = make_agent(
+        cfg.policy,
+        space,
+        cfg.image_size,
+        runtime=cfg.runtime,
+        allow_incomplete=cfg.allow_incomplete,
+    )
     if agent.task is not None and agent.task != cfg.task:
         raise EilError(f"policy {cfg.policy} was trained on {agent.task}, not {cfg.task}")
     robot = make_robot(
@@ -69,7 +75,16 @@ def evaluate(
         render=cfg.render,
     )
     agent.check(robot)  # before connecting: a mismatch never reaches the robot
-    run = RunDir(out, force=force)
+    policy_path = None if cfg.policy == "random" else Path(cfg.policy)
+    with RunDir(out, force=force, inputs=(policy_path,)) as run:
+        report = _rollouts(cfg, run, robot, agent, task_cfg, on_episode)
+        run.mark_complete()
+    return report
+
+
+def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) -> dict:
+    from eil.data.video import write_episode_video
+
     steps = math.ceil(cfg.length_factor * task_cfg.episode_steps)
     per_seed: list[list[dict]] = []
     latencies = []

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from pydantic import Field
 
+from eil import EilError
 from eil import checkpoint as files
 from eil import distributed as dist
 from eil.config import Strict
@@ -22,7 +23,7 @@ from eil.policy.augment import augment
 from eil.policy.data import Frames, load_frames
 from eil.policy.model import PolicyConfig, PolicyNet
 from eil.runs import RunDir
-from eil.training import plot_history, resolve_device, run_training
+from eil.training import check_finite, plot_history, resolve_device, run_training
 
 FORMAT = "eil-policy/1"
 
@@ -58,8 +59,10 @@ def save_policy(path: Path, *, model: PolicyNet, blob: dict) -> Path:
 
 
 def load_policy(path: Path, device: str = "cpu") -> tuple[PolicyNet, dict]:
-    """A trained policy from a run folder (its best.pt) or a .pt file."""
-    blob = files.read(path, FORMAT, "policy", "best.pt")
+    """A trained policy from a run folder (its best.pt) or a .pt file (with what the agent
+    reads: state normalisation and action step)."""
+    keys = ("policy_config", "model", "state_mean", "state_std", "step_m")
+    blob = files.read(path, FORMAT, "policy", "best.pt", required=keys)
     model = PolicyNet(PolicyConfig.model_validate(blob["policy_config"]))
     model.load_state_dict(blob["model"])
     return model.to(device).eval(), blob
@@ -70,6 +73,11 @@ class BCTrainer:
         self.cfg, self.run, self.world = cfg, run, world
         with Dataset(cfg.data) as ds:
             n, attrs = len(ds), ds.attrs
+        if attrs["action_space"] == "discrete" and cfg.loss != "l2":
+            raise EilError(
+                f"loss {cfg.loss!r} is for continuous actions; {cfg.data} has discrete ones "
+                "(trained with cross-entropy)"
+            )
         k = min(cfg.val_demos, n - 1)
         selection = None
         if cfg.selection is not None:
@@ -96,8 +104,8 @@ class BCTrainer:
         )
         # cosine decay of the learning rate over all batches of all epochs
         self.per_epoch = -(-len(self.train) // (cfg.batch_size * world.size))
-        self.epochs = cfg.epochs if cfg.steps is None else -(-cfg.steps // self.per_epoch)
-        total = self.epochs * self.per_epoch
+        # --steps is the exact number of updates: the last epoch may stop short
+        total = cfg.epochs * self.per_epoch if cfg.steps is None else cfg.steps
         self.sched = torch.optim.lr_scheduler.LambdaLR(
             self.opt, lambda i: 0.5 * (1 + math.cos(math.pi * min(i / total, 1.0)))
         )
@@ -105,7 +113,8 @@ class BCTrainer:
         self.aug_gen = torch.Generator().manual_seed(cfg.seed * 1000 + world.rank)
         self.mean = self.train.states.mean(0)
         self.std = self.train.states.std(0).clamp_min(1e-6)
-        self.epoch = 0
+        self.total_steps = total
+        self.epoch, self.updates = 0, 0
         self.best = float("inf")
         self.meta = {
             "data": {
@@ -154,6 +163,7 @@ class BCTrainer:
             "state_mean": self.mean,
             "state_std": self.std,
             "epoch": self.epoch,
+            "updates": self.updates,
             "best_val": self.best,
             "optimizer": self.opt.state_dict(),
             "scheduler": self.sched.state_dict(),
@@ -163,13 +173,16 @@ class BCTrainer:
         }
 
     def resume_from(self, path: Path) -> None:
-        blob = files.read(path, FORMAT, "policy", "last.pt")
+        keys = ("model", "optimizer", "scheduler", "generator", "aug_generator")
+        keys += ("epoch", "best_val")
+        blob = files.read(path, FORMAT, "policy", "last.pt", required=keys)
         self.model.load_state_dict(blob["model"])
         self.opt.load_state_dict(blob["optimizer"])
         self.sched.load_state_dict(blob["scheduler"])
         self.gen.set_state(blob["generator"])
         self.aug_gen.set_state(blob["aug_generator"])
         self.epoch, self.best = blob["epoch"], blob["best_val"]
+        self.updates = blob.get("updates", self.epoch * self.per_epoch)
 
     def fit(self, on_batch: Callable[[int, int, float], None] | None = None) -> dict:
         cfg, run, world = self.cfg, self.run, self.world
@@ -178,27 +191,29 @@ class BCTrainer:
             history = run.read_json("history.json")
         self.model.train()
         t0, images = time.perf_counter(), 0
-        per_epoch = self.per_epoch
-        while self.epoch < self.epochs:
+        while self.updates < self.total_steps:
             perm = torch.randperm(len(self.train), generator=self.gen)
             mine = perm[world.rank :: world.size]  # each rank its share of the epoch
             losses = []
             for b, s in enumerate(range(0, len(mine), cfg.batch_size)):
+                if self.updates >= self.total_steps:
+                    break  # --steps reached inside the last epoch
                 rgb, states, actions = self._batch(self.train, mine[s : s + cfg.batch_size], True)
                 loss = self.model.loss(self.ddp(rgb, states), actions, cfg.loss)
                 self.opt.zero_grad()
                 loss.backward()
                 self.opt.step()
                 self.sched.step()
-                losses.append(loss.item())
+                self.updates += 1
+                losses.append(check_finite(loss.item(), self.updates, "policy training"))
                 images += len(rgb) * world.size
                 if on_batch is not None:
                     on_batch(self.epoch, b, losses[-1])
             self.epoch += 1
             train_loss = dist.mean(float(np.mean(losses)) if losses else float("nan"), world)
             val = self.validate()
-            history["loss"].append([self.epoch * per_epoch, train_loss])
-            history["val"].append({"step": self.epoch * per_epoch, "epoch": self.epoch, **val})
+            history["loss"].append([self.updates, train_loss])
+            history["val"].append({"step": self.updates, "epoch": self.epoch, **val})
             score = val.get("val_loss", train_loss)
             improved = score < self.best
             self.best = min(self.best, score)
@@ -212,7 +227,7 @@ class BCTrainer:
         final = history["val"][-1] if history["val"] else {}
         metrics = {
             "epochs": self.epoch,
-            "steps": self.epoch * per_epoch,
+            "steps": self.updates,
             "train_frames": len(self.train),
             "val_frames": len(self.val) if self.val is not None else 0,
             "final_train_loss": history["loss"][-1][1] if history["loss"] else None,
@@ -236,8 +251,10 @@ def train_policy(
     force: bool = False,
     resume: bool = False,
     on_batch: Callable[[int, int, float], None] | None = None,
+    given: set[str] | None = None,
 ) -> dict:
-    """Train a policy into the run folder ``out`` (rank 0 only writes it)."""
+    """Train a policy into the run folder ``out`` (rank 0 only writes it); ``given``: the
+    options set explicitly, which ``resume`` checks against the stored run's."""
     return run_training(
         cfg,
         out,
@@ -249,4 +266,5 @@ def train_policy(
             folder / "last.pt" if (folder / "last.pt").exists() else None
         ),
         callback=on_batch,
+        given=given,
     )
