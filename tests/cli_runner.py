@@ -4,9 +4,11 @@ with its output captured."""
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 EIL = [sys.executable, "-m", "eil.cli"]
 
@@ -32,3 +34,27 @@ def writing_into(pid: int, folder: Path) -> bool:
         except OSError:
             continue
     return False
+
+
+def run_in_process(monkeypatch, capsys, *args, cwd=None) -> SimpleNamespace:
+    """``eil ARGS`` run in this process as the console script runs it (no interpreter start,
+    no torch import: seconds cheaper than ``run_eil``); ``returncode``, ``stdout``,
+    ``stderr``. ``cwd``: the folder to run it in."""
+    from eil.cli import main
+
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    monkeypatch.setattr(sys, "argv", ["eil", *map(str, args)])
+    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)
+    with monkeypatch.context() as m:
+        if cwd is not None:
+            m.chdir(cwd)
+        try:
+            main()
+            code = 0
+        except SystemExit as exit:
+            code = exit.code
+        finally:
+            for s, h in handlers.items():
+                signal.signal(s, h)
+    out = capsys.readouterr()
+    return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)

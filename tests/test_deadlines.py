@@ -85,7 +85,9 @@ def _deploy(host: str, out: Path, *extra) -> subprocess.Popen:
 
 @pytest.mark.parametrize("dry_run", [False, True], ids=["live", "dry-run"])
 def test_bare_listener_is_refused_within_15_s(tmp_path, bare, dry_run):
-    proc = _deploy(bare.host, tmp_path / "run", *(["--dry-run"] if dry_run else []))
+    # live: the default handshake deadline; dry-run: a shorter one, given
+    extra = ["--dry-run", "--handshake-timeout", "1"] if dry_run else []
+    proc = _deploy(bare.host, tmp_path / "run", *extra)
     try:
         assert bare.accepted.wait(120), "eil deploy never connected"
         start = time.monotonic()
@@ -186,10 +188,10 @@ def test_motion_deadline_and_call_deadline():
     step = motion_deadline_s(q, q + 0.1, 0.3)
     # franky-sim took 0.6 s for a 0.1 rad joint move at dynamics factor 0.3: the bound is
     # above what a healthy arm needs, and grows with distance and slower dynamics
-    assert 0.6 < step < 10
+    assert 0.6 < step < 20  # a bound against a hang, with room for a loaded machine
     assert motion_deadline_s(q, q + 1.0, 0.3) > step
     assert motion_deadline_s(q, q + 0.1, 0.05) > step
-    assert motion_deadline_s(q, q, 0.1) >= 2.0  # the margin alone
+    assert motion_deadline_s(q, q, 0.1) >= 10.0  # the margin alone
 
     released = []
     start = time.monotonic()

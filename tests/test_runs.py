@@ -8,7 +8,6 @@ import shutil
 import h5py
 import numpy as np
 import pytest
-from cli_runner import run_eil
 
 torch = pytest.importorskip("torch")
 
@@ -37,16 +36,16 @@ def _cfg(path, **kw):
     return BCTrainConfig(**(base | kw))
 
 
-def test_force_never_deletes_a_folder_eil_did_not_make(data, tmp_path):
+def test_force_never_deletes_a_folder_eil_did_not_make(data, tmp_path, eil_cli):
     precious = tmp_path / "precious"
     precious.mkdir()
     (precious / "thesis.tex").write_text("years of work")
-    r = run_eil("train", "--data", data["cont"], "--out", precious, "--force", *TRAIN)
+    r = eil_cli("train", "--data", data["cont"], "--out", precious, "--force", *TRAIN)
     assert r.returncode == 2 and "not made by eil" in r.stderr, r.stderr
     assert (precious / "thesis.tex").read_text() == "years of work"
 
 
-def test_force_never_deletes_the_commands_own_input(data, tmp_path):
+def test_force_never_deletes_the_commands_own_input(data, tmp_path, eil_cli):
     run = tmp_path / "d2"
     train_policy(_cfg(data["cont"]), run)  # an eil run folder ...
     shutil.copy(data["cont"], run / "good.h5")  # ... that now holds the input
@@ -54,7 +53,7 @@ def test_force_never_deletes_the_commands_own_input(data, tmp_path):
         ["train", "--data", run / "good.h5", "--out", run, "--force", *TRAIN],
         ["embed", "train", "--data", run / "good.h5", "--out", run, "--force", "--steps", "1"],
     ):
-        r = run_eil(*args)
+        r = eil_cli(*args)
         assert r.returncode == 2 and "holds this command's input" in r.stderr, r.stderr
         assert (run / "good.h5").is_file()
 
@@ -68,23 +67,23 @@ def test_force_replaces_an_eil_run_and_marks_it_complete(data, tmp_path):
     assert not (out / "stale.txt").exists() and is_complete(out)
 
 
-def test_run_force_checks_the_profile_before_deleting(tmp_path):
+def test_run_force_checks_the_profile_before_deleting(tmp_path, eil_cli):
     out = tmp_path / "run"
     RunDir(out).close()  # a folder eil made
     (out / "pipeline.json").write_text("{}")
     (out / "keep.txt").write_text("keep")
     bad = tmp_path / "bad.yaml"
     bad.write_text("name: bad\npolicy:\n  no_such_key: 1\n")
-    r = run_eil("run", "--task", "reach", "--profile", bad, "--out", out, "--force")
+    r = eil_cli("run", "--task", "reach", "--profile", bad, "--out", out, "--force")
     assert r.returncode == 2 and "no_such_key" in r.stderr, r.stderr
     assert (out / "keep.txt").is_file()
 
 
-def test_run_refuses_a_corrupt_pipeline_json_in_one_line(tmp_path):
+def test_run_refuses_a_corrupt_pipeline_json_in_one_line(tmp_path, eil_cli):
     out = tmp_path / "run"
     RunDir(out).close()
     (out / "pipeline.json").write_bytes(b"\x00\xff not json")
-    r = run_eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--out", out)
     assert r.returncode == 2 and "pipeline.json" in r.stderr and "Traceback" not in r.stderr
 
 
@@ -94,7 +93,7 @@ def _hold(path, ready, done):
         done.wait(30)
 
 
-def test_a_second_writer_of_a_run_folder_is_refused(data, tmp_path):
+def test_a_second_writer_of_a_run_folder_is_refused(data, tmp_path, eil_cli):
     out = tmp_path / "run"
     ctx = mp.get_context("spawn")
     ready, done = ctx.Event(), ctx.Event()
@@ -102,7 +101,7 @@ def test_a_second_writer_of_a_run_folder_is_refused(data, tmp_path):
     holder.start()
     try:
         assert ready.wait(30)
-        r = run_eil("train", "--data", data["cont"], "--out", out, "--force", *TRAIN)
+        r = eil_cli("train", "--data", data["cont"], "--out", out, "--force", *TRAIN)
         assert r.returncode == 2 and "already being written" in r.stderr, r.stderr
         assert f"pid {holder.pid}" in r.stderr
     finally:
@@ -112,7 +111,7 @@ def test_a_second_writer_of_a_run_folder_is_refused(data, tmp_path):
         pass
 
 
-def test_eval_refuses_a_policy_whose_training_did_not_finish(data, tmp_path):
+def test_eval_refuses_a_policy_whose_training_did_not_finish(data, tmp_path, eil_cli):
     pol = tmp_path / "pol"
 
     def stop(epoch, batch, loss):
@@ -123,41 +122,41 @@ def test_eval_refuses_a_policy_whose_training_did_not_finish(data, tmp_path):
         train_policy(_cfg(data["cont"], epochs=3), pol, on_batch=stop)
     assert (pol / "best.pt").is_file() and not is_complete(pol)
     args = ["eval", "--task", "reach", "--policy", pol, "--episodes", "1", "--seeds", "1"]
-    r = run_eil(*args, "--out", tmp_path / "e1")
+    r = eil_cli(*args, "--out", tmp_path / "e1")
     assert r.returncode == 2 and "stopped before the end" in r.stderr, r.stderr
-    r = run_eil(*args, "--out", tmp_path / "e2", "--allow-incomplete")
+    r = eil_cli(*args, "--out", tmp_path / "e2", "--allow-incomplete")
     assert r.returncode == 0 and "warning" in r.stderr, r.stderr
     train_policy(_cfg(data["cont"], epochs=3), pol, resume=True)
     assert is_complete(pol)
 
 
-def test_resume_refuses_changed_data_and_conflicting_options(data, tmp_path):
+def test_resume_refuses_changed_data_and_conflicting_options(data, tmp_path, eil_cli):
     src = tmp_path / "d.h5"
     shutil.copy(data["cont"], src)
     out = tmp_path / "run"
-    r = run_eil("train", "--data", src, "--out", out, "--epochs", "1", *TRAIN)
+    r = eil_cli("train", "--data", src, "--out", out, "--epochs", "1", *TRAIN)
     assert r.returncode == 0, r.stderr
-    r = run_eil("train", "--data", src, "--out", out, "--resume", "--lr", "0.1", *TRAIN)
+    r = eil_cli("train", "--data", src, "--out", out, "--resume", "--lr", "0.1", *TRAIN)
     assert r.returncode == 2 and "lr (stored 0.0003, given 0.1)" in r.stderr, r.stderr
     with h5py.File(src, "a") as f:  # re-collected, say
         f.attrs["note"] = "changed"
-    r = run_eil("train", "--data", src, "--out", out, "--resume", "--epochs", "2", *TRAIN)
+    r = eil_cli("train", "--data", src, "--out", out, "--resume", "--epochs", "2", *TRAIN)
     assert r.returncode == 2 and "changed since the run started" in r.stderr, r.stderr
     stored = json.loads((out / "inputs.json").read_text())["data"]["sha256"]
     assert stored != "" and is_complete(out)  # the refused resumes changed nothing
 
 
-def test_resume_does_not_depend_on_the_working_directory(data, tmp_path):
+def test_resume_does_not_depend_on_the_working_directory(data, tmp_path, eil_cli):
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     shutil.copy(data["cont"], tmp_path / "a" / "d.h5")
-    r = run_eil(
+    r = eil_cli(
         "train", "--data", "d.h5", "--out", "run", "--epochs", "1", *TRAIN, cwd=tmp_path / "a"
     )
     assert r.returncode == 0, r.stderr
     config = json.loads((tmp_path / "a" / "run" / "config.json").read_text())
     assert config["data"] == str(tmp_path / "a" / "d.h5")
-    r = run_eil(
+    r = eil_cli(
         "train",
         "--data",
         tmp_path / "a" / "d.h5",
@@ -171,8 +170,8 @@ def test_resume_does_not_depend_on_the_working_directory(data, tmp_path):
     assert r.returncode == 0, r.stderr
 
 
-def test_a_non_finite_loss_stops_training_with_the_step(data, tmp_path):
-    r = run_eil("train", "--data", data["cont"], "--out", tmp_path / "p", "--lr", "1e30", *TRAIN)
+def test_a_non_finite_loss_stops_training_with_the_step(data, tmp_path, eil_cli):
+    r = eil_cli("train", "--data", data["cont"], "--out", tmp_path / "p", "--lr", "1e30", *TRAIN)
     assert r.returncode == 2 and "loss is nan at step" in r.stderr.lower(), r.stderr
     assert not is_complete(tmp_path / "p")
 
@@ -198,13 +197,13 @@ def test_steps_is_the_number_of_updates(data, tmp_path):
         (["--no-state-velocity"], "state-velocity does not apply without --use-state"),
     ],
 )
-def test_train_options_that_do_not_apply_are_errors(data, tmp_path, args, message):
-    r = run_eil("train", "--data", data["disc"], "--out", tmp_path / "p", *TRAIN, *args)
+def test_train_options_that_do_not_apply_are_errors(data, tmp_path, args, message, eil_cli):
+    r = eil_cli("train", "--data", data["disc"], "--out", tmp_path / "p", *TRAIN, *args)
     assert r.returncode == 2 and message in r.stderr, r.stderr
     assert not (tmp_path / "p").exists()
 
 
-def test_align_refuses_nan_options_and_two_embedding_sources(data, tmp_path):
+def test_align_refuses_nan_options_and_two_embedding_sources(data, tmp_path, eil_cli):
     from eil.data.dataset import Dataset, save_demo_arrays
 
     with Dataset(data["cont"]) as ds:
@@ -219,19 +218,19 @@ def test_align_refuses_nan_options_and_two_embedding_sources(data, tmp_path):
         (["--encoder", tmp_path], "not both"),
         (["--method", "dtw", "--reference", npz, "--lookahead", "3"], "--lookahead does not"),
     ):
-        r = run_eil(*base, *extra, "--out", tmp_path / "a")
+        r = eil_cli(*base, *extra, "--out", tmp_path / "a")
         assert r.returncode == 2 and message in r.stderr, (extra, r.stderr)
         assert not (tmp_path / "a").exists()
 
 
-def test_embed_refuses_validation_demos_of_another_task(data, tmp_path):
+def test_embed_refuses_validation_demos_of_another_task(data, tmp_path, eil_cli):
     from eil.embed.train import EmbedTrainConfig, train
 
     cfg = EmbedTrainConfig(data=data["cont"], val_data=data["stir"], steps=1, frames=4)
     with pytest.raises(EilError, match="stir demos, but the training data is of reach"):
         train(cfg, tmp_path / "e")
     assert not (tmp_path / "e").exists()
-    r = run_eil(
+    r = eil_cli(
         "embed", "train", "--data", data["cont"], "--out", tmp_path / "e", "--aux-weight", "2"
     )
     assert r.returncode == 2 and "--aux-weight does not apply without --aux" in r.stderr

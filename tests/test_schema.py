@@ -3,7 +3,6 @@ or selection .npz, checkpoint, YAML config and replay key file is refused with o
 naming the file, the demo or key, the value and what was expected; no traceback, no
 silently accepted file, nothing allocated that the file does not hold."""
 
-import signal
 import sys
 import time
 import zipfile
@@ -12,10 +11,10 @@ import h5py
 import numpy as np
 import pytest
 import torch
+from cli_runner import run_in_process
 
 from eil import EilError
 from eil.align.files import load_embeddings, load_selection
-from eil.cli import main
 from eil.config import read_yaml
 from eil.data.dataset import Dataset, DatasetError, checksum, dataset_problems
 from eil.embed import checkpoint as encoder_checkpoint
@@ -190,20 +189,9 @@ BAD_DATASETS = {
 
 
 def eil(monkeypatch, capsys, *args) -> tuple[int, str, str]:
-    """``eil ARGS`` in this process (as the console script runs it): exit code, stdout,
-    stderr."""
-    monkeypatch.setattr(sys, "argv", ["eil", *map(str, args)])
-    monkeypatch.setattr(sys, "unraisablehook", sys.unraisablehook)
-    handler = signal.getsignal(signal.SIGINT)
-    try:
-        main()
-        code = 0
-    except SystemExit as exit:
-        code = exit.code
-    finally:
-        signal.signal(signal.SIGINT, handler)
-    out = capsys.readouterr()
-    return code, out.out, out.err
+    """``eil ARGS`` in this process: exit code, stdout, stderr."""
+    r = run_in_process(monkeypatch, capsys, *args)
+    return r.returncode, r.stdout, r.stderr
 
 
 @pytest.fixture

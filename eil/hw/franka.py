@@ -158,7 +158,7 @@ def motion_deadline_s(
     q_to: np.ndarray,
     dynamics_factor: float,
     slack: float = 3.0,
-    margin_s: float = 2.0,
+    margin_s: float = 10.0,  # a loaded machine or a slow simulator, not a hang
 ) -> float:
     """The longest a rest-to-rest joint motion from ``q_from`` to ``q_to`` may take: the
     slowest joint's time-optimal duration under the arm's velocity, acceleration and jerk
@@ -431,6 +431,7 @@ class FrankaRobot(Robot):
                 time.sleep(POLL_S)
                 if time.monotonic() > deadline:
                     self._stop_motion()
+                    self._measured_joints()  # a controller that died says so here
                     far = float(np.abs(q_target - q_now).max())
                     raise FrankaError(
                         f"motion did not finish within {limit:.1f} s (the bound for "
