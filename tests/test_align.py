@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-from cli_runner import run_eil
 
 from eil import EilError
 from eil.align import dtw, nn, uva, uva_alignment
@@ -207,9 +206,9 @@ def _embeddings_for(dataset, path, corrupt=None):
     return path
 
 
-def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path):
+def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path, eil_cli):
     emb = _embeddings_for(dataset, tmp_path / "e.npz")
-    r = run_eil("align", "--data", dataset, "--embeddings", emb, "--out", tmp_path / "run")
+    r = eil_cli("align", "--data", dataset, "--embeddings", emb, "--out", tmp_path / "run")
     assert r.returncode == 0, r.stderr
     assert "| uva |" in r.stdout
     for name in ("selection.npz", "report.json", "alignment.png"):
@@ -219,10 +218,10 @@ def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path):
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     overall = report["metrics"]["overall"]
     assert overall["recall"] >= 0.8 and overall["task_kept"] >= 0.9, overall
-    r = run_eil("info", dataset, "--selection", tmp_path / "run" / "selection.npz")
+    r = eil_cli("info", dataset, "--selection", tmp_path / "run" / "selection.npz")
     assert r.returncode == 0 and "task frames kept" in r.stdout
     # nn with a reference given as embeddings
-    r = run_eil(
+    r = eil_cli(
         "align",
         "--data",
         dataset,
@@ -249,21 +248,21 @@ def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path):
         ("checksum", "another dataset"),
     ],
 )
-def test_align_cli_refuses_mismatched_embeddings(dataset, tmp_path, corrupt, message):
+def test_align_cli_refuses_mismatched_embeddings(dataset, tmp_path, corrupt, message, eil_cli):
     emb = _embeddings_for(dataset, tmp_path / "e.npz", corrupt)
-    r = run_eil("align", "--data", dataset, "--embeddings", emb, "--out", tmp_path / "run")
+    r = eil_cli("align", "--data", dataset, "--embeddings", emb, "--out", tmp_path / "run")
     assert r.returncode == 2 and message in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
 
 
-def test_align_cli_reference_errors(dataset, tmp_path):
+def test_align_cli_reference_errors(dataset, tmp_path, eil_cli):
     emb = _embeddings_for(dataset, tmp_path / "e.npz")
-    r = run_eil(
+    r = eil_cli(
         "align", "--data", dataset, "--embeddings", emb, "--method", "nn", "--out", tmp_path / "a"
     )
     assert r.returncode == 2 and "needs a perfect --reference" in r.stderr
-    r = run_eil(
+    r = eil_cli(
         "align",
         "--data",
         dataset,
@@ -279,7 +278,7 @@ def test_align_cli_reference_errors(dataset, tmp_path):
         tmp_path / "b",
     )
     assert r.returncode == 2 and "--reference-episode 9" in r.stderr
-    r = run_eil(
+    r = eil_cli(
         "align",
         "--data",
         dataset,

@@ -3,7 +3,6 @@ import re
 import h5py
 import numpy as np
 import pytest
-from cli_runner import run_eil
 
 torch = pytest.importorskip("torch")
 
@@ -141,7 +140,7 @@ def test_hindsight_targets_from_this_frame_or_where_its_action_leads():
     assert torch.allclose(nxt, torch.tensor([5.0, 0.0, 0.0]))
 
 
-def test_every_aux_option_has_a_target():
+def test_every_aux_option_has_a_target(eil_cli):
     from typing import get_args
 
     from eil.embed.targets import TARGETS
@@ -156,7 +155,7 @@ def test_every_aux_option_has_a_target():
     assert set(get_args(TemporalConfig.model_fields["target"].annotation)) == set(TARGETS)
     # the CLI's help names them by hand (importing torch there would slow every command)
     for command in ("train", "temporal"):
-        words = set(re.split(r"[^\w-]+", run_eil("embed", command, "--help").stdout))
+        words = set(re.split(r"[^\w-]+", eil_cli("embed", command, "--help").stdout))
         assert set(TARGETS) <= words, (command, set(TARGETS) - words)
 
 
@@ -260,8 +259,8 @@ def test_image_action_needs_actions(data, tmp_path):
         assert not (tmp_path / "r").exists()
 
 
-def test_cli_errors_are_one_line(data, tmp_path):
-    r = run_eil(
+def test_cli_errors_are_one_line(data, tmp_path, eil_cli):
+    r = eil_cli(
         "embed",
         "encode",
         "--encoder",
@@ -273,7 +272,7 @@ def test_cli_errors_are_one_line(data, tmp_path):
     )
     assert r.returncode != 0 and len(r.stderr.strip().splitlines()) == 1
     assert "not found" in r.stderr and not (tmp_path / "e.npz").exists()
-    r = run_eil(
+    r = eil_cli(
         "embed",
         "train",
         "--data",
@@ -284,7 +283,7 @@ def test_cli_errors_are_one_line(data, tmp_path):
         str(tmp_path / "x"),
     )
     assert r.returncode != 0 and "inputs" in r.stderr.strip().splitlines()[-1]
-    r = run_eil(
+    r = eil_cli(
         "embed",
         "train",
         "--data",
@@ -301,7 +300,7 @@ def test_cli_errors_are_one_line(data, tmp_path):
         str(tmp_path / "ok"),
     )
     assert r.returncode == 0, r.stderr
-    r = run_eil(
+    r = eil_cli(
         "embed",
         "encode",
         "--encoder",
@@ -331,7 +330,7 @@ def test_temporal_head_is_causal():
     assert not torch.allclose(a[:, 6:], b[:, 6:])
 
 
-def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path):
+def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path, eil_cli):
     """Fitted on a dataset, the head regresses its target far better than the target's own
     spread; its run encodes datasets and aligns them like a frame encoder's."""
     from eil.embed.encode import encode
@@ -352,7 +351,7 @@ def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path):
     assert [e.shape for e in embs] == [(len(f), 5) for f in frames]
     again = encode_temporal(load_blob(tmp_path / "tmp" / "temporal.pt"), data["cont"], frames)
     assert all(np.array_equal(a, b) for a, b in zip(embs, again, strict=True))
-    r = run_eil(
+    r = eil_cli(
         "align",
         "--data",
         data["cont"],
@@ -367,7 +366,7 @@ def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path):
     assert np.load(tmp_path / "al" / "selection.npz")["demo_0"].shape == (len(frames[0]),)
 
 
-def test_temporal_head_on_state_alone_and_its_errors(data, tmp_path):
+def test_temporal_head_on_state_alone_and_its_errors(data, tmp_path, eil_cli):
     from eil.embed.encode import encode
     from eil.embed.temporal import TemporalConfig, train_temporal
 
@@ -386,7 +385,7 @@ def test_temporal_head_on_state_alone_and_its_errors(data, tmp_path):
     assert not (tmp_path / "x").exists()  # refused before any folder is made
     with pytest.raises(EilError, match="discrete actions, but the encoder"):
         encode(tmp_path / "st", data["disc"])
-    r = run_eil(
+    r = eil_cli(
         "embed",
         "temporal",
         "--encoder",

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_runner import run_eil
 
 torch = pytest.importorskip("torch")
 
@@ -212,8 +211,8 @@ def test_missing_and_corrupt_checkpoints(tmp_path):
         PolicyAgent.load(bad)
 
 
-def test_eval_cli_report_and_errors(data, tmp_path):
-    r = run_eil(
+def test_eval_cli_report_and_errors(data, tmp_path, eil_cli):
+    r = eil_cli(
         "train",
         "--data",
         data["cont"],
@@ -225,7 +224,7 @@ def test_eval_cli_report_and_errors(data, tmp_path):
         tmp_path / "p",
     )
     assert r.returncode == 0, r.stderr
-    r = run_eil(
+    r = eil_cli(
         "eval",
         "--task",
         "reach",
@@ -253,7 +252,7 @@ def test_eval_cli_report_and_errors(data, tmp_path):
     assert report["max_steps"] == 60  # 1.2 x Reach's 50 steps
     assert (tmp_path / "e" / "rollout_00.mp4").stat().st_size > 0
     # a continuous policy on another task, and a corrupt checkpoint: clear errors, no run
-    r = run_eil(
+    r = eil_cli(
         "eval",
         "--task",
         "push",
@@ -266,7 +265,7 @@ def test_eval_cli_report_and_errors(data, tmp_path):
     )
     assert r.returncode == 2 and "trained on reach, not push" in r.stderr
     (tmp_path / "bad.pt").write_bytes(b"\x00" * 10)
-    r = run_eil("eval", "--policy", tmp_path / "bad.pt", "--episodes", "1", "--out", tmp_path / "y")
+    r = eil_cli("eval", "--policy", tmp_path / "bad.pt", "--episodes", "1", "--out", tmp_path / "y")
     assert r.returncode == 2 and "corrupt" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
@@ -286,8 +285,8 @@ def test_eval_refuses_a_policy_filmed_by_another_camera(tmp_path):
     assert not (tmp_path / "e").exists()
 
 
-def test_random_policy_eval(tmp_path):
-    r = run_eil(
+def test_random_policy_eval(tmp_path, eil_cli):
+    r = eil_cli(
         "eval",
         "--task",
         "stir",
@@ -314,7 +313,9 @@ def test_random_policy_eval(tmp_path):
         ("eval", {"episodes": 0}, "episodes"),
     ],
 )
-def test_pipeline_refuses_bad_settings_before_any_stage(tmp_path, stage, settings, message):
+def test_pipeline_refuses_bad_settings_before_any_stage(
+    tmp_path, stage, settings, message, eil_cli
+):
     """A profile's bad setting for a late stage fails at once, naming it, before the data
     are collected (not after the stages before it have run for minutes)."""
     import yaml
@@ -325,16 +326,16 @@ def test_pipeline_refuses_bad_settings_before_any_stage(tmp_path, stage, setting
     raw["tasks"] = {"reach": {stage: settings}}
     path = tmp_path / "bad.yaml"
     path.write_text(yaml.safe_dump(raw))
-    r = run_eil("run", "--task", "reach", "--profile", path, "--out", tmp_path / "run")
+    r = eil_cli("run", "--task", "reach", "--profile", path, "--out", tmp_path / "run")
     assert r.returncode == 2, r.stderr[-2000:]
     assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (tmp_path / "run" / "data").exists()
 
 
-def test_pipeline_end_to_end_tiny(tmp_path):
+def test_pipeline_end_to_end_tiny(tmp_path, eil_cli):
     """Every stage on the tiny profile: artifacts, the table, and reuse on rerun."""
     out = tmp_path / "run"
-    r = run_eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--out", out)
     assert r.returncode == 0, r.stderr[-2000:]
     for rel in [
         "data/extraneous.h5",
@@ -368,9 +369,9 @@ def test_pipeline_end_to_end_tiny(tmp_path):
     eil = json.loads((out / "policies/eil/metrics.json").read_text())["train_frames"]
     bc = json.loads((out / "policies/bc/metrics.json").read_text())["train_frames"]
     assert eil <= bc
-    r = run_eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--out", out)
     assert r.returncode == 0 and r.stdout.count("reusing") >= 10
-    r = run_eil("run", "--task", "push", "--profile", "tiny", "--out", out)
+    r = eil_cli("run", "--task", "push", "--profile", "tiny", "--out", out)
     assert r.returncode == 2 and "another task or profile" in r.stderr
 
 
