@@ -1,6 +1,6 @@
 """UVA time as the number of demos K and frames T grow (D = 32, synthetic demos with one
 excursion each), vectorised against the plain-loop implementation of the same algorithm
-(eil.align.naive), whose masks it must match (frame agreement >= 99 %: float32 distances
+(tests/uva_naive.py), whose masks it must match (frame agreement >= 99 %: float32 distances
 from a matrix product can flip a near-tie that the loop's direct differences do not).
 
 The plain loop costs O(V x K x T) Python-level distance evaluations a round (V voters), so it
@@ -15,13 +15,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from eil.align import uva_alignment
-from eil.align.naive import uva_loop
-from eil.align.synthetic import synthetic_demos
+
+# the plain-loop UVA and the synthetic demos are test code (tests/), shared with test_align
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from synthetic_demos import synthetic_demos  # noqa: E402
+from uva_naive import uva_loop  # noqa: E402
 
 D = 32
 VOTERS = 64

@@ -13,8 +13,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from eil.data.collect import collect, make_config
 from eil.data.dataset import Dataset
+from eil.stages.collect import collect, make_config
 
 
 def frames_per_second(render: str, episodes: int, workers: int, task: str) -> float:

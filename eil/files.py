@@ -212,3 +212,12 @@ def output_lock(path: Path) -> Iterator[None]:
         yield
     finally:
         sock.close()
+
+
+def checksum(path: Path) -> str:
+    """SHA-256 of the file bytes (alignment results name the dataset they belong to)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -9,8 +9,9 @@ from pathlib import Path
 import torch
 
 from eil import EilError
+from eil import distributed as dist
 from eil.config import validate
-from eil.data.dataset import checksum
+from eil.files import checksum
 from eil.runs import RunDir, read_json
 
 
@@ -125,8 +126,6 @@ def run_training(
     continue the saved config (refusing conflicting options and changed inputs); check the
     inputs by building the trainer *before* any folder exists; rank 0 alone creates, locks
     and writes the run folder; restore the last checkpoint; fit; mark the run complete."""
-    from eil import distributed as dist
-
     if force and resume:
         raise EilError("--force and --resume exclude each other")
     world = dist.init(resolve_device(cfg.device))

@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
+from synthetic_demos import synthetic_demos
+from uva_naive import uva_loop
 
 from eil import EilError
 from eil.align import dtw, nn, uva, uva_alignment
 from eil.align.metrics import selection_metrics
-from eil.align.naive import uva_loop
 from eil.align.reference import dtw_path
-from eil.align.synthetic import synthetic_demos
 
 
 def _scores(keep, labels):
@@ -173,7 +173,7 @@ def test_selection_metrics_by_hand():
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    from eil.data.collect import collect, make_config
+    from eil.stages.collect import collect, make_config
 
     root = tmp_path_factory.mktemp("align")
     cfg = make_config("reach", episodes=4, image_size=16)
@@ -298,7 +298,7 @@ def test_align_cli_reference_errors(dataset, tmp_path, eil_cli):
 
 def test_selection_of_another_dataset_is_refused(dataset, tmp_path):
     from eil.align.files import load_selection, save_selection
-    from eil.data.collect import collect, make_config
+    from eil.stages.collect import collect, make_config
 
     other = collect(make_config("reach", episodes=4, image_size=16, seed=9), tmp_path / "o.h5")
     sel = save_selection(tmp_path / "s.npz", [np.ones(3, bool)] * 4, other, "uva")

@@ -1,7 +1,7 @@
 import numpy as np
 
-from eil.data.collect import collect, make_config
 from eil.data.dataset import Dataset
+from eil.stages.collect import collect, make_config
 
 
 def _arrays(path):

@@ -228,7 +228,7 @@ def test_probe_passes_franky_sim_and_motions_are_bounded(monkeypatch):
     if not Path(FRANKY_SIM).exists():
         pytest.skip("franky-sim is not installed")
     from eil.hw import FrankaRobot
-    from eil.hw.camera import SimCamera
+    from eil.sim.mirror import SimCamera
 
     sim = FrankySim()
     try:

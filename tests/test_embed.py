@@ -7,9 +7,9 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from eil import EilError  # noqa: E402
-from eil.data.collect import collect, make_config  # noqa: E402
 from eil.embed.encoders import Embedder, EncoderConfig  # noqa: E402
 from eil.embed.train import EmbedTrainConfig, train  # noqa: E402
+from eil.stages.collect import collect, make_config  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -317,7 +317,7 @@ def test_cli_errors_are_one_line(data, tmp_path, eil_cli):
 
 
 def test_temporal_head_is_causal():
-    from eil.embed.temporal import TemporalHead
+    from eil.embed.head import TemporalHead
 
     torch.manual_seed(0)
     head = TemporalHead(4, 8, 2)
@@ -334,7 +334,8 @@ def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path, eil_cli
     """Fitted on a dataset, the head regresses its target far better than the target's own
     spread; its run encodes datasets and aligns them like a frame encoder's."""
     from eil.embed.encode import encode
-    from eil.embed.temporal import TemporalConfig, encode_temporal, load_blob, train_temporal
+    from eil.embed.head import encode_temporal, load_blob
+    from eil.embed.temporal import TemporalConfig, train_temporal
 
     train(_cfg(data["cont"]), tmp_path / "enc")
     cfg = TemporalConfig(

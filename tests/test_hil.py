@@ -78,7 +78,7 @@ def server():
 
 def _franka(host, **kw):
     from eil.hw import FrankaRobot
-    from eil.hw.camera import SimCamera
+    from eil.sim.mirror import SimCamera
 
     kw.setdefault("camera", SimCamera("reach", 32))
     kw.setdefault("image_size", 32)
@@ -133,8 +133,8 @@ def test_nan_action_is_refused_and_nothing_sent(server):
 
 
 def test_camera_timeout_stops_the_arm(server):
-    from eil.hw.camera import Camera, CameraError
     from eil.hw.franka import FrankaError
+    from eil.robots.camera import Camera, CameraError
 
     class DeadCamera(Camera):
         def start(self):
@@ -149,6 +149,38 @@ def test_camera_timeout_stops_the_arm(server):
     robot = _franka(server.host, camera=DeadCamera(32))
     with robot, pytest.raises(FrankaError, match="camera failed, arm stopped"):
         robot.reset(seed=0)
+
+
+def test_the_task_scene_comes_through_the_camera_interface():
+    """The Franka gets its task and task state from the camera's declared interface: the sim
+    mirror camera's scene, none for a real camera (no connection is needed for either)."""
+    from eil.hw import FrankaRobot
+    from eil.robots.camera import Camera
+    from eil.sim.mirror import SimCamera
+
+    class Blind(Camera):
+        def start(self):
+            pass
+
+        def read(self, joints=None):
+            return np.zeros((32, 32, 3), np.uint8)
+
+        def stop(self):
+            pass
+
+    real = FrankaRobot(camera=Blind(32), image_size=32)
+    assert real.task is None and real.camera_view is None
+    with pytest.raises(EilError, match="needs the sim camera"):
+        real.task_state()
+    mirror = SimCamera("reach", 32)
+    robot = FrankaRobot(camera=mirror, image_size=32)
+    assert robot.task is mirror.sim.task
+    mirror.start()
+    try:
+        attrs = mirror.reset(seed=3)
+        assert np.allclose(robot.task_state().goal, attrs["goal"])
+    finally:
+        mirror.stop()
 
 
 def test_unreachable_host_fails_fast():

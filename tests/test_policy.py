@@ -10,12 +10,12 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from eil import EilError  # noqa: E402
-from eil.data.collect import collect, make_config  # noqa: E402
 from eil.policy.agent import PolicyAgent, RandomAgent, check_fits  # noqa: E402
 from eil.policy.augment import augment  # noqa: E402
 from eil.policy.model import PolicyConfig, PolicyNet  # noqa: E402
 from eil.policy.train import BCTrainConfig, train_policy  # noqa: E402
 from eil.robots.actions import ActionSpace  # noqa: E402
+from eil.stages.collect import collect, make_config  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +62,7 @@ def test_huber_loss_matches_l2_on_small_errors_and_caps_large_ones():
 
 
 def test_profile_task_overrides():
-    from eil.pipeline import Profile, load_profile
+    from eil.stages.run import Profile, load_profile
 
     p = Profile(
         name="x",
@@ -273,7 +273,7 @@ def test_eval_cli_report_and_errors(data, tmp_path, eil_cli):
 def test_eval_refuses_a_policy_filmed_by_another_camera(tmp_path):
     """Demos collected with a task file whose camera differs from the task's own: the
     policy never saw the images the sim would show it, so evaluation refuses to start."""
-    from eil.policy.evaluate import EvalConfig, evaluate
+    from eil.stages.evaluate import EvalConfig, evaluate
 
     task_file = tmp_path / "reach-closer.yaml"
     task_file.write_text("camera:\n  eye: [0.9, 0.0, 0.9]\n  fov_deg: 40\n")

@@ -12,9 +12,9 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from eil import EilError  # noqa: E402
-from eil.data.collect import collect, make_config  # noqa: E402
 from eil.policy.train import BCTrainConfig, train_policy  # noqa: E402
 from eil.runs import MARKER, RunDir, is_complete, read_marker  # noqa: E402
+from eil.stages.collect import collect, make_config  # noqa: E402
 
 TRAIN = ["--backbone", "conv", "--batch-size", "16", "--val-demos", "1"]
 
@@ -250,3 +250,18 @@ def test_nan_and_inf_options_are_refused(data, value):
     for model, key in ((BCTrainConfig, "lr"), (EmbedTrainConfig, "temperature")):
         with pytest.raises(EilError, match=f"key '{key}': Input should be a finite number"):
             validate_options(model, {"data": data["cont"], key: value}, "options")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["eval", "--action-space", "discrete"], "--action-space does not apply to a trained"),
+        (["deploy", "--host", "127.0.0.2"], "--host does not apply to --robot sim"),
+    ],
+)
+def test_eval_and_deploy_options_that_do_not_apply(data, tmp_path, eil_cli, args, message):
+    pol = tmp_path / "pol"
+    train_policy(_cfg(data["cont"]), pol)
+    r = eil_cli(*args, "--policy", pol, "--out", tmp_path / "o")
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()

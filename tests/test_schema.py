@@ -18,10 +18,10 @@ from eil.align.files import load_embeddings, load_selection
 from eil.config import read_yaml
 from eil.data.dataset import Dataset, DatasetError, checksum, dataset_problems
 from eil.embed import checkpoint as encoder_checkpoint
-from eil.embed import temporal
+from eil.embed import head as temporal
 from eil.hw.teleop import replay_keys
-from eil.pipeline import load_profile
 from eil.policy.train import load_policy
+from eil.stages.run import load_profile
 
 T, SIZE = 6, 8
 
@@ -488,7 +488,7 @@ def test_binary_key_file_is_refused_before_any_key_is_used(tmp_path):
 
 @pytest.mark.parametrize("content", [b"", b"\x80\x02garbage", b"PK\x03\x04 truncated zip"])
 def test_backbone_weights_that_are_not_a_state_dict_are_one_line(tmp_path, content):
-    from eil.embed.encoders import resnet18_backbone
+    from eil.nets import resnet18_backbone
 
     weights = tmp_path / "w.pt"
     weights.write_bytes(content)

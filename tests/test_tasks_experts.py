@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from eil.data.collect import EpisodeCollector, make_config
+from eil.stages.collect import EpisodeCollector, make_config
 
 TASKS = ["reach", "push", "stir"]
 
@@ -81,7 +81,7 @@ def test_continuous_push_expert_pushes_in_one_bout():
 @pytest.mark.parametrize("kind", ["continuous", "discrete"])
 @pytest.mark.parametrize("task", TASKS)
 def test_expert_succeeds_98_of_100(task, kind):
-    from eil.data.collect import iter_episodes
+    from eil.stages.collect import iter_episodes
 
     config = make_config(task, episodes=100, perfect=True, action_space=kind)
     wins = sum(ep.attrs["success"] for ep in iter_episodes(config, workers=2))

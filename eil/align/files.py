@@ -17,7 +17,8 @@ import numpy as np
 
 from eil import EilError
 from eil.align.uva import check_embeddings
-from eil.data.dataset import Dataset, checksum, save_demo_arrays
+from eil.data.dataset import Dataset, save_demo_arrays
+from eil.files import checksum
 
 DEMO_KEY = re.compile(r"demo_(0|[1-9][0-9]*)")
 # what reading a member of a damaged zip raises

@@ -11,6 +11,7 @@ import signal
 import sys
 
 import typer
+from tqdm import tqdm
 
 from eil import EilError
 
@@ -81,8 +82,6 @@ class LazyBar:
         self.kw, self.bar = kw, None
 
     def update(self, n: int = 1, **postfix) -> None:
-        from tqdm import tqdm
-
         raise_if_interrupted()  # a Ctrl-C that Python swallowed stops the work here
         if self.bar is None:
             self.bar = tqdm(file=sys.stderr, **self.kw)

@@ -28,8 +28,8 @@ def align(
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Keep the frames the demos agree on, drop the extraneous ones (selection.npz)."""
-    from eil.align.stage import align as run_align
-    from eil.align.stage import report_table
+    from eil.stages.align import align as run_align
+    from eil.stages.align import report_table
 
     not_uva = None if method == "uva" else f"to --method {method} (UVA options)"
     refuse_unused(

@@ -33,13 +33,11 @@ def collect(
 ) -> None:
     """Collect demonstrations: scripted on the sim (with labelled extraneous segments), or
     teleoperated (--teleop) on the Franka or the sim with the six discrete moves."""
-    from eil.data.collect import collect as run_collect
-    from eil.data.collect import make_config
-    from eil.data.dataset import Dataset, check_writable
-    from eil.robots.registry import available_robots
+    from eil.stages.collect import check_robot, make_config
+    from eil.stages.collect import collect as run_collect
+    from eil.stages.info import check_writable, dataset_info
 
-    if robot not in available_robots():
-        raise EilError(f"unknown robot {robot!r} (available: {', '.join(available_robots())})")
+    check_robot(robot)
     if teleop is not None:
         _collect_teleop(
             out, robot, task, episodes, teleop, teleop_file, host, camera, image_size, force
@@ -65,16 +63,12 @@ def collect(
     )
     with LazyBar(total=episodes, unit="ep", desc=f"collect {task}") as bar:
         run_collect(config, out, workers=workers, force=force, progress=lambda ep: bar.update(1))
-    with Dataset(out) as ds:
-        _print_summary(ds.summary())
+    _print_summary(dataset_info(out))
 
 
 def _collect_teleop(out, robot, task, episodes, teleop, teleop_file, host, camera, size, force):
-    from eil.config import load_task_config
-    from eil.data.dataset import Dataset, check_writable
-    from eil.hw.teleop import collect_teleop, keyboard_keys, replay_keys
-    from eil.robots.actions import ActionSpace
-    from eil.robots.registry import make_robot
+    from eil.stages.info import check_writable, dataset_info
+    from eil.stages.teleop import collect_teleop, keyboard_keys, replay_keys, teleop_robot
 
     check_writable(out, force)
     if teleop == "replay":
@@ -85,16 +79,7 @@ def _collect_teleop(out, robot, task, episodes, teleop, teleop_file, host, camer
         keys = keyboard_keys()
     else:
         raise EilError(f"--teleop must be keyboard or replay, got {teleop!r}")
-    space = ActionSpace("discrete", load_task_config(task).step_m["discrete"])
-    if robot == "sim":
-        arm = make_robot("sim", task=task, action_space=space, image_size=size)
-    elif robot == "franka":
-        from eil.hw.camera import make_camera
-
-        cam = make_camera(camera, task, size)
-        arm = make_robot("franka", host=host, camera=cam, action_space=space, image_size=size)
-    else:
-        raise EilError(f"unknown robot {robot!r} (sim or franka)")
+    arm = teleop_robot(robot, task, size, host, camera)
     with LazyBar(unit="ep", desc="teleop") as bar:
         collect_teleop(
             arm,
@@ -105,8 +90,7 @@ def _collect_teleop(out, robot, task, episodes, teleop, teleop_file, host, camer
             force=force,
             on_episode=lambda n: bar.update(1),
         )
-    with Dataset(out) as ds:
-        _print_summary(ds.summary())
+    _print_summary(dataset_info(out))
 
 
 def _print_summary(s: dict) -> None:
@@ -133,7 +117,7 @@ def info(
     """Summarise a dataset: episodes, frames, extraneous share, expert success, spaces;
     with --selection, how well that selection removes the labelled extraneous frames.
     A dataset that breaks the format is not summarised: every problem is listed (exit 2)."""
-    from eil.data.dataset import Dataset, dataset_problems
+    from eil.stages.info import dataset_info, dataset_problems, selection_table
 
     problems = dataset_problems(path)
     if problems:
@@ -142,23 +126,14 @@ def info(
         for problem in problems:
             typer.echo(f"error: {problem}", err=True)
         raise typer.Exit(2)
-    with Dataset(path) as ds:
-        s = ds.summary()
-        labels = [ep.extraneous for ep in ds]
-    if selection is not None:
-        from eil.align.files import load_selection
-        from eil.align.metrics import format_table, selection_metrics
-
-        if any(lab is None for lab in labels):
-            raise EilError(f"{path}: has no extraneous labels to score --selection against")
-        s["selection"] = selection_metrics(load_selection(selection, path), labels)
+    s = dataset_info(path, selection)
     if as_json:
         print(json.dumps(s))
         return
     _print_summary(s)
     if selection is not None:
         print()
-        print(format_table({selection.parent.name or str(selection): s["selection"]["overall"]}))
+        print(selection_table(selection.parent.name or str(selection), s["selection"]))
 
 
 @app.command()
@@ -170,15 +145,7 @@ def video(
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Write an episode's frames, extraneous ones framed in red."""
-    from eil.data.dataset import Dataset, check_writable
-    from eil.data.video import write_episode_video
+    from eil.stages.info import video as write_video
 
-    check_writable(out, force)
-    if out.suffix.lower() not in (".mp4", ".gif", ".png"):
-        raise EilError(f"{out}: output must end in .mp4, .gif or .png")
-    with Dataset(path) as ds:
-        if not 0 <= episode < len(ds):
-            raise EilError(f"--episode {episode}: {path} has episodes 0..{len(ds) - 1}")
-        ep = ds[episode]
-        write_episode_video(ep.rgb[()], ep.extraneous, out, fps=fps)
+    write_video(path, episode, out, fps=fps, force=force)
     print(f"wrote {out}")

@@ -7,11 +7,13 @@ from pathlib import Path
 
 import typer
 
-from eil.cli import LazyBar, app
+from eil.cli import LazyBar, app, refuse_unused
+from eil.config import validate_options
 
 
 @app.command()
 def deploy(
+    ctx: typer.Context,
     out: Path = typer.Option(..., "--out", help="run folder: steps.jsonl, sent.jsonl, report"),
     robot: str = typer.Option("sim", help="sim or franka"),
     policy: str = typer.Option(..., help="policy run folder or .pt, or 'random'"),
@@ -34,10 +36,18 @@ def deploy(
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Run a policy on the sim or the real arm through the evaluation control loop."""
-    from eil.config import validate_options
-    from eil.deploy import DeployConfig
-    from eil.deploy import deploy as run_deploy
+    from eil.stages.deploy import DeployConfig
+    from eil.stages.deploy import deploy as run_deploy
 
+    franka = None if robot == "franka" else "to --robot sim"
+    refuse_unused(
+        ctx,
+        action_space=None if policy == "random" else "to a trained policy (it knows its own)",
+        host=franka,
+        camera_serial=franka,
+        handshake_timeout_s=franka,
+        dynamics_factor=franka,
+    )
     cfg = validate_options(DeployConfig, locals(), "deploy options")
     with LazyBar(unit="step", desc=f"deploy {robot}") as bar:
         report = run_deploy(cfg, out, force=force, on_step=lambda n: bar.update(1))

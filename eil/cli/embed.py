@@ -8,6 +8,7 @@ import typer
 
 from eil import EilError
 from eil.cli import LazyBar, app, given_options, refuse_unused
+from eil.config import validate_options
 
 embed_app = typer.Typer(no_args_is_help=True, help="Learn and apply frame embeddings.")
 app.add_typer(embed_app, name="embed")
@@ -48,8 +49,7 @@ def embed_train(
     resume: bool = typer.Option(False, "--resume"),
 ) -> None:
     """Train an encoder with TCC (or the TCN baseline) and report alignment metrics."""
-    from eil.config import validate_options
-    from eil.embed.train import EmbedTrainConfig, train
+    from eil.stages.embed import EmbedTrainConfig, train
 
     no_aux = "without --aux" if aux == "none" else None
     refuse_unused(
@@ -103,8 +103,7 @@ def embed_temporal(
 ) -> None:
     """Fit a causal GRU over a frame encoder's embeddings to a self-supervised target; the
     run is an encoder for eil embed encode / eil align --encoder."""
-    from eil.config import validate_options
-    from eil.embed.temporal import TemporalConfig, train_temporal
+    from eil.stages.embed import TemporalConfig, train_temporal
 
     cfg = validate_options(
         TemporalConfig, locals(), "embed temporal options", contact_height_m=contact_height
@@ -129,14 +128,13 @@ def embed_encode(
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Embed every frame of a dataset: one (T_i, D) array per demo."""
-    from eil.data.dataset import Dataset, check_writable
-    from eil.embed.encode import encode, load_checked, save_embeddings
+    from eil.stages.embed import encode_dataset
 
-    check_writable(out, force)
-    with Dataset(data) as ds:
-        n = len(ds)
-    loaded = load_checked(encoder, data)  # errors come before the progress bar
-    with LazyBar(total=n, unit="demo", desc="encode") as bar:
-        embs = encode(encoder, data, on_demo=lambda i: bar.update(1), loaded=loaded)
-    save_embeddings(out, embs, data, str(encoder))
+    with LazyBar(unit="demo", desc="encode") as bar:
+
+        def on_demo(i: int, n: int) -> None:
+            bar.kw["total"] = n  # the bar appears on the first demo, after every check
+            bar.update(1)
+
+        embs = encode_dataset(encoder, data, out, force=force, on_demo=on_demo)
     print(f"wrote {out}: {len(embs)} demos, D = {embs[0].shape[1]}")

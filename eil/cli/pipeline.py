@@ -18,7 +18,7 @@ def run_pipeline(
     force: bool = typer.Option(False, "--force", help="start over"),
 ) -> None:
     """The whole pipeline: collect, embed, align (UVA), train EIL/BC/Oracle, evaluate."""
-    from eil.pipeline import Pipeline, load_profile
+    from eil.stages.run import Pipeline, load_profile
 
     def say(line: str) -> None:
         raise_if_interrupted()  # between stages: a Ctrl-C that Python swallowed stops here

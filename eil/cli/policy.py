@@ -8,6 +8,7 @@ import typer
 
 from eil import EilError
 from eil.cli import LazyBar, app, given_options, refuse_unused
+from eil.config import validate_options
 
 
 @app.command()
@@ -36,8 +37,7 @@ def train(
 ) -> None:
     """Behaviour cloning: all frames (BC), a selection (EIL) or perfect demos (Oracle)."""
 
-    from eil.config import validate_options
-    from eil.policy.train import BCTrainConfig, train_policy
+    from eil.stages.train import BCTrainConfig, train_policy
 
     refuse_unused(
         ctx,
@@ -62,6 +62,7 @@ def train(
 
 @app.command("eval")
 def eval_(
+    ctx: typer.Context,
     out: Path = typer.Option(..., "--out", help="run folder"),
     robot: str = typer.Option("sim", help="evaluation runs on the sim"),
     task: str = typer.Option("reach"),
@@ -79,11 +80,12 @@ def eval_(
 ) -> None:
     """Success rate and minimum distance over seeds x episodes on the sim."""
 
-    from eil.config import validate_options
-    from eil.policy.evaluate import EvalConfig, evaluate, format_results
+    from eil.stages.evaluate import EvalConfig, evaluate, format_results
 
     if robot != "sim":
         raise EilError(f"eil eval runs on --robot sim (use eil deploy for {robot!r})")
+    trained = None if policy == "random" else "to a trained policy (it knows its own)"
+    refuse_unused(ctx, action_space=trained, image_size=trained)
     if policy == "random" and action_space is None:
         action_space = "continuous"
     cfg = validate_options(

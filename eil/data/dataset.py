@@ -22,7 +22,6 @@ finds anything wrong, and ``eil info`` lists all it finds.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import math
 import re
@@ -33,7 +32,7 @@ import h5py
 import numpy as np
 
 from eil import EilError, __version__
-from eil.files import atomic_output, check_folder_writable, output_lock
+from eil.files import atomic_output, check_folder_writable, checksum, output_lock
 from eil.robots.actions import DISCRETE_MOVES
 
 FORMAT = "eil-dataset/1"
@@ -532,15 +531,6 @@ class Dataset:
             "step_m": a.get("step_m"),
             "image_size": a.get("image_size"),
         }
-
-
-def checksum(path: Path) -> str:
-    """SHA-256 of the file bytes (alignment results name the dataset they belong to)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def save_demo_arrays(path: Path, arrays: list[np.ndarray], dataset: Path, **meta) -> Path:

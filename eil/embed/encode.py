@@ -15,7 +15,7 @@ from eil import EilError
 from eil.data.dataset import save_demo_arrays
 from eil.embed import checkpoint
 from eil.embed.data import check_compatible, dataset_spec, load_demos
-from eil.embed.temporal import encode_temporal, is_temporal, load_blob
+from eil.embed.head import encode_temporal, is_temporal, load_blob
 
 
 def load_checked(run: Path, dataset: Path, device: str = "cpu") -> tuple:

@@ -31,14 +31,22 @@ from pydantic import Field
 from eil import EilError, __version__
 from eil import checkpoint as files
 from eil.config import Strict
-from eil.data.dataset import Dataset, checksum
-from eil.embed.data import check_compatible, dataset_spec, gripper_states
+from eil.data.dataset import Dataset
+from eil.embed.data import check_compatible, dataset_spec
+from eil.embed.encode import encode, load_checked
+from eil.embed.head import (
+    FILE,
+    FORMAT,
+    TemporalHead,
+    apply_head,
+    demo_states,
+    head_inputs,
+    is_temporal,
+)
 from eil.embed.targets import TargetName, aux_target, target_parts, target_width
+from eil.files import checksum
 from eil.runs import RunDir
 from eil.training import check_finite, plot_history
-
-FORMAT = "eil-temporal/1"
-FILE = "temporal.pt"
 
 
 class TemporalConfig(Strict):
@@ -57,43 +65,6 @@ class TemporalConfig(Strict):
     seed: int = 0
 
 
-class TemporalHead(torch.nn.Module):
-    """(B, T, F) per-frame inputs -> (B, T, width) outputs; causal in T."""
-
-    def __init__(self, in_dim: int, hidden: int, width: int):
-        super().__init__()
-        self.gru = torch.nn.GRU(in_dim, hidden, batch_first=True)
-        self.out = torch.nn.Linear(hidden, width)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.out(self.gru(x)[0])
-
-
-def is_temporal(path: Path) -> bool:
-    """Whether ``path`` is a temporal run folder or its checkpoint."""
-    path = Path(path)
-    return (path / FILE).is_file() if path.is_dir() else path.name == FILE
-
-
-def _states(dataset: Path) -> list[np.ndarray]:
-    """Per demo (T, 6): gripper position and velocity."""
-    with Dataset(dataset) as ds:
-        return [gripper_states(ep) for ep in ds]
-
-
-def _inputs(kind: str, embs: list[np.ndarray], states: list[np.ndarray], mean, std) -> list:
-    """Per demo the (T, F) GRU inputs of ``kind`` (TemporalConfig.inputs)."""
-    if len(embs) != len(states):
-        raise EilError(f"{len(embs)} embedded demos for a dataset of {len(states)}")
-    out = []
-    for e, s in zip(embs, states, strict=True):
-        parts = [e] if kind != "state" else []
-        if kind != "embedding":
-            parts.append((s - mean) / std)
-        out.append(torch.from_numpy(np.concatenate(parts, axis=1).astype(np.float32)))
-    return out
-
-
 def _targets(cfg: TemporalConfig, states: list[np.ndarray]) -> list[torch.Tensor]:
     out = []
     for s in states:
@@ -106,12 +77,6 @@ def _padded(seqs: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
     x = torch.nn.utils.rnn.pad_sequence(seqs, batch_first=True)
     lengths = torch.tensor([len(s) for s in seqs])
     return x, torch.arange(x.shape[1])[None, :] < lengths[:, None]
-
-
-@torch.no_grad()
-def _apply(head: TemporalHead, seqs: list[torch.Tensor]) -> list[np.ndarray]:
-    head.eval()
-    return [head(x[None])[0].numpy().astype(np.float32) for x in seqs]
 
 
 def _rmse(pred: list[np.ndarray], target: list[torch.Tensor]) -> list[float]:
@@ -127,8 +92,6 @@ def train_temporal(
     on_step: Callable[[int, float], None] | None = None,
 ) -> dict:
     """Fit a temporal head on ``cfg.data`` into the run folder ``out``; returns metrics."""
-    from eil.embed.encode import load_checked  # encode imports this module
-
     for path in (cfg.data, cfg.val_data):
         if path is not None and not Path(path).is_file():
             raise EilError(f"{path}: no such file")
@@ -139,7 +102,7 @@ def train_temporal(
         where = f"encoder {loaded[1]['path']}"
         task = (loaded[1].get("data") or {}).get("task")
         check_compatible(loaded[0].config, cfg.val_data, dataset_spec(cfg.val_data), where, task)
-    states = _states(cfg.data)
+    states = demo_states(cfg.data)
     if len(states) < 2:
         raise EilError(f"{cfg.data}: needs at least 2 demos, got {len(states)}")
     with RunDir(out, force=force, inputs=(cfg.encoder, cfg.data, cfg.val_data)) as run:
@@ -149,13 +112,11 @@ def train_temporal(
 
 
 def _fit(cfg: TemporalConfig, run: RunDir, loaded, states, on_step) -> dict:
-    from eil.embed.encode import encode  # encode imports this module
-
     run.write_json("config.json", cfg.model_dump(mode="json"))
     embs = encode(cfg.encoder, cfg.data, loaded=loaded)
     allstates = np.concatenate(states)
     mean, std = allstates.mean(0), np.maximum(allstates.std(0), 1e-6)
-    seqs = _inputs(cfg.inputs, embs, states, mean, std)
+    seqs = head_inputs(cfg.inputs, embs, states, mean, std)
     targets = _targets(cfg, states)
     # padding comes after each demo's last frame, and the GRU is causal: it never reaches
     # the output of a real frame (and the loss leaves padded frames out)
@@ -182,7 +143,7 @@ def _fit(cfg: TemporalConfig, run: RunDir, loaded, states, on_step) -> dict:
             on_step(step, value)
     seconds = time.perf_counter() - t0
 
-    fitted = _apply(head, seqs)
+    fitted = apply_head(head, seqs)
     metrics = {
         "steps": cfg.steps,
         "train_seconds": seconds,
@@ -207,7 +168,7 @@ def _fit(cfg: TemporalConfig, run: RunDir, loaded, states, on_step) -> dict:
     files.write(run.file(FILE), blob)
     if cfg.val_data is not None:
         val = encode(run.file(FILE), cfg.val_data)
-        metrics["val_rmse"] = _rmse(val, _targets(cfg, _states(cfg.val_data)))
+        metrics["val_rmse"] = _rmse(val, _targets(cfg, demo_states(cfg.val_data)))
     run.write_json("metrics.json", metrics)
     run.write_json("history.json", history)
     plot_history(history, run.file("loss.png"), {})
@@ -246,19 +207,3 @@ def plot_fit(pred, targets, labels, out: Path, name: str, demos: int = 3) -> Non
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)
-
-
-def load_blob(path: Path) -> dict:
-    keys = ("config", "encoder", "in_dim", "state_mean", "state_std", "head")
-    return files.read(path, FORMAT, "temporal head", FILE, required=keys)
-
-
-def encode_temporal(blob: dict, dataset: Path, frame_embeddings: list[np.ndarray]) -> list:
-    """The outputs of the head in ``blob`` (``load_blob``) for every demo of ``dataset``,
-    from the demos' embeddings by the frame encoder the head carries
-    (``eil.embed.encode.encode`` computes them and calls this)."""
-    cfg = blob["config"]
-    head = TemporalHead(blob["in_dim"], cfg["hidden"], target_width(cfg["target"]))
-    head.load_state_dict(blob["head"])
-    mean, std = blob["state_mean"].numpy(), blob["state_std"].numpy()
-    return _apply(head, _inputs(cfg["inputs"], frame_embeddings, _states(dataset), mean, std))

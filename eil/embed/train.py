@@ -14,13 +14,13 @@ from pydantic import Field
 from eil import EilError
 from eil import distributed as dist
 from eil.config import Strict
-from eil.data.dataset import checksum
 from eil.embed import checkpoint
 from eil.embed.data import Demo, check_compatible, dataset_spec, load_demos, state_stats
 from eil.embed.encoders import Embedder, EncoderConfig, Inputs
 from eil.embed.metrics import alignment_metrics
 from eil.embed.targets import TargetName, aux_target, target_width
 from eil.embed.tcc import tcc_loss, tcn_loss
+from eil.files import checksum
 from eil.runs import RunDir
 from eil.training import check_finite, plot_history, resolve_device, run_training
 

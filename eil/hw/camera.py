@@ -1,28 +1,23 @@
-"""Cameras for the real arm: a small interface, the RealSense D435i through pyrealsense2, and
-a ``sim`` camera that renders the PyBullet scene with the Panda mirrored from the measured
-joints (so the whole stack runs against franky-sim, and task metrics come from that scene).
-
-Every camera hands the policy square (S, S, 3) uint8 RGB: centre-cropped, then resized."""
+"""The RealSense D435i through pyrealsense2, as a ``Camera`` (``eil/robots/camera.py``) for
+the real arm: square (S, S, 3) uint8 RGB, centre-cropped, then resized. (The sim mirror
+camera, which renders the PyBullet scene with the arm at the measured joints, is
+``eil/sim/mirror.py``.)"""
 
 from __future__ import annotations
 
 import contextlib
 import time
-from abc import ABC, abstractmethod
 
+import cv2
 import numpy as np
 
-from eil import EilError
+from eil.robots.camera import Camera, CameraError
 
-
-class CameraError(EilError):
-    """The camera is missing, stopped delivering frames or cannot be configured."""
+__all__ = ["Camera", "CameraError", "RealSenseCamera", "square_resize"]
 
 
 def square_resize(rgb: np.ndarray, size: int) -> np.ndarray:
     """(H, W, 3) -> (size, size, 3): centre crop to a square, then area-resize."""
-    import cv2
-
     h, w = rgb.shape[:2]
     s = min(h, w)
     top, left = (h - s) // 2, (w - s) // 2
@@ -30,51 +25,6 @@ def square_resize(rgb: np.ndarray, size: int) -> np.ndarray:
     if s == size:
         return np.ascontiguousarray(crop)
     return cv2.resize(crop, (size, size), interpolation=cv2.INTER_AREA)
-
-
-class Camera(ABC):
-    def __init__(self, image_size: int = 84):
-        self.image_size = image_size
-
-    @abstractmethod
-    def start(self) -> None: ...
-
-    @abstractmethod
-    def read(self, joints: np.ndarray | None = None) -> np.ndarray:
-        """The current (S, S, 3) uint8 frame (``joints``: the measured arm state, which a
-        mirroring camera needs; real cameras ignore it)."""
-
-    @abstractmethod
-    def stop(self) -> None: ...
-
-    def reset(self, seed: int | None = None) -> dict:
-        """A new episode (the sim camera places its task scene); returns scene attributes."""
-        return {}
-
-
-class SimCamera(Camera):
-    """Renders a PyBullet copy of the task scene with the arm set to the measured joints."""
-
-    def __init__(self, task: str = "reach", image_size: int = 84):
-        super().__init__(image_size)
-        from eil.sim import SimRobot
-
-        self.sim = SimRobot(task=task, image_size=image_size)
-
-    def start(self) -> None:
-        self.sim.connect()
-
-    def reset(self, seed: int | None = None) -> dict:
-        self.sim.reset(seed=seed)
-        return dict(self.sim.episode_attrs)
-
-    def read(self, joints: np.ndarray | None = None) -> np.ndarray:
-        if joints is not None:
-            self.sim.mirror(joints)
-        return self.sim.render()
-
-    def stop(self) -> None:
-        self.sim.close()
 
 
 class RealSenseCamera(Camera):
@@ -167,11 +117,3 @@ class RealSenseCamera(Camera):
             with contextlib.suppress(RuntimeError):
                 self.pipeline.stop()
             self.pipeline = None
-
-
-def make_camera(name: str, task: str, image_size: int, **kw) -> Camera:
-    if name == "sim":
-        return SimCamera(task, image_size)
-    if name == "realsense":
-        return RealSenseCamera(image_size, **kw)
-    raise EilError(f"unknown camera {name!r} (choose realsense or sim)")

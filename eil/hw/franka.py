@@ -39,9 +39,9 @@ from pathlib import Path
 import numpy as np
 
 from eil import EilError
-from eil.hw.camera import Camera, CameraError
 from eil.robots.actions import ActionSpace
 from eil.robots.base import Observation, Robot
+from eil.robots.camera import Camera, CameraError
 from eil.robots.kinematics import DEFAULT_Q
 from eil.robots.safety import SafetyLimits
 
@@ -471,12 +471,11 @@ class FrankaRobot(Robot):
 
     def task_state(self):
         """The mirrored scene's task state (sim camera only): metrics against franky-sim."""
-        sim = getattr(self.camera, "sim", None)
-        if sim is None:
+        if self.camera is None:
             raise EilError("task state needs the sim camera (a real scene has no ground truth)")
-        return sim.task_state()
+        return self.camera.task_state()
 
     @property
     def task(self):
-        sim = getattr(self.camera, "sim", None)
-        return None if sim is None else sim.task
+        """The task of the scene the camera films (the sim camera's), None for a real one."""
+        return None if self.camera is None else self.camera.task

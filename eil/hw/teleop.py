@@ -1,6 +1,6 @@
-"""Teleoperated collection (paper 4.2): a person drives the arm with the six discrete moves
-from the keyboard, optionally marking extraneous stretches; episodes are written in the same
-dataset format as scripted sim collection.
+"""Teleoperation input (paper 4.2): a person drives the arm with the six discrete moves from
+the keyboard, optionally marking extraneous stretches, as a policy for the shared control
+loop. Recording the episodes is ``eil/stages/teleop.py``.
 
 Keys (one key press = one command; ``--teleop replay FILE`` reads the same keys from a file,
 whitespace-separated, which is how this is tested):
@@ -15,13 +15,12 @@ whitespace-separated, which is how this is tested):
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
 from eil import EilError
-from eil.robots.loop import run_episode
 
 MOVE_KEYS = {"w": 0, "s": 1, "a": 2, "d": 3, "r": 4, "f": 5}
 CONTROL_KEYS = {"e", "p", "n", "x", "q"}
@@ -105,65 +104,3 @@ class TeleopPolicy:
                 return np.int64(MOVE_KEYS[key]), {"extraneous": self.marking}
         self.quit = True
         return None, {}
-
-
-def collect_teleop(
-    robot,
-    keys: Iterator[str],
-    out: Path,
-    task: str,
-    *,
-    max_episodes: int = 100,
-    max_steps: int = 500,
-    force: bool = False,
-    on_episode: Callable[[int], None] | None = None,
-) -> int:
-    """Record teleoperated episodes into ``out`` (atomically); returns how many were kept."""
-    from eil.data.collect import episode_data
-    from eil.data.dataset import DatasetWriter
-
-    if robot.action_space.kind != "discrete":
-        raise EilError("teleoperation uses the six discrete moves: the robot must be discrete")
-    attrs = {
-        "task": task,
-        "robot": robot.name,
-        "action_space": "discrete",
-        "step_m": robot.action_space.step_m,
-        "image_size": robot.image_size,
-        "perfect": False,
-        "teleop": True,
-    }
-    teleop = TeleopPolicy(keys)
-    kept = 0
-    with DatasetWriter(Path(out), attrs, force=force) as writer, robot:
-        for index in range(max_episodes * 10):  # discarded attempts do not count
-            if kept >= max_episodes or teleop.quit:
-                break
-            obs = robot.reset(seed=index)
-            teleop.reset()
-            scene = getattr(robot, "task", None) is not None  # sim, or the sim camera's scene
-            objects = [robot.task_state().object_pos] if scene else []
-
-            def track(step, objects=objects, scene=scene):
-                if scene:
-                    objects.append(robot.task_state().object_pos)
-
-            try:
-                log = run_episode(robot, teleop, obs, max_steps, on_step=track)
-            except Discard:
-                continue
-            if len(log) == 0:
-                continue
-            metrics, obj = {}, None
-            if scene:
-                ee = np.stack([s.obs.ee_pos for s in log.steps] + [log.final_obs.ee_pos])
-                obj = None if objects[0] is None else np.stack(objects)
-                metrics = robot.task.metrics(ee.astype(np.float64), obj)
-            attrs = {"episode": kept, "seed": index, **getattr(robot, "episode_attrs", {})}
-            writer.add(episode_data(log, "discrete", metrics, attrs, obj))
-            kept += 1
-            if on_episode is not None:
-                on_episode(kept)
-        if kept == 0:
-            raise EilError("no episode was kept; nothing written")
-    return kept

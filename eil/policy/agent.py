@@ -11,6 +11,8 @@ import numpy as np
 import torch
 
 from eil import EilError
+from eil.policy.runtime import OnnxPolicyRunner, onnx_available
+from eil.policy.train import load_policy
 from eil.robots.actions import ActionSpace
 from eil.robots.base import Observation, Robot
 from eil.runs import require_complete
@@ -44,8 +46,6 @@ class PolicyAgent:
 
     @classmethod
     def load(cls, path: Path, device: str = "cpu", runtime: str = "auto") -> PolicyAgent:
-        from eil.policy.train import load_policy
-
         model, blob = load_policy(path, device)
         return cls(model, blob, device, runtime)
 
@@ -76,8 +76,6 @@ class PolicyAgent:
 
 def _onnx_runner(model, required: bool):
     """The ONNX Runtime twin of ``model``, or None (torch) when ``auto`` cannot have one."""
-    from eil.policy.runtime import OnnxPolicyRunner, onnx_available
-
     if not onnx_available():
         if required:
             raise EilError("--runtime onnx needs onnx and onnxruntime (pip install -e .)")
@@ -129,7 +127,7 @@ def check_fits(agent, robot: Robot) -> None:
             f"policy {agent.name} expects {agent.image_size} px images but the camera gives "
             f"{robot.image_size} px"
         )
-    filmed = robot.camera_config.model_dump(mode="json") if robot.camera_config else None
+    filmed = robot.camera_view
     if agent.camera is not None and filmed is not None and agent.camera != filmed:
         raise EilError(
             f"policy {agent.name} was trained on images from the camera {agent.camera}, "

@@ -13,7 +13,7 @@ from pydantic import Field
 from torch import nn
 
 from eil.config import Strict
-from eil.embed.encoders import image_backbone, prepare_images
+from eil.nets import image_backbone, prepare_images
 from eil.robots.actions import DISCRETE_MOVES
 
 

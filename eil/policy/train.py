@@ -17,8 +17,10 @@ from pydantic import Field
 from eil import EilError
 from eil import checkpoint as files
 from eil import distributed as dist
+from eil.align.files import load_selection
 from eil.config import Strict
-from eil.data.dataset import Dataset, checksum
+from eil.data.dataset import Dataset
+from eil.files import checksum
 from eil.policy.augment import augment
 from eil.policy.data import Frames, load_frames
 from eil.policy.model import PolicyConfig, PolicyNet
@@ -81,8 +83,6 @@ class BCTrainer:
         k = min(cfg.val_demos, n - 1)
         selection = None
         if cfg.selection is not None:
-            from eil.align.files import load_selection
-
             selection = load_selection(cfg.selection, cfg.data)
         self.train = load_frames(cfg.data, list(range(n - k)), selection)
         self.val = load_frames(cfg.data, list(range(n - k, n)), selection) if k > 0 else None

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eil import EilError
-from eil.config import CameraConfig
 from eil.robots.actions import ActionSpace, Spec
 from eil.robots.kinematics import PandaKinematics, default_kinematics
 from eil.robots.safety import SafetyLimits
@@ -51,8 +50,9 @@ class Robot(ABC):
     """A Panda-like arm with a camera, driven by end-effector displacement actions."""
 
     name = "robot"
-    # the simulated camera's pose and lens (a SimRobot's); None where a real camera films
-    camera_config: CameraConfig | None = None
+    # the task of the scene this robot acts in, where it has one with ground truth (a sim's,
+    # or the scene of a sim camera mirroring a real arm): its metrics; None for a real scene
+    task = None
 
     def __init__(
         self,
@@ -69,6 +69,7 @@ class Robot(ABC):
         self.kinematics = kinematics or default_kinematics()
         self._connected = False
         self.dry_run = False  # True: act computes and checks everything but sends nothing
+        self.episode_attrs: dict = {}  # what the last reset placed (a task scene's seed, goal)
 
     # ---- specs: readable before connect ------------------------------------------------
     @property
@@ -84,6 +85,17 @@ class Robot(ABC):
     @property
     def action_spec(self) -> Spec:
         return self.action_space.spec
+
+    @property
+    def camera_view(self) -> dict | None:
+        """The simulated camera's pose and lens as plain values (a sim's), which a policy
+        trained on sim images must match; None where a real camera films."""
+        return None
+
+    def task_state(self):
+        """The task scene's privileged state (object positions), for task metrics; never
+        part of an Observation."""
+        raise EilError(f"the {self.name} robot films no task scene with ground truth")
 
     # ---- lifecycle ---------------------------------------------------------------------
     @property

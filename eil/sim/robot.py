@@ -11,12 +11,12 @@ with quiet_stdout():
     from pybullet_utils.bullet_client import BulletClient
 
 from eil import EilError
-from eil.config import TaskConfig, load_task_config
+from eil.config import CameraConfig, TaskConfig, load_task_config
 from eil.robots.actions import ActionSpace
 from eil.robots.base import Observation, Robot
 from eil.robots.kinematics import ARM_JOINTS, DEFAULT_Q, FINGER_JOINTS, TCP_FRAME
 from eil.robots.safety import SafetyLimits
-from eil.sim.camera import Camera, CameraConfig
+from eil.sim.camera import Camera
 from eil.sim.tasks import Task, TaskState, make_task
 from eil.sim.urdf import bullet_urdf
 
@@ -183,6 +183,10 @@ class SimRobot(Robot):
         return np.array(
             self.client.getLinkState(self.panda, self.tcp_link, computeForwardKinematics=True)[4]
         )
+
+    @property
+    def camera_view(self) -> dict:
+        return self.camera_config.model_dump(mode="json")
 
     def task_state(self) -> TaskState:
         """Privileged state for scripted experts and metrics; never part of an Observation."""

@@ -14,10 +14,13 @@ from pydantic import Field
 
 from eil import EilError
 from eil.config import GoalTaskConfig, Strict, load_task_config
-from eil.data.collect import episode_seeds
+from eil.data.video import write_episode_video
+from eil.policy.agent import make_agent
 from eil.robots.actions import ActionSpace
 from eil.robots.loop import run_episode
+from eil.robots.registry import make_robot
 from eil.runs import RunDir
+from eil.seeding import episode_seeds
 
 EVAL_SEED_BASE = 1_000_003  # scenes no collection seed (0, 1, ... or 1000) produces
 
@@ -48,9 +51,6 @@ def evaluate(
     force: bool = False,
     on_episode: Callable[[int], None] | None = None,
 ) -> dict:
-    from eil.policy.agent import make_agent
-    from eil.robots.registry import make_robot
-
     task_cfg = load_task_config(cfg.task)
     space = None
     if cfg.action_space is not None:
@@ -83,8 +83,6 @@ def evaluate(
 
 
 def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) -> dict:
-    from eil.data.video import write_episode_video
-
     steps = math.ceil(cfg.length_factor * task_cfg.episode_steps)
     per_seed: list[list[dict]] = []
     latencies = []

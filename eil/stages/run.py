@@ -16,6 +16,7 @@ stopped); ``force`` starts over. Profiles (``configs/profiles/*.yaml``) size eve
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -24,9 +25,20 @@ from typing import Any, Literal
 from pydantic import Field, model_validator
 
 from eil import EilError
-from eil.config import CONFIG_DIR, Strict, read_yaml, validate
+from eil.align.uva import uva_alignment
+from eil.config import CONFIG_DIR, TASK_CONFIGS, Strict, read_yaml, validate
+from eil.embed.encode import encode, save_embeddings
+from eil.embed.temporal import TemporalConfig, train_temporal
+from eil.embed.train import EmbedTrainConfig
+from eil.embed.train import train as train_encoder
 from eil.files import atomic_output
+from eil.policy.train import BCTrainConfig, train_policy
 from eil.runs import RunDir, is_complete, read_json
+from eil.stages.align import align as align_stage
+from eil.stages.collect import collect as collect_dataset
+from eil.stages.collect import make_config
+from eil.stages.evaluate import EvalConfig, format_results
+from eil.stages.evaluate import evaluate as evaluate_policy
 
 
 class CollectStage(Strict):
@@ -54,8 +66,6 @@ class Profile(Strict):
 
     @model_validator(mode="after")
     def _known_tasks(self) -> Profile:
-        from eil.config import TASK_CONFIGS
-
         unknown = sorted(set(self.tasks) - set(TASK_CONFIGS))
         if unknown:
             raise ValueError(f"tasks: unknown task(s) {unknown} (known: {sorted(TASK_CONFIGS)})")
@@ -143,8 +153,6 @@ class Pipeline:
             self._eval_config(name)
 
     def _embed_config(self):
-        from eil.embed.train import EmbedTrainConfig
-
         return validate(
             EmbedTrainConfig,
             {
@@ -157,8 +165,6 @@ class Pipeline:
         )
 
     def _temporal_config(self):
-        from eil.embed.temporal import TemporalConfig
-
         return validate(
             TemporalConfig,
             {
@@ -171,10 +177,6 @@ class Pipeline:
         )
 
     def _align_options(self) -> dict:
-        import inspect
-
-        from eil.align.uva import uva_alignment
-
         known = set(inspect.signature(uva_alignment).parameters) - {"embeddings"}
         unknown = sorted(set(self.profile.align) - known)
         if unknown:
@@ -184,8 +186,6 @@ class Pipeline:
         return self.profile.align
 
     def _policy_config(self, name: str):
-        from eil.policy.train import BCTrainConfig
-
         data = self.path("data", "perfect.h5" if name == "oracle" else "extraneous.h5")
         selection = self.path("align", "selection.npz") if name == "eil" else None
         return validate(
@@ -195,8 +195,6 @@ class Pipeline:
         )
 
     def _eval_config(self, name: str):
-        from eil.policy.evaluate import EvalConfig
-
         c = self.profile.collect
         return validate(
             EvalConfig,
@@ -222,8 +220,6 @@ class Pipeline:
 
     # ---- stages -------------------------------------------------------------------------
     def collect(self) -> None:
-        from eil.data.collect import collect, make_config
-
         c = self.profile.collect
         self.path("data").mkdir(exist_ok=True)
         sets = {
@@ -237,24 +233,19 @@ class Pipeline:
             self._stage(
                 f"collect {name}",
                 out,
-                lambda cfg=cfg, out=out: collect(cfg, out, workers=c.workers),
+                lambda cfg=cfg, out=out: collect_dataset(cfg, out, workers=c.workers),
             )
 
     def embed(self) -> None:
-        from eil.embed.encode import encode, save_embeddings
-        from eil.embed.train import train
-
         cfg = self._embed_config()
         self._stage(
             "embed train",
             self.path("embed"),
-            lambda: train(cfg, self.path("embed"), force=True),
+            lambda: train_encoder(cfg, self.path("embed"), force=True),
         )
         data = self.path("data", "extraneous.h5")
         encoder = "embed"
         if self.profile.temporal:
-            from eil.embed.temporal import train_temporal
-
             tcfg = self._temporal_config()
             self._stage(
                 "embed temporal",
@@ -271,12 +262,10 @@ class Pipeline:
         )
 
     def align(self) -> None:
-        from eil.align.stage import align
-
         self._stage(
             "align",
             self.path("align"),
-            lambda: align(
+            lambda: align_stage(
                 self.path("data", "extraneous.h5"),
                 self.path("align"),
                 "uva",
@@ -287,8 +276,6 @@ class Pipeline:
         )
 
     def policies(self) -> None:
-        from eil.policy.train import train_policy
-
         for name in self.POLICIES:
             cfg = self._policy_config(name)
             out = self.path("policies", name)
@@ -299,20 +286,16 @@ class Pipeline:
             )
 
     def evaluate(self) -> None:
-        from eil.policy.evaluate import evaluate
-
         for name in (*self.POLICIES, "random"):
             cfg = self._eval_config(name)
             out = self.path("eval", name)
             self._stage(
                 f"eval {name}",
                 out,
-                lambda cfg=cfg, out=out: evaluate(cfg, out, force=True),
+                lambda cfg=cfg, out=out: evaluate_policy(cfg, out, force=True),
             )
 
     def results(self) -> dict:
-        from eil.policy.evaluate import format_results
-
         reports = {
             label: read_json(self.path("eval", name, "report.json"))
             for name, label in METHODS.items()

@@ -20,9 +20,12 @@ from pydantic import Field
 
 from eil import EilError
 from eil.config import Strict, load_task_config
+from eil.policy.agent import make_agent
 from eil.robots.actions import ActionSpace
 from eil.robots.loop import Step, run_episode
+from eil.robots.registry import make_robot
 from eil.runs import RunDir
+from eil.stages.cameras import make_camera
 
 
 class DeployConfig(Strict):
@@ -50,9 +53,6 @@ class DeployConfig(Strict):
 
 def build(cfg: DeployConfig, command_log: Path | None = None):
     """(agent, robot) for ``cfg``, checked against each other; nothing is connected yet."""
-    from eil.policy.agent import make_agent
-    from eil.robots.registry import make_robot
-
     space = None
     if str(cfg.policy) == "random":
         task_cfg = load_task_config(cfg.task or "reach")
@@ -76,8 +76,6 @@ def build(cfg: DeployConfig, command_log: Path | None = None):
             "sim", task=task, action_space=agent.action_space, image_size=agent.image_size
         )
     else:
-        from eil.hw.camera import make_camera
-
         extra = {"serial": cfg.camera_serial} if cfg.camera_serial else {}
         camera = make_camera(cfg.camera or "realsense", task, agent.image_size, **extra)
         robot = make_robot(

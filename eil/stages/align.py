@@ -1,5 +1,5 @@
-"""The align stage: embeddings (given or encoded) -> keep masks, metrics, pictures, in a run
-folder. Used by ``eil align`` and ``eil run``."""
+"""The align stage: embeddings (given, or encoded with ``eil/embed``) -> keep masks, metrics,
+pictures, in a run folder. Used by ``eil align`` and ``eil run``."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from eil.align.plot import plot_alignment
 from eil.align.reference import dtw_alignment, nn_alignment
 from eil.align.uva import uva_alignment
 from eil.data.dataset import Dataset
+from eil.embed.encode import encode
 from eil.runs import RunDir
 
 METHODS = ("uva", "nn", "dtw")
@@ -31,8 +32,6 @@ def _embed(
         return load_embeddings(embeddings, data)
     if encoder is None:
         raise EilError("give --embeddings or --encoder")
-    from eil.embed.encode import encode
-
     return encode(encoder, data)
 
 
@@ -49,8 +48,6 @@ def reference_embedding(reference: Path, episode: int, encoder: Path | None) -> 
             raise EilError(f"--reference-episode {episode}: {reference} has episodes 0..{n - 1}")
         if encoder is None:
             raise EilError("a .h5 --reference needs --encoder to embed it")
-        from eil.embed.encode import encode
-
         demos = encode(encoder, reference)
     if not 0 <= episode < len(demos):
         raise EilError(

@@ -20,10 +20,13 @@ import numpy as np
 from pydantic import Field
 
 from eil import EilError
-from eil.config import Strict, TaskConfig, load_task_config
+from eil.config import Strict, TaskConfig, load_task_config, validate
 from eil.data.dataset import DatasetWriter, EpisodeData
+from eil.data.episode import episode_data
 from eil.robots.actions import ActionSpace
 from eil.robots.loop import run_episode
+from eil.robots.registry import available_robots
+from eil.seeding import episode_seeds
 
 
 class CollectConfig(Strict):
@@ -46,23 +49,17 @@ class CollectConfig(Strict):
 
 
 def make_config(task: str, task_file: Path | None = None, **kwargs) -> CollectConfig:
-    from eil.config import validate
-
     return validate(
         CollectConfig, {"task": load_task_config(task, task_file), **kwargs}, "collect options"
     )
-
-
-def episode_seeds(seed: int, index: int) -> tuple[int, np.random.Generator]:
-    """(scene seed, injection RNG) of episode ``index``: a function of (seed, index) only."""
-    scene, inject = np.random.SeedSequence([seed, index]).spawn(2)
-    return int(scene.generate_state(1)[0]), np.random.default_rng(inject)
 
 
 class EpisodeCollector:
     """Owns one connected sim robot and its demonstrator; collects episodes by index."""
 
     def __init__(self, config: CollectConfig):
+        # pybullet prints its build banner (on stderr) when imported: only once collection
+        # starts, so that an option refused before then is the one line on stderr
         from eil.sim import SimRobot
         from eil.sim.experts import Demonstrator
 
@@ -94,38 +91,6 @@ class EpisodeCollector:
 
     def close(self) -> None:
         self.robot.close()
-
-
-def episode_data(
-    log, action_kind: str, metrics: dict, attrs: dict, object_pos: np.ndarray | None = None
-) -> EpisodeData:
-    """A recorded control-loop episode as dataset arrays (scripted and teleoperated alike):
-    what the policy saw at each step, the action taken, and the step's extraneous label
-    (``info["extraneous"]``)."""
-    steps = log.steps
-    act_dtype = np.float32 if action_kind == "continuous" else np.int64
-    data = EpisodeData(
-        obs={
-            "rgb": np.stack([s.obs.rgb for s in steps]),
-            "ee_pos": np.stack([s.obs.ee_pos for s in steps]),
-            "ee_vel": np.stack([s.obs.ee_vel for s in steps]),
-            "joint_pos": np.stack([s.obs.joint_pos for s in steps]),
-        },
-        actions=np.array([s.action for s in steps], dtype=act_dtype),
-        extraneous=np.array([s.info.get("extraneous", False) for s in steps], dtype=bool),
-        attrs={
-            "success": bool(metrics.get("success", False)),
-            "metrics": metrics,
-            **{k: _plain(v) for k, v in attrs.items()},
-        },
-    )
-    if object_pos is not None:
-        data.privileged["object_pos"] = object_pos[:-1].astype(np.float32)
-    return data
-
-
-def _plain(v):
-    return v.tolist() if isinstance(v, np.ndarray) else v
 
 
 _collector: EpisodeCollector | None = None
@@ -216,3 +181,10 @@ def collect(
             if progress is not None:
                 progress(episode)
     return Path(out)
+
+
+def check_robot(robot: str) -> None:
+    """A robot backend that exists (scripted collection then needs ``sim``; teleoperation
+    takes ``sim`` or ``franka``)."""
+    if robot not in available_robots():
+        raise EilError(f"unknown robot {robot!r} (available: {', '.join(available_robots())})")

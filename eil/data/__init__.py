@@ -1,0 +1,1 @@
+"""Datasets: the HDF5 format (schema, reader, atomic writer), episodes as arrays, videos."""

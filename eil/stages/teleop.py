@@ -1,0 +1,96 @@
+"""Teleoperated collection (paper 4.2): the person at the keyboard (``eil/hw/teleop.py``)
+drives the Franka or the sim with the six discrete moves; episodes are written in the same
+dataset format as scripted sim collection."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from eil import EilError
+from eil.config import load_task_config
+from eil.data.dataset import DatasetWriter
+from eil.data.episode import episode_data
+from eil.hw.teleop import Discard, TeleopPolicy, keyboard_keys, replay_keys
+from eil.robots.actions import ActionSpace
+from eil.robots.base import Robot
+from eil.robots.loop import run_episode
+from eil.robots.registry import make_robot
+from eil.stages.cameras import make_camera
+
+__all__ = ["collect_teleop", "keyboard_keys", "replay_keys", "teleop_robot"]
+
+
+def teleop_robot(robot: str, task: str, image_size: int, host: str, camera: str) -> Robot:
+    """The (unconnected) discrete robot a person drives: the sim, or the Franka filmed by
+    ``camera`` (realsense, or the sim mirror of ``task``)."""
+    space = ActionSpace("discrete", load_task_config(task).step_m["discrete"])
+    if robot == "sim":
+        return make_robot("sim", task=task, action_space=space, image_size=image_size)
+    if robot == "franka":
+        cam = make_camera(camera, task, image_size)
+        return make_robot(
+            "franka", host=host, camera=cam, action_space=space, image_size=image_size
+        )
+    raise EilError(f"unknown robot {robot!r} (sim or franka)")
+
+
+def collect_teleop(
+    robot: Robot,
+    keys: Iterator[str],
+    out: Path,
+    task: str,
+    *,
+    max_episodes: int = 100,
+    max_steps: int = 500,
+    force: bool = False,
+    on_episode: Callable[[int], None] | None = None,
+) -> int:
+    """Record teleoperated episodes into ``out`` (atomically); returns how many were kept."""
+    if robot.action_space.kind != "discrete":
+        raise EilError("teleoperation uses the six discrete moves: the robot must be discrete")
+    attrs = {
+        "task": task,
+        "robot": robot.name,
+        "action_space": "discrete",
+        "step_m": robot.action_space.step_m,
+        "image_size": robot.image_size,
+        "perfect": False,
+        "teleop": True,
+    }
+    teleop = TeleopPolicy(keys)
+    kept = 0
+    with DatasetWriter(Path(out), attrs, force=force) as writer, robot:
+        for index in range(max_episodes * 10):  # discarded attempts do not count
+            if kept >= max_episodes or teleop.quit:
+                break
+            obs = robot.reset(seed=index)
+            teleop.reset()
+            scene = robot.task is not None  # sim, or the sim camera's scene
+            objects = [robot.task_state().object_pos] if scene else []
+
+            def track(step, objects=objects, scene=scene):
+                if scene:
+                    objects.append(robot.task_state().object_pos)
+
+            try:
+                log = run_episode(robot, teleop, obs, max_steps, on_step=track)
+            except Discard:
+                continue
+            if len(log) == 0:
+                continue
+            metrics, obj = {}, None
+            if scene:
+                ee = np.stack([s.obs.ee_pos for s in log.steps] + [log.final_obs.ee_pos])
+                obj = None if objects[0] is None else np.stack(objects)
+                metrics = robot.task.metrics(ee.astype(np.float64), obj)
+            attrs = {"episode": kept, "seed": index, **robot.episode_attrs}
+            writer.add(episode_data(log, "discrete", metrics, attrs, obj))
+            kept += 1
+            if on_episode is not None:
+                on_episode(kept)
+        if kept == 0:
+            raise EilError("no episode was kept; nothing written")
+    return kept
