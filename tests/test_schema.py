@@ -16,7 +16,8 @@ from cli_runner import run_in_process
 from eil import EilError
 from eil.align.files import load_embeddings, load_selection
 from eil.config import read_yaml
-from eil.data.dataset import Dataset, DatasetError, checksum, dataset_problems
+from eil.data.dataset import Dataset, DatasetError, checksum
+from eil.data.schema import dataset_problems
 from eil.embed import checkpoint as encoder_checkpoint
 from eil.embed import head as temporal
 from eil.hw.teleop import replay_keys

@@ -8,7 +8,8 @@ from pathlib import Path
 from eil import EilError
 from eil.align.files import load_selection
 from eil.align.metrics import format_table, selection_metrics
-from eil.data.dataset import Dataset, check_writable, dataset_problems
+from eil.data.dataset import Dataset, check_writable
+from eil.data.schema import dataset_problems
 from eil.data.video import write_episode_video
 
 __all__ = ["check_writable", "dataset_info", "dataset_problems", "selection_table", "video"]
