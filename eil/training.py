@@ -1,4 +1,5 @@
-"""Small pieces both trainers (embeddings, policies) share: device choice, loss plots."""
+"""What the trainers (embeddings, policies, the temporal head) share: device choice, loss plots,
+the finite-loss check, and the run bootstrap with its resume checks."""
 
 from __future__ import annotations
 
