@@ -72,6 +72,10 @@ def embed_train(
         metrics = train(
             cfg, out, force=force, resume=resume, on_step=step, given=given_options(ctx)
         )
+    _print_encoder(out, metrics)
+
+
+def _print_encoder(out: Path, metrics: dict) -> None:
     val = metrics.get("val", {})
     print(
         f"encoder: {out}/encoder.pt  steps {metrics['steps']}  "

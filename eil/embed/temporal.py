@@ -111,6 +111,24 @@ def train_temporal(
     return metrics
 
 
+def _blob(cfg: TemporalConfig, encoder: dict, head, in_dim: int, mean, std) -> dict:
+    """The temporal run's checkpoint: the head, its inputs' normalisation, and the frame
+    encoder it reads (without that encoder's optimizer state)."""
+    return {
+        "format": FORMAT,
+        "eil_version": __version__,
+        "config": cfg.model_dump(mode="json"),
+        "encoder": {
+            k: v for k, v in encoder.items() if k not in ("optimizer", "generator", "path")
+        },
+        "in_dim": in_dim,
+        "state_mean": torch.from_numpy(mean),
+        "state_std": torch.from_numpy(std),
+        "head": {k: v.detach().clone() for k, v in head.state_dict().items()},
+        "data": {"path": str(cfg.data), "sha256": checksum(cfg.data)},
+    }
+
+
 def _fit(cfg: TemporalConfig, run: RunDir, loaded, states, on_step) -> dict:
     run.write_json("config.json", cfg.model_dump(mode="json"))
     embs = encode(cfg.encoder, cfg.data, loaded=loaded)
@@ -152,20 +170,7 @@ def _fit(cfg: TemporalConfig, run: RunDir, loaded, states, on_step) -> dict:
         "target_std": np.concatenate([t.numpy() for t in targets]).std(0).tolist(),
         "rmse": _rmse(fitted, targets),
     }
-    blob = {
-        "format": FORMAT,
-        "eil_version": __version__,
-        "config": cfg.model_dump(mode="json"),
-        "encoder": {
-            k: v for k, v in loaded[1].items() if k not in ("optimizer", "generator", "path")
-        },
-        "in_dim": int(x.shape[2]),
-        "state_mean": torch.from_numpy(mean),
-        "state_std": torch.from_numpy(std),
-        "head": {k: v.detach().clone() for k, v in head.state_dict().items()},
-        "data": {"path": str(cfg.data), "sha256": checksum(cfg.data)},
-    }
-    files.write(run.file(FILE), blob)
+    files.write(run.file(FILE), _blob(cfg, loaded[1], head, int(x.shape[2]), mean, std))
     if cfg.val_data is not None:
         val = encode(run.file(FILE), cfg.val_data)
         metrics["val_rmse"] = _rmse(val, _targets(cfg, demo_states(cfg.val_data)))
