@@ -106,8 +106,9 @@ def test_ctrl_c_that_python_swallows_still_stops_the_work(monkeypatch):
     """Python drops an exception raised in a weakref callback; a Ctrl-C landing there (seen
     in CI, in the executor's bookkeeping) must still stop the next progress update."""
     import eil.cli as cli
+    from eil import interrupts
 
-    monkeypatch.setattr(cli, "_interrupted", False)
+    monkeypatch.setattr(interrupts, "_interrupted", False)
     dropped = []
     monkeypatch.setattr(sys, "unraisablehook", lambda info: dropped.append(info.exc_type))
 
@@ -115,7 +116,7 @@ def test_ctrl_c_that_python_swallows_still_stops_the_work(monkeypatch):
         pass
 
     owner = Owner()
-    ref = weakref.ref(owner, lambda _: cli._on_sigint(signal.SIGINT, None))
+    ref = weakref.ref(owner, lambda _: interrupts.on_signal(signal.SIGINT, None))
     del owner  # the callback raises KeyboardInterrupt, which Python drops
     assert ref() is None and dropped == [KeyboardInterrupt]
     with cli.LazyBar(total=3, disable=True) as bar, pytest.raises(KeyboardInterrupt):

@@ -1,4 +1,7 @@
+import subprocess
+import sys
 import tempfile
+import textwrap
 from pathlib import Path
 
 import h5py
@@ -55,6 +58,43 @@ def test_interrupted_write_leaves_nothing(tmp_path):
     with pytest.raises(KeyboardInterrupt), DatasetWriter(path, {}) as w:
         w.add(_episode())
         raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_at_any_moment_of_a_write(tmp_path):
+    """A Ctrl-C raised inside h5py's file-object callbacks crashed the interpreter (seen in
+    CI as a segfault of an interrupted `eil collect`). Interrupt 300 writes, each at another
+    moment, with eil's own handler: every one must stop cleanly and leave nothing behind."""
+    script = textwrap.dedent(
+        f"""
+        import signal
+        import numpy as np
+        from eil import interrupts
+        from eil.data.dataset import DatasetWriter, EpisodeData
+
+        interrupts.install()
+        signal.signal(signal.SIGALRM, interrupts.on_signal)
+        rgb = np.random.default_rng(0).integers(0, 255, (40, 64, 64, 3), dtype=np.uint8)
+        ep = EpisodeData(obs={{"rgb": rgb}}, actions=np.zeros((40, 3), np.float32),
+                         extraneous=np.zeros(40, bool))
+        stopped = 0
+        for i in range(300):
+            signal.setitimer(signal.ITIMER_REAL, 0.001 + (i % 50) * 0.0007)
+            try:
+                with DatasetWriter({str(tmp_path / "d.h5")!r}, {{}}) as w:
+                    for _ in range(30):
+                        w.add(ep)
+            except KeyboardInterrupt:
+                stopped += 1
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            interrupts.install()
+        print("stopped", stopped)
+        """
+    )
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "Exception ignored" not in r.stderr, r.stderr[-2000:]
+    assert int(r.stdout.split()[-1]) > 250  # the writes were interrupted, not finished first
     assert list(tmp_path.iterdir()) == []
 
 

@@ -7,13 +7,12 @@ Ctrl-C exits with 130 after cleaning up, SIGTERM the same way with 143.
 from __future__ import annotations
 
 import os
-import signal
 import sys
 
 import typer
 from tqdm import tqdm
 
-from eil import EilError
+from eil import EilError, interrupts
 
 app = typer.Typer(
     add_completion=False,
@@ -24,36 +23,11 @@ app = typer.Typer(
 )
 
 
-_interrupted = False
-_stop_signal = signal.SIGINT  # the signal that interrupted us: exit code 128 + its number
-
-
-def _on_sigint(signum, frame) -> None:
-    """Ctrl-C or SIGTERM: remember it, then raise as Python does on Ctrl-C, so SIGTERM gets
-    the same cleanup (exit 143 instead of 130). Python drops an exception raised inside a
-    weakref callback or a ``__del__`` (it prints "Exception ignored"), so a signal that lands
-    there would be lost; the flag lets the next progress update raise it again."""
-    global _interrupted, _stop_signal
-    _interrupted = True
-    _stop_signal = signal.Signals(signum)
-    raise KeyboardInterrupt
-
-
-def interrupted_exit_code() -> int:
-    """130 after Ctrl-C, 143 after SIGTERM (the shell's 128 + signal number)."""
-    return 128 + int(_stop_signal)
-
-
 def _unraisable(info) -> None:
-    """The swallowed Ctrl-C is handled by the flag; say nothing of it (other dropped
-    exceptions print as Python prints them)."""
-    if not (_interrupted and isinstance(info.exc_value, KeyboardInterrupt)):
+    """The swallowed Ctrl-C is handled by ``interrupts.raise_if_interrupted``; say nothing
+    of it (other dropped exceptions print as Python prints them)."""
+    if not (interrupts.interrupted() and isinstance(info.exc_value, KeyboardInterrupt)):
         sys.__unraisablehook__(info)
-
-
-def raise_if_interrupted() -> None:
-    if _interrupted:
-        raise KeyboardInterrupt
 
 
 def given_options(ctx: typer.Context) -> set[str]:
@@ -82,7 +56,7 @@ class LazyBar:
         self.kw, self.bar = kw, None
 
     def update(self, n: int = 1, **postfix) -> None:
-        raise_if_interrupted()  # a Ctrl-C that Python swallowed stops the work here
+        interrupts.raise_if_interrupted()  # a Ctrl-C that Python swallowed stops the work here
         if self.bar is None:
             self.bar = tqdm(file=sys.stderr, **self.kw)
         if postfix:
@@ -109,8 +83,8 @@ from eil.cli import data, embed, align, policy, deploy, pipeline  # noqa: E402, 
 
 def _exit_interrupted() -> None:
     print("interrupted (no half-written file is left behind)", file=sys.stderr)
-    code = interrupted_exit_code()
-    if _interrupted:
+    code = interrupts.exit_code()
+    if interrupts.interrupted():
         # a real Ctrl-C / SIGTERM, and every cleanup (finally, with) has run by now: skip
         # the interpreter's teardown, which takes about a second with torch loaded, so that
         # the process ends within a second of the signal
@@ -121,25 +95,23 @@ def _exit_interrupted() -> None:
 
 
 def main() -> None:
-    global _interrupted, _stop_signal
-    _interrupted, _stop_signal = False, signal.SIGINT  # only a signal to this run counts
-    signal.signal(signal.SIGINT, _on_sigint)
-    signal.signal(signal.SIGTERM, _on_sigint)  # a polite kill stops as Ctrl-C does
+    interrupts.install()  # a polite kill (SIGTERM) stops as Ctrl-C does
     sys.unraisablehook = _unraisable
     try:
         # non-standalone: typer returns an exit code (130 after Ctrl-C) instead of exiting
         code = app(standalone_mode=False)
-        if _interrupted or code == 130:  # swallowed, and the work ended before a progress
-            _exit_interrupted()  # update saw it
+        # a swallowed interruption, and the work ended before a progress update saw it
+        if interrupts.interrupted() or code == 130:
+            _exit_interrupted()
         if isinstance(code, int) and code != 0:
             sys.exit(code)
     except EilError as err:
-        if _interrupted:  # an error that the interruption itself caused (a stopped worker)
+        if interrupts.interrupted():  # an error the interruption caused (a stopped worker)
             _exit_interrupted()
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
     except (KeyboardInterrupt, typer.Abort) as err:
-        if isinstance(err.__context__, EOFError) and not _interrupted:
+        if isinstance(err.__context__, EOFError) and not interrupts.interrupted():
             # click turns an EOFError (a library reading a truncated file) into an Abort
             print("error: an input file ended early (truncated or empty?)", file=sys.stderr)
             sys.exit(2)

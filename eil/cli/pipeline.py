@@ -6,7 +6,8 @@ from pathlib import Path
 
 import typer
 
-from eil.cli import app, raise_if_interrupted
+from eil import interrupts
+from eil.cli import app
 
 
 @app.command("run")
@@ -21,7 +22,7 @@ def run_pipeline(
     from eil.stages.run import Pipeline, load_profile
 
     def say(line: str) -> None:
-        raise_if_interrupted()  # between stages: a Ctrl-C that Python swallowed stops here
+        interrupts.raise_if_interrupted()  # between stages: a swallowed Ctrl-C stops here
         print(line)
 
     prof = load_profile(profile)

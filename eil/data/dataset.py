@@ -25,11 +25,12 @@ import contextlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import BinaryIO
 
 import h5py
 import numpy as np
 
-from eil import EilError, __version__
+from eil import EilError, __version__, interrupts
 from eil.data.schema import FORMAT, DatasetError, decode_attr, file_problems, open_hdf5
 from eil.files import atomic_output, check_folder_writable, checksum, output_lock
 
@@ -60,21 +61,29 @@ class DatasetWriter:
 
     An exception, Ctrl-C or a kill before ``close`` leaves nothing behind, so the target path
     only ever holds a complete dataset; a second writer of the same ``out`` is refused.
+    h5py writes the anonymous file through a Python file object, calling back into Python
+    for every write, so a Ctrl-C is deferred (``eil.interrupts.deferred``) while h5py runs.
     """
 
     def __init__(self, path: Path, attrs: dict, force: bool = False, compression: str = "lzf"):
         self.path = Path(path)
         self._output = contextlib.ExitStack()
+        self.file: h5py.File | None = None
+        self.group: h5py.Group | None = None
         try:
             self._output.enter_context(output_lock(self.path))
             check_writable(self.path, force)
             sink = self._output.enter_context(atomic_output(self.path, replace=force))
-            self.file = h5py.File(sink, "w")
+            with interrupts.deferred():
+                self._open(sink, attrs)
         except BaseException:
-            self._output.close()
+            self.abort()
             raise
         self.compression = compression
         self.count = 0
+
+    def _open(self, sink: BinaryIO, attrs: dict) -> None:
+        self.file = h5py.File(sink, "w")
         self.file.attrs["eil_format"] = FORMAT
         self.file.attrs["eil_version"] = __version__
         for k, v in attrs.items():
@@ -82,6 +91,11 @@ class DatasetWriter:
         self.group = self.file.create_group("data")
 
     def add(self, ep: EpisodeData) -> None:
+        with interrupts.deferred():
+            self._add(ep)
+
+    def _add(self, ep: EpisodeData) -> None:
+        # its h5py objects are released when this returns, still inside ``deferred``
         g = self.group.create_group(f"demo_{self.count}")
         obs = g.create_group("obs")
         for key, arr in ep.obs.items():
@@ -102,18 +116,26 @@ class DatasetWriter:
 
     def close(self) -> Path:
         try:
-            self.file.attrs["n_episodes"] = self.count
-            self.file.close()
+            interrupts.raise_if_interrupted()  # one that Python swallowed: not complete
+            with interrupts.deferred():
+                self.file.attrs["n_episodes"] = self.count
+                self._close_file()
         except BaseException:
             self.abort()
             raise
         self._output.close()  # fsync, link into place, release the lock
         return self.path
 
+    def _close_file(self) -> None:
+        with interrupts.deferred():
+            if self.file is not None:
+                self.file.close()
+            self.file = self.group = None  # no h5py object outlives the deferral
+
     def abort(self) -> None:
         """Drop everything written (the anonymous file vanishes) and release the lock."""
         try:
-            self.file.close()
+            self._close_file()
         finally:
             aborted = DatasetError(f"{self.path}: writing aborted")
             self._output.__exit__(DatasetError, aborted, None)
