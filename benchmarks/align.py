@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eil.align import uva_alignment
+from eil.align import UVAConfig, uva_alignment
 
 # the plain-loop UVA and the synthetic demos are test code (tests/), shared with test_align
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
@@ -49,7 +49,7 @@ def main() -> None:
     table = []
     for k, t in sizes:
         embs, _ = synthetic_demos(k, length=t, dim=D, where="random", seed=k + t)
-        a, secs = timed(uva_alignment, embs, max_voters=VOTERS)
+        a, secs = timed(uva_alignment, embs, UVAConfig(max_voters=VOTERS))
         rounds = int(max(s[-1] for s in a.steps))
         table.append({"K": k, "T": t, "seconds": round(secs, 3), "rounds": rounds})
         print(json.dumps(table[-1]), flush=True)
@@ -57,7 +57,7 @@ def main() -> None:
     # plain-loop baseline on a small case, checked equal, then scaled by its cost
     k0, t0 = 24, 50
     embs, _ = synthetic_demos(k0, length=t0, dim=D, where="random", seed=1)
-    a, _ = timed(uva_alignment, embs, max_voters=VOTERS)
+    a, _ = timed(uva_alignment, embs, UVAConfig(max_voters=VOTERS))
     b, base_secs = timed(uva_loop, embs, max_voters=VOTERS)
     # the same algorithm; float32 matrix-product distances can flip a near-tie, so compare
     # frame by frame

@@ -5,12 +5,13 @@ An unknown key or a wrong type is an ``EilError`` naming the file and the key.
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, model_validator
 
 from eil import EilError
 
@@ -153,6 +154,22 @@ def validate_options(
     ``overrides``."""
     picked = {k: v for k, v in values.items() if k in model.model_fields}
     return validate(model, picked | overrides, source)
+
+
+def settings_of(model: type[BaseModel], *owned: str) -> type[Strict]:
+    """The fields of ``model`` less ``owned`` (the ones its caller fills in, such as the
+    pipeline's paths), as a model of their own: a profile's section for that stage, typed
+    and checked when the profile is read. ``model``'s own validators run when the caller
+    builds it."""
+    missing = sorted(set(owned) - set(model.model_fields))
+    if missing:
+        raise TypeError(f"{model.__name__} has no field(s) {missing}")
+    fields = {
+        name: (info.annotation, copy.copy(info))
+        for name, info in model.model_fields.items()
+        if name not in owned
+    }
+    return create_model(f"{model.__name__}Settings", __base__=Strict, **fields)
 
 
 def read_yaml(path: Path) -> dict[str, Any]:

@@ -213,8 +213,8 @@ def test_align_refuses_nan_options_and_two_embedding_sources(data, tmp_path, eil
     npz = save_demo_arrays(tmp_path / "e.npz", embs, data["cont"])
     base = ["align", "--data", data["cont"], "--embeddings", npz]
     for extra, message in (
-        (["--gap-ratio", "nan"], "gap_ratio must be a finite number"),
-        (["--stop-ratio", "nan"], "stop_ratio must be a finite number"),
+        (["--gap-ratio", "nan"], "key 'gap_ratio': Input should be a finite number"),
+        (["--stop-ratio", "nan"], "key 'stop_ratio': Input should be a finite number"),
         (["--encoder", tmp_path], "not both"),
         (["--method", "dtw", "--reference", npz, "--lookahead", "3"], "--lookahead does not"),
     ):

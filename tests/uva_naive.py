@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from eil.align.uva import _keep_on_the_way, normalize_demo, step_scale
+from eil.align.uva import UVAConfig, _keep_on_the_way, normalize_demo, step_scale
 
 
 def _nearest(frames: np.ndarray, x: np.ndarray, start: int = 0, stop: int | None = None):
@@ -19,18 +19,16 @@ def _nearest(frames: np.ndarray, x: np.ndarray, start: int = 0, stop: int | None
     return best, best_d
 
 
-def uva_loop(
-    embeddings: list[np.ndarray],
-    *,
-    reference: str = "mean",
-    lookahead: int | None = None,
-    gap_ratio: float = 0.5,
-    stop_ratio: float | None = 3.0,
-    normalize: str = "none",
-    max_voters: int | None = 64,
-    wait: bool = True,
-    seed: int = 0,
-) -> list[np.ndarray]:
+def uva_loop(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:
+    """Keep masks, as :func:`eil.align.uva.uva`; ``options``: fields of ``UVAConfig``."""
+    c = UVAConfig(**options)
+    reference, lookahead, gap_ratio, stop_ratio = (
+        c.reference,
+        c.lookahead,
+        c.gap_ratio,
+        c.stop_ratio,
+    )
+    normalize, max_voters, wait, seed = c.normalize, c.max_voters, c.wait, c.seed
     e = [np.asarray(x, np.float32) for x in embeddings]
     if normalize == "demo":
         e = [normalize_demo(x) for x in e]

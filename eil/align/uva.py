@@ -11,7 +11,7 @@ Every demo walks forward through its frames in lockstep with the others. Each ro
 
 Frames that are never a voting frame are extraneous. No demo is assumed clean.
 
-Choices the paper leaves open, as options (defaults in brackets):
+Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brackets):
 
 - ``reference``: mean or median of the winning frames [mean, as the paper].
 - ``lookahead``: how many frames ahead selection may look [None: to the end of the demo].
@@ -48,13 +48,14 @@ move or take part in the reference. A single demo cannot vote: UVA needs at leas
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
+from pydantic import ConfigDict, Field
 
 from eil import EilError
+from eil.choices import UVANormalize, UVAReference
+from eil.config import Strict, validate
 
 
 @dataclass
@@ -104,111 +105,153 @@ def _pad(embeddings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return e, valid, lengths
 
 
-def uva_alignment(
-    embeddings: list[np.ndarray],
-    *,
-    reference: Literal["mean", "median"] = "mean",
-    lookahead: int | None = None,
-    gap_ratio: float = 0.5,
-    stop_ratio: float | None = 3.0,
-    normalize: Literal["none", "demo"] = "none",
-    max_voters: int | None = 64,
-    wait: bool = True,
-    seed: int = 0,
-) -> Alignment:
-    """UVA with its matched paths; see the module docstring for the options."""
-    embeddings = check_embeddings(embeddings)
-    if len(embeddings) < 2:
-        raise EilError(
-            "UVA needs at least two demos to vote (got one); use nn or dtw with a reference"
-        )
-    if lookahead is not None and lookahead < 1:
-        raise EilError(f"UVA lookahead must be at least 1 frame, got {lookahead}")
-    if not (math.isfinite(gap_ratio) and gap_ratio >= 0):
-        raise EilError(f"UVA gap_ratio must be a finite number >= 0, got {gap_ratio}")
-    if stop_ratio is not None and not (math.isfinite(stop_ratio) and stop_ratio > 0):
-        raise EilError(f"UVA stop_ratio must be a finite number > 0 (or none), got {stop_ratio}")
-    if reference not in ("mean", "median"):
-        raise EilError(f"UVA reference must be 'mean' or 'median', got {reference!r}")
-    if normalize not in ("none", "demo"):
-        raise EilError(f"UVA normalize must be 'none' or 'demo', got {normalize!r}")
-    if normalize == "demo":
-        embeddings = [normalize_demo(x) for x in embeddings]
+class UVAConfig(Strict):
+    """UVA's options (the module docstring says what each does)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    reference: UVAReference = "mean"
+    lookahead: int | None = Field(None, ge=1)  # frames; None: to the end of the demo
+    gap_ratio: float = Field(0.5, ge=0)  # 0: never keep a skipped frame
+    stop_ratio: float | None = Field(3.0, gt=0)  # None: every walk runs to the last frame
+    normalize: UVANormalize = "none"
+    max_voters: int | None = Field(64, ge=1)  # None: every demo votes
+    wait: bool = True
+    seed: int = 0  # which demos vote, when not all do
+
+
+@dataclass
+class _Walk:
+    """The lockstep walk's state: padded embeddings, each demo's current frame, the voters'
+    standing proposals, and what was accepted so far."""
+
+    e: np.ndarray  # (K, T, D) embeddings, zero-padded
+    sq: np.ndarray  # (K, T) squared norms; inf on padding
+    e_t: np.ndarray  # (D, K*T): one matmul a round
+    lengths: np.ndarray  # (K,)
+    voters: np.ndarray  # (V,) demo indices
+    own: np.ndarray  # (V, K): a demo does not vote for itself
+    cur: np.ndarray  # (K,) current voting frame
+    nn: np.ndarray  # (V, K) standing proposals
+    proposed_from: np.ndarray  # (V,) the voting frame each proposal came from
+    active: np.ndarray  # (K,) still walking
+    paths: list[list[tuple[int, int, float]]]  # per demo: (round, frame, distance)
+    accepted: list[np.ndarray]  # per round: distances of the accepted selections
+
+
+def _start(embeddings: list[np.ndarray], config: UVAConfig) -> _Walk:
     e, valid, lengths = _pad(embeddings)
     k, t, _ = e.shape
-    sq = np.where(valid, (e**2).sum(-1), np.inf).astype(np.float32)  # (K, T); inf: padding
-    e_t = np.ascontiguousarray(e.reshape(k * t, -1).T)  # (D, K*T): one matmul a round
+    voters = np.arange(k)
+    if config.max_voters is not None and config.max_voters < k:
+        rng = np.random.default_rng(config.seed)
+        voters = np.sort(rng.choice(k, config.max_voters, replace=False))
+    return _Walk(
+        e=e,
+        sq=np.where(valid, (e**2).sum(-1), np.inf).astype(np.float32),
+        e_t=np.ascontiguousarray(e.reshape(k * t, -1).T),
+        lengths=lengths,
+        voters=voters,
+        own=voters[:, None] == np.arange(k)[None, :],
+        cur=np.zeros(k, dtype=np.int64),
+        nn=np.zeros((len(voters), k), dtype=np.int64),
+        proposed_from=np.full(len(voters), -1),
+        active=lengths > 1,
+        paths=[[(0, 0, 0.0)] for _ in range(k)],
+        accepted=[],
+    )
+
+
+def _reference(w: _Walk, how: str) -> np.ndarray | None:
+    """Steps 1 and 2 of a round: proposals, votes, and the virtual reference (None: no demo
+    that still walks got a vote). Only voters that moved last round propose anew."""
+    k, t, _ = w.e.shape
     rows = np.arange(k)
-    voters = rows
-    if max_voters is not None and max_voters < k:
-        voters = np.sort(np.random.default_rng(seed).choice(k, max_voters, replace=False))
-    own = voters[:, None] == rows[None, :]  # (V, K): a demo does not vote for itself
-    frame_ids = np.arange(t)[None, :]
-    floor = step_scale(embeddings)
+    redo = np.flatnonzero(w.cur[w.voters] != w.proposed_from)
+    if len(redo):
+        q = w.e[w.voters[redo], w.cur[w.voters[redo]]]  # (R, D)
+        w.nn[redo] = (w.sq[None] - 2 * (q @ w.e_t).reshape(len(q), k, t)).argmin(-1)
+        w.proposed_from[redo] = w.cur[w.voters[redo]]
+    counts = np.bincount((rows[None, :] * t + w.nn)[~w.own], minlength=k * t).reshape(k, t)
+    voted = w.active & (counts.sum(1) > 0)
+    if not voted.any():
+        return None
+    winners = w.e[rows[voted], counts[voted].argmax(1)]
+    return winners.mean(0) if how == "mean" else np.median(winners, axis=0)
 
-    cur = np.zeros(k, dtype=np.int64)
-    nn = np.zeros((len(voters), k), dtype=np.int64)  # (V, K) standing proposals
-    proposed_from = np.full(len(voters), -1)  # the voting frame each proposal came from
-    active = lengths > 1
-    path = [[(0, 0, 0.0)] for _ in range(k)]
-    accepted: list[np.ndarray] = []
-    step = 0
-    while active.any():
-        step += 1
-        # 1. proposal: each voter's voting frame -> its nearest frame in every demo
-        # (only voters that moved last round propose anew; the rest stand)
-        redo = np.flatnonzero(cur[voters] != proposed_from)
-        if len(redo):
-            q = e[voters[redo], cur[voters[redo]]]  # (R, D)
-            nn[redo] = (sq[None] - 2 * (q @ e_t).reshape(len(q), k, t)).argmin(-1)
-            proposed_from[redo] = cur[voters[redo]]
-        # 2. voting: per demo the most-proposed frame; the reference is their mean/median
-        counts = np.bincount((rows[None, :] * t + nn)[~own], minlength=k * t).reshape(k, t)
-        voted = active & (counts.sum(1) > 0)
-        if not voted.any():
+
+def _select(w: _Walk, ref: np.ndarray, config: UVAConfig):
+    """Step 3: each demo's nearest frame to ``ref`` after its current one: (next frames,
+    which demos move, their distances). With ``wait`` the current frame counts too, and a
+    round where nobody moves is redone strictly after it, so the walk always advances."""
+    frame_ids = np.arange(w.e.shape[1])[None, :]
+    d_ref = w.sq - 2 * (w.e @ ref) + ref @ ref  # (K, T)
+    for strict in (False, True) if config.wait else (True,):
+        allowed = frame_ids > w.cur[:, None] if strict else frame_ids >= w.cur[:, None]
+        if config.lookahead is not None:
+            allowed &= frame_ids <= w.cur[:, None] + config.lookahead
+        masked = np.where(allowed, d_ref, np.inf)
+        nxt = masked.argmin(1)
+        moving = w.active & (nxt > w.cur)
+        if moving.any():
             break
-        winners = e[rows[voted], counts[voted].argmax(1)]
-        ref = winners.mean(0) if reference == "mean" else np.median(winners, axis=0)
-        # 3. selection: nearest to the reference among the frames after the current one
-        # (with ``wait``: from the current one on, and a round where nobody moves is redone
-        # strictly after the current frames, so the walk always advances)
-        d_ref = sq - 2 * (e @ ref) + ref @ ref  # (K, T)
-        for strict in (False, True) if wait else (True,):
-            allowed = frame_ids > cur[:, None] if strict else frame_ids >= cur[:, None]
-            if lookahead is not None:
-                allowed &= frame_ids <= cur[:, None] + lookahead
-            masked = np.where(allowed, d_ref, np.inf)
-            nxt = masked.argmin(1)
-            moving = active & (nxt > cur)
-            if moving.any():
-                break
-        best = np.sqrt(np.maximum(masked[rows, nxt], 0.0))
-        if stop_ratio is not None and moving.any():
-            seen = np.concatenate([*accepted[-64:], best[moving]])  # recent rounds suffice
-            stopped = moving & (best > stop_ratio * max(float(np.median(seen)), floor))
-            active &= ~stopped
-            moving &= ~stopped
-        accepted.append(best[moving])
-        for i in np.flatnonzero(moving):
-            path[i].append((step, int(nxt[i]), float(best[i])))
-        cur = np.where(moving, nxt, cur)
-        active &= cur < lengths - 1
+    best = np.sqrt(np.maximum(masked[np.arange(len(nxt)), nxt], 0.0))
+    return nxt, moving, best
 
-    distances = np.concatenate(accepted) if accepted else np.zeros(0)
+
+def _advance(w: _Walk, step: int, nxt, moving, best, config: UVAConfig, floor: float) -> None:
+    """Apply the stop rule, then move the demos that move and record their matches."""
+    if config.stop_ratio is not None and moving.any():
+        seen = np.concatenate([*w.accepted[-64:], best[moving]])  # recent rounds suffice
+        stopped = moving & (best > config.stop_ratio * max(float(np.median(seen)), floor))
+        w.active &= ~stopped
+        moving &= ~stopped
+    w.accepted.append(best[moving])
+    for i in np.flatnonzero(moving):
+        w.paths[i].append((step, int(nxt[i]), float(best[i])))
+    w.cur = np.where(moving, nxt, w.cur)
+    w.active &= w.cur < w.lengths - 1
+
+
+def _result(w: _Walk, embeddings: list[np.ndarray], config: UVAConfig, floor: float):
+    distances = np.concatenate(w.accepted) if w.accepted else np.zeros(0)
     scale = max(float(np.median(distances)) if len(distances) else 0.0, floor)
     keep, steps, frames, dists = [], [], [], []
-    for i in range(k):
-        p = np.array(path[i])
+    for i, path in enumerate(w.paths):
+        p = np.array(path)
         f = p[:, 1].astype(np.int64)
-        mask = np.zeros(lengths[i], bool)
+        mask = np.zeros(w.lengths[i], bool)
         mask[f] = True
-        if gap_ratio > 0:
-            _keep_on_the_way(embeddings[i], f, gap_ratio * scale, mask)
+        if config.gap_ratio > 0:
+            _keep_on_the_way(embeddings[i], f, config.gap_ratio * scale, mask)
         keep.append(mask)
         steps.append(p[:, 0].astype(np.int64))
         frames.append(f)
         dists.append(p[:, 2])
     return Alignment(keep, steps, frames, dists)
+
+
+def uva_alignment(embeddings: list[np.ndarray], config: UVAConfig | None = None) -> Alignment:
+    """UVA with its matched paths; see the module docstring for the options."""
+    config = config or UVAConfig()
+    embeddings = check_embeddings(embeddings)
+    if len(embeddings) < 2:
+        raise EilError(
+            "UVA needs at least two demos to vote (got one); use nn or dtw with a reference"
+        )
+    if config.normalize == "demo":
+        embeddings = [normalize_demo(x) for x in embeddings]
+    floor = step_scale(embeddings)
+    w = _start(embeddings, config)
+    step = 0
+    while w.active.any():
+        step += 1
+        ref = _reference(w, config.reference)
+        if ref is None:
+            break
+        nxt, moving, best = _select(w, ref, config)
+        _advance(w, step, nxt, moving, best, config, floor)
+    return _result(w, embeddings, config, floor)
 
 
 def normalize_demo(e: np.ndarray) -> np.ndarray:
@@ -238,5 +281,5 @@ def _keep_on_the_way(e: np.ndarray, selected: np.ndarray, tol: float, mask: np.n
 
 
 def uva(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:
-    """Per demo a (T_i,) boolean keep mask; options as for :func:`uva_alignment`."""
-    return uva_alignment(embeddings, **options).keep
+    """Per demo a (T_i,) boolean keep mask; ``options``: fields of :class:`UVAConfig`."""
+    return uva_alignment(embeddings, validate(UVAConfig, options, "UVA options")).keep

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import typer
 
+from eil.choices import AlignMethod, UVANormalize, UVAReference
 from eil.cli import app, refuse_unused
+from eil.config import validate
 
 
 @app.command()
@@ -14,22 +16,22 @@ def align(
     ctx: typer.Context,
     data: Path = typer.Option(..., "--data", help="dataset (.h5)"),
     out: Path = typer.Option(..., "--out", help="run folder"),
-    method: str = typer.Option("uva", help="uva (no reference), nn or dtw (with --reference)"),
+    method: AlignMethod = typer.Option("uva", help="uva (no reference); nn, dtw: --reference"),
     embeddings: Path = typer.Option(None, help="embeddings of --data (.npz, eil embed encode)"),
     encoder: Path = typer.Option(None, help="encoder run: embed --data (and a .h5 reference)"),
     reference: Path = typer.Option(None, help="perfect reference demos (.h5 or .npz)"),
     reference_episode: int = typer.Option(0, help="which demo of --reference"),
-    reference_stat: str = typer.Option("mean", help="UVA: mean or median virtual reference"),
+    reference_stat: UVAReference = typer.Option("mean", help="UVA: the virtual reference"),
     lookahead: int = typer.Option(None, help="UVA: frames selection may look ahead (all)"),
     stop_ratio: float = typer.Option(3.0, help="UVA: end a walk this far off (<=0: never)"),
     gap_ratio: float = typer.Option(0.5, help="UVA: keep skipped frames this near the way"),
-    normalize: str = typer.Option("none", help="UVA: none, or demo (each demo's own range)"),
+    normalize: UVANormalize = typer.Option("none", help="UVA: demo: each demo's own range"),
     max_voters: int = typer.Option(64, help="UVA: demos proposing each round (<=0: all)"),
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Keep the frames the demos agree on, drop the extraneous ones (selection.npz)."""
+    from eil.stages.align import UVAConfig, report_table
     from eil.stages.align import align as run_align
-    from eil.stages.align import report_table
 
     not_uva = None if method == "uva" else f"to --method {method} (UVA options)"
     refuse_unused(
@@ -42,14 +44,17 @@ def align(
         max_voters=not_uva,
         reference_episode=None if reference is not None else "without --reference",
     )
-    options = {
-        "reference": reference_stat,
-        "lookahead": lookahead,
-        "stop_ratio": None if stop_ratio <= 0 else stop_ratio,  # NaN stays, and is refused
-        "gap_ratio": gap_ratio,
-        "normalize": normalize,
-        "max_voters": max_voters if max_voters > 0 else None,
-    }
+    uva = None
+    if method == "uva":
+        values = {
+            "reference": reference_stat,
+            "lookahead": lookahead,
+            "stop_ratio": None if stop_ratio <= 0 else stop_ratio,  # NaN stays, and is refused
+            "gap_ratio": gap_ratio,
+            "normalize": normalize,
+            "max_voters": max_voters if max_voters > 0 else None,
+        }
+        uva = validate(UVAConfig, values, "UVA options")
     report = run_align(
         data,
         out,
@@ -59,7 +64,7 @@ def align(
         reference=reference,
         reference_episode=reference_episode,
         force=force,
-        options=options if method == "uva" else None,
+        uva=uva,
     )
     print(report_table(report))
     print(f"wrote {out}/selection.npz, report.json, alignment.png")

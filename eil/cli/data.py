@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from eil import EilError
+from eil.choices import ActionSpace, CameraName, Render, TaskName, TeleopName
 from eil.cli import LazyBar, app
 
 
@@ -15,21 +16,21 @@ from eil.cli import LazyBar, app
 def collect(
     out: Path = typer.Option(..., "--out", help="HDF5 file to write"),
     robot: str = typer.Option("sim", help="robot backend"),
-    task: str = typer.Option("reach", help="reach, push or stir"),
+    task: TaskName = typer.Option("reach"),
     episodes: int = typer.Option(40, help="number of demonstrations"),
     perfect: bool = typer.Option(False, "--perfect", help="no extraneous segments"),
-    action_space: str = typer.Option("continuous", help="continuous or discrete"),
+    action_space: ActionSpace = typer.Option("continuous"),
     step_m: float = typer.Option(None, help="action step in metres (default: the task's)"),
     image_size: int = typer.Option(84, help="square image size in pixels"),
-    render: str = typer.Option("fast", help="fast (collision meshes) or visual (full meshes)"),
+    render: Render = typer.Option("fast", help="fast: collision meshes; visual: full meshes"),
     workers: int = typer.Option(1, help="collection processes"),
     seed: int = typer.Option(0, help="base seed; episode i depends on (seed, i) only"),
     task_config: Path = typer.Option(None, help="task YAML (default configs/tasks/TASK.yaml)"),
     force: bool = typer.Option(False, "--force", help="overwrite an existing --out"),
-    teleop: str = typer.Option(None, help="keyboard, or replay (with --teleop-file)"),
+    teleop: TeleopName = typer.Option(None, help="replay: with --teleop-file"),
     teleop_file: Path = typer.Option(None, help="keys to replay (see eil/hw/teleop.py)"),
     host: str = typer.Option("172.16.0.2", help="Franka controller IP (--robot franka)"),
-    camera: str = typer.Option("realsense", help="realsense or sim (--robot franka)"),
+    camera: CameraName = typer.Option("realsense", help="with --robot franka"),
 ) -> None:
     """Collect demonstrations: scripted on the sim (with labelled extraneous segments), or
     teleoperated (--teleop) on the Franka or the sim with the six discrete moves."""

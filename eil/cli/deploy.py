@@ -7,6 +7,7 @@ from pathlib import Path
 
 import typer
 
+from eil.choices import CameraName, Runtime
 from eil.cli import LazyBar, app, refuse_unused
 from eil.config import validate_options
 
@@ -18,7 +19,7 @@ def deploy(
     robot: str = typer.Option("sim", help="sim or franka"),
     policy: str = typer.Option(..., help="policy run folder or .pt, or 'random'"),
     host: str = typer.Option("172.16.0.2", help="Franka controller IP (--robot franka)"),
-    camera: str = typer.Option(None, help="realsense or sim (franka; default realsense)"),
+    camera: CameraName = typer.Option(None, help="franka; default realsense"),
     camera_serial: str = typer.Option(None, help="RealSense serial (default: the first)"),
     task: str = typer.Option(None, help="scene for sim / sim camera (default: the policy's)"),
     max_steps: int = typer.Option(None, help="default 1.2 x the task's demo length"),
@@ -26,7 +27,7 @@ def deploy(
     dynamics_factor: float = typer.Option(0.1, help="fraction of the arm's limits"),
     action_space: str = typer.Option(None, help="for --policy random"),
     seed: int = typer.Option(0),
-    runtime: str = typer.Option("auto", help="policy inference: auto, onnx or torch"),
+    runtime: Runtime = typer.Option("auto", help="policy inference"),
     handshake_timeout_s: float = typer.Option(
         5.0, "--handshake-timeout", help="s to wait for the controller's libfranka reply"
     ),

@@ -7,6 +7,15 @@ from pathlib import Path
 import typer
 
 from eil import EilError
+from eil.choices import (
+    AuxReadout,
+    AuxTarget,
+    Backbone,
+    Device,
+    EmbedLoss,
+    EncoderInputs,
+    TemporalInputs,
+)
 from eil.cli import LazyBar, app, given_options, refuse_unused
 from eil.config import validate_options
 
@@ -21,9 +30,9 @@ def embed_train(
     out: Path = typer.Option(..., "--out", help="run folder"),
     val_data: Path = typer.Option(None, help="validation dataset (e.g. perfect demos)"),
     val_demos: int = typer.Option(4, help="demos held out of --data without --val-data"),
-    inputs: str = typer.Option("image-action", help="image | image-action | image-action-state"),
-    loss: str = typer.Option("tcc", help="tcc or tcn"),
-    backbone: str = typer.Option("conv", help="conv (fast on CPU) or resnet18"),
+    inputs: EncoderInputs = typer.Option("image-action"),
+    loss: EmbedLoss = typer.Option("tcc"),
+    backbone: Backbone = typer.Option("conv", help="conv: fast on CPU"),
     backbone_weights: Path = typer.Option(None, help="local ResNet-18 state dict"),
     embed_dim: int = typer.Option(32, help="embedding width D"),
     steps: int = typer.Option(1500),
@@ -31,20 +40,20 @@ def embed_train(
     frames: int = typer.Option(20, help="frames sampled per video each step"),
     lr: float = typer.Option(3e-4),
     temperature: float = typer.Option(0.1, help="TCC softmax temperature"),
-    aux: str = typer.Option(
+    aux: AuxTarget = typer.Option(
         "none",
-        help="self-supervised auxiliary: none, progress, hindsight, hindsight-next, remaining, "
-        "contact (see eil/embed/targets.py)",
+        help="self-supervised auxiliary (see eil/embed/targets.py)",
     ),
     aux_weight: float = typer.Option(1.0, help="weight of --aux"),
-    aux_readout: str = typer.Option(
-        "linear", help="linear (a learned head) or embedding (its first dimensions)"
+    aux_readout: AuxReadout = typer.Option(
+        "linear",
+        help="linear: a learned head; embedding: its first dimensions",
     ),
     contact_height_m: float = typer.Option(
         0.035, "--contact-height", help="--aux contact: the gripper is at the table below this (m)"
     ),
     seed: int = typer.Option(0),
-    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force"),
     resume: bool = typer.Option(False, "--resume"),
 ) -> None:
@@ -97,7 +106,7 @@ def embed_temporal(
     target: str = typer.Option(
         "contact", help="progress, hindsight, hindsight-next, remaining or contact"
     ),
-    inputs: str = typer.Option("embedding-state", help="embedding, embedding-state or state"),
+    inputs: TemporalInputs = typer.Option("embedding-state"),
     hidden: int = typer.Option(64, help="GRU width"),
     steps: int = typer.Option(1500),
     lr: float = typer.Option(3e-3),

@@ -7,15 +7,16 @@ from pathlib import Path
 import typer
 
 from eil import interrupts
+from eil.choices import Device, TaskName
 from eil.cli import app
 
 
 @app.command("run")
 def run_pipeline(
     out: Path = typer.Option(..., "--out", help="run folder (stages reused on rerun)"),
-    task: str = typer.Option("reach", help="reach, push or stir"),
+    task: TaskName = typer.Option("reach"),
     profile: str = typer.Option("quick", help="quick (this CPU), paper (GPU), tiny, or a YAML"),
-    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force", help="start over"),
 ) -> None:
     """The whole pipeline: collect, embed, align (UVA), train EIL/BC/Oracle, evaluate."""
@@ -31,3 +32,28 @@ def run_pipeline(
     print()
     print(result["table"])
     print(f"wrote {out}/results.md, results.json")
+
+
+@app.command("results")
+def results(
+    runs: list[Path] = typer.Argument(..., help="eil run folders"),
+    out: Path = typer.Option(None, "--out", help="markdown file (default: print it)"),
+    readme: Path = typer.Option(
+        None, help="also update the success summary between its results markers"
+    ),
+) -> None:
+    """The measurements page (docs/results.md) from run folders: ours beside the paper's."""
+    from eil.stages.results import results_page, summary_table, with_summary, write_text
+
+    command = " ".join(["eil results", *map(str, runs), *(["--out", str(out)] if out else [])])
+    page = results_page(runs, command)
+    if readme is not None:
+        text = with_summary(readme.read_text(), summary_table(runs), readme)
+    if out is None:
+        print(page)
+    else:
+        write_text(out, page)
+        print(f"wrote {out}")
+    if readme is not None:
+        write_text(readme, text)
+        print(f"updated {readme}")

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from eil import EilError
+from eil.choices import ActionSpace, Backbone, Device, PolicyLoss, Runtime
 from eil.cli import LazyBar, app, given_options, refuse_unused
 from eil.config import validate_options
 
@@ -21,17 +22,17 @@ def train(
     state_velocity: bool = typer.Option(
         True, "--state-velocity/--no-state-velocity", help="with --use-state: velocity too"
     ),
-    backbone: str = typer.Option("resnet18", help="resnet18 (paper) or conv (quick CPU runs)"),
+    backbone: Backbone = typer.Option("resnet18", help="resnet18: the paper's; conv: quick"),
     backbone_weights: Path = typer.Option(None, help="local ResNet-18 state dict"),
     epochs: int = typer.Option(20),
     steps: int = typer.Option(None, help="total optimizer steps (overrides --epochs)"),
     batch_size: int = typer.Option(32),
     lr: float = typer.Option(3e-4),
-    loss: str = typer.Option("l2", help="continuous actions: l2 (paper) or huber"),
+    loss: PolicyLoss = typer.Option("l2", help="continuous actions; l2: the paper's"),
     val_demos: int = typer.Option(4, help="demos held out for validation"),
     augment: bool = typer.Option(True, "--augment/--no-augment", help="crop + colour jitter"),
     seed: int = typer.Option(0),
-    device: str = typer.Option("auto", help="auto, cpu or cuda"),
+    device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force"),
     resume: bool = typer.Option(False, "--resume"),
 ) -> None:
@@ -70,9 +71,9 @@ def eval_(
     episodes: int = typer.Option(50),
     seeds: int = typer.Option(3),
     videos: int = typer.Option(0, help="rollout videos to write (seed 0)"),
-    action_space: str = typer.Option(None, help="for --policy random: continuous or discrete"),
+    action_space: ActionSpace = typer.Option(None, help="for --policy random"),
     image_size: int = typer.Option(84, help="for --policy random"),
-    runtime: str = typer.Option("auto", help="policy inference: auto, onnx or torch"),
+    runtime: Runtime = typer.Option("auto", help="policy inference"),
     allow_incomplete: bool = typer.Option(
         False, "--allow-incomplete", help="a policy whose training did not finish: warn only"
     ),

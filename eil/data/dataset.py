@@ -249,7 +249,8 @@ class Dataset:
         lengths, extraneous, success = [], 0, 0
         for ep in self:
             lengths.append(len(ep))
-            extraneous += int(ep.extraneous.sum()) if ep.has("extraneous") else 0  # unlabelled
+            labels = ep.extraneous
+            extraneous += 0 if labels is None else int(labels.sum())  # None: unlabelled
             success += bool(ep.attrs.get("success", False))
         a = self.attrs
         frames = int(sum(lengths))

@@ -71,7 +71,7 @@ def load_demos(path: Path, need_actions: bool, indices: list[int] | None = None)
                     rgb=torch.from_numpy(ep.rgb[()]),
                     actions=actions,
                     states=torch.from_numpy(states),
-                    extraneous=ep.extraneous if ep.has("extraneous") else None,
+                    extraneous=ep.extraneous,
                 )
             )
     return demos

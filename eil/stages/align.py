@@ -4,6 +4,7 @@ pictures, in a run folder. Used by ``eil align`` and ``eil run``."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 
@@ -12,12 +13,13 @@ from eil.align.files import load_embeddings, save_selection
 from eil.align.metrics import format_table, selection_metrics
 from eil.align.plot import plot_alignment
 from eil.align.reference import dtw_alignment, nn_alignment
-from eil.align.uva import uva_alignment
+from eil.align.uva import UVAConfig, uva_alignment
+from eil.choices import AlignMethod
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
 from eil.runs import RunDir
 
-METHODS = ("uva", "nn", "dtw")
+METHODS = get_args(AlignMethod)
 
 
 def _embed(
@@ -66,9 +68,10 @@ def align(
     reference: Path | None = None,
     reference_episode: int = 0,
     force: bool = False,
-    options: dict | None = None,
+    uva: UVAConfig | None = None,
 ) -> dict:
-    """Align ``data`` and write selection.npz, report.json, alignment.png into ``out``."""
+    """Align ``data`` and write selection.npz, report.json, alignment.png into ``out``;
+    ``uva``: UVA's options (default ones if None)."""
     if method not in METHODS:
         raise EilError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     if method != "uva" and reference is None:
@@ -78,15 +81,16 @@ def align(
     data = Path(data)
     embs = _embed(data, embeddings, encoder, reference)
     if method == "uva":
-        alignment = uva_alignment(embs, **(options or {}))
+        uva = uva or UVAConfig()
+        alignment = uva_alignment(embs, uva)
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
         alignment = (nn_alignment if method == "nn" else dtw_alignment)(embs, ref)
     with Dataset(data) as ds:
-        labels = [ds[i].extraneous if ds[i].has("extraneous") else None for i in range(len(ds))]
+        labels = [ep.extraneous for ep in ds]
     report = {
         "method": method,
-        "options": options or {},
+        "options": uva.model_dump() if method == "uva" else {},
         "data": str(data),
         "embeddings": str(embeddings) if embeddings else None,
         "encoder": str(encoder) if encoder else None,

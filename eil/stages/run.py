@@ -16,17 +16,17 @@ stopped); ``force`` starts over. Profiles (``configs/profiles/*.yaml``) size eve
 
 from __future__ import annotations
 
-import inspect
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationError, model_validator
 
 from eil import EilError
-from eil.align.uva import uva_alignment
-from eil.config import CONFIG_DIR, TASK_CONFIGS, Strict, read_yaml, validate
+from eil.align.uva import UVAConfig
+from eil.choices import ActionSpace
+from eil.config import CONFIG_DIR, TASK_CONFIGS, Strict, read_yaml, settings_of, validate
 from eil.embed.encode import encode, save_embeddings
 from eil.embed.temporal import TemporalConfig, train_temporal
 from eil.embed.train import EmbedTrainConfig
@@ -46,23 +46,28 @@ class CollectStage(Strict):
     perfect_episodes: int = Field(40, ge=2)
     heldout_episodes: int = Field(16, ge=2)
     image_size: int = Field(84, ge=16)
-    action_space: str = "continuous"
+    action_space: ActionSpace = "continuous"
     workers: int = Field(2, ge=1)
+
+
+# each stage's section of a profile: its config's fields but those the pipeline fills in
+EmbedSettings = settings_of(EmbedTrainConfig, "data", "val_data", "device")
+TemporalSettings = settings_of(TemporalConfig, "encoder", "data", "val_data")
+PolicySettings = settings_of(BCTrainConfig, "data", "selection", "device")
+EvalSettings = settings_of(EvalConfig, "task", "policy", "action_space", "image_size")
+Stage = Literal["collect", "embed", "temporal", "align", "policy", "eval"]
 
 
 class Profile(Strict):
     name: str
     collect: CollectStage = CollectStage()
-    embed: dict[str, Any] = {}  # EmbedTrainConfig fields (data / out are the pipeline's)
-    # TemporalConfig fields; empty: no temporal head (UVA aligns the frame embeddings)
-    temporal: dict[str, Any] = {}
-    align: dict[str, Any] = {}  # uva options
-    policy: dict[str, Any] = {}  # BCTrainConfig fields
-    eval: dict[str, Any] = {}  # EvalConfig fields: episodes, seeds, videos
+    embed: EmbedSettings = EmbedSettings()
+    temporal: TemporalSettings | None = None  # None: no temporal head (UVA aligns frames)
+    align: UVAConfig = UVAConfig()
+    policy: PolicySettings = PolicySettings()
+    eval: EvalSettings = EvalSettings()
     # per task, per stage: settings that replace the ones above for that task only
-    tasks: dict[
-        str, dict[Literal["collect", "embed", "temporal", "align", "policy", "eval"], dict]
-    ] = {}
+    tasks: dict[str, dict[Stage, dict]] = {}
 
     @model_validator(mode="after")
     def _known_tasks(self) -> Profile:
@@ -75,7 +80,7 @@ class Profile(Strict):
         """This profile with ``tasks[task]``'s settings merged in (and ``tasks`` dropped)."""
         merged = self.model_dump(exclude={"tasks"})
         for stage, values in self.tasks.get(task, {}).items():
-            merged[stage] = {**merged[stage], **values}
+            merged[stage] = {**(merged[stage] or {}), **values}
         return validate(Profile, merged, f"profile {self.name}, tasks.{task}")
 
 
@@ -96,6 +101,26 @@ def _done(output: Path) -> bool:
     """A stage's file output exists (files are written atomically), or its run folder is
     complete (a stage killed halfway is done again)."""
     return output.exists() if output.suffix else is_complete(output)
+
+
+def _check_same_run(previous: dict, task: str, profile: Profile, out: Path) -> None:
+    """A rerun continues only the run it was: the same task and the same settings (compared
+    as validated profiles, so how they were written down does not matter)."""
+    name = (previous.get("profile") or {}).get("name")
+    if previous.get("task") != task or name != profile.name:
+        raise EilError(
+            f"{out} holds a run of another task or profile ({previous.get('task')}, {name}); "
+            "use --force or another --out"
+        )
+    try:
+        same = Profile.model_validate(previous.get("profile")) == profile
+    except ValidationError:
+        same = False  # settings this version no longer has
+    if not same:
+        raise EilError(
+            f"{out} holds a {task} run of profile {name} with other settings (pipeline.json); "
+            "use --force or another --out"
+        )
 
 
 class Pipeline:
@@ -125,13 +150,7 @@ class Pipeline:
                     f"{self.out} already exists and holds no eil run (no pipeline.json); "
                     "choose another --out"
                 )
-            previous = read_json(marker)
-            if previous != info:
-                raise EilError(
-                    f"{self.out} holds a run of another task or profile "
-                    f"({previous.get('task')}, {(previous.get('profile') or {}).get('name')}); "
-                    "use --force or another --out"
-                )
+            _check_same_run(read_json(marker), task, profile, self.out)
         self.folder = RunDir(self.out, force=force, resume=again, inputs=inputs)
         self.folder.write_json("pipeline.json", info)
         self.timings: dict[str, float] = {}
@@ -144,9 +163,8 @@ class Pipeline:
 
     def _check_settings(self) -> None:
         self._embed_config()
-        if self.profile.temporal:
+        if self.profile.temporal is not None:
             self._temporal_config()
-        self._align_options()
         for name in self.POLICIES:
             self._policy_config(name)
         for name in (*self.POLICIES, "random"):
@@ -156,7 +174,7 @@ class Pipeline:
         return validate(
             EmbedTrainConfig,
             {
-                **self.profile.embed,
+                **self.profile.embed.model_dump(),
                 "data": self.path("data", "extraneous.h5"),
                 "val_data": self.path("data", "heldout.h5"),
                 "device": self.device,
@@ -168,7 +186,7 @@ class Pipeline:
         return validate(
             TemporalConfig,
             {
-                **self.profile.temporal,
+                **self.profile.temporal.model_dump(),
                 "encoder": self.path("embed"),
                 "data": self.path("data", "extraneous.h5"),
                 "val_data": self.path("data", "heldout.h5"),
@@ -176,21 +194,17 @@ class Pipeline:
             "profile temporal",
         )
 
-    def _align_options(self) -> dict:
-        known = set(inspect.signature(uva_alignment).parameters) - {"embeddings"}
-        unknown = sorted(set(self.profile.align) - known)
-        if unknown:
-            raise EilError(
-                f"profile align: unknown UVA option(s) {unknown} (known: {sorted(known)})"
-            )
-        return self.profile.align
-
     def _policy_config(self, name: str):
         data = self.path("data", "perfect.h5" if name == "oracle" else "extraneous.h5")
         selection = self.path("align", "selection.npz") if name == "eil" else None
         return validate(
             BCTrainConfig,
-            {**self.profile.policy, "data": data, "selection": selection, "device": self.device},
+            {
+                **self.profile.policy.model_dump(),
+                "data": data,
+                "selection": selection,
+                "device": self.device,
+            },
             "profile policy",
         )
 
@@ -199,7 +213,7 @@ class Pipeline:
         return validate(
             EvalConfig,
             {
-                **self.profile.eval,
+                **self.profile.eval.model_dump(),
                 "task": self.task,
                 "policy": "random" if name == "random" else str(self.path("policies", name)),
                 "action_space": c.action_space if name == "random" else None,
@@ -245,7 +259,7 @@ class Pipeline:
         )
         data = self.path("data", "extraneous.h5")
         encoder = "embed"
-        if self.profile.temporal:
+        if self.profile.temporal is not None:
             tcfg = self._temporal_config()
             self._stage(
                 "embed temporal",
@@ -271,7 +285,7 @@ class Pipeline:
                 "uva",
                 embeddings=self.path("embeddings.npz"),
                 force=True,
-                options=self._align_options(),
+                uva=self.profile.align,
             ),
         )
 

@@ -1,0 +1,28 @@
+"""The fixed sets of values that an option may take, each written once: the configs type
+their fields with these, and the CLI offers exactly these (``eil.cli.choice``). A light
+module (no torch), so that ``eil --help`` stays quick.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+TaskName = Literal["reach", "push", "stir"]
+ActionSpace = Literal["continuous", "discrete"]
+Device = Literal["auto", "cpu", "cuda"]
+Backbone = Literal["conv", "resnet18"]
+Render = Literal["fast", "visual"]
+CameraName = Literal["realsense", "sim"]
+TeleopName = Literal["keyboard", "replay"]
+Runtime = Literal["auto", "onnx", "torch"]  # policy inference
+
+EmbedLoss = Literal["tcc", "tcn"]
+EncoderInputs = Literal["image", "image-action", "image-action-state"]
+AuxTarget = Literal["none", "progress", "hindsight", "hindsight-next", "remaining", "contact"]
+AuxReadout = Literal["linear", "embedding"]
+TemporalInputs = Literal["embedding", "embedding-state", "state"]
+PolicyLoss = Literal["l2", "huber"]
+
+AlignMethod = Literal["uva", "nn", "dtw"]
+UVAReference = Literal["mean", "median"]
+UVANormalize = Literal["none", "demo"]

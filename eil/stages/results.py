@@ -1,0 +1,217 @@
+"""``eil results``: the measurements page (``docs/results.md``), generated from ``eil run``
+folders, with the paper's numbers beside ours and, for each run, where its setting differs
+from the paper's.
+
+Nothing on the page is typed by hand: our figures come from each folder's ``results.json``,
+its settings from ``pipeline.json``, the paper's figures from the tables below (Tables 1, 2
+and 5 of the paper, its psi_I,A encoder: images and actions).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from eil import EilError
+from eil.files import atomic_output
+from eil.runs import read_json, read_marker, require_complete
+from eil.stages.run import Profile
+
+# paper Table 1: success rate (%), mean and std over its 3 training seeds
+PAPER_SUCCESS = {
+    "reach": {"Oracle": (100, 0), "EIL": (85, 3), "BC": (77, 4), "RL": (20, 5),
+              "TCN": (80, 3), "RIL-Co": (82, 5), "Random": (4, 3)},
+    "push": {"Oracle": (100, 0), "EIL": (79, 3), "BC": (66, 4), "RL": (16, 5),
+             "TCN": (76, 3), "RIL-Co": (22, 6), "Random": (0, 0)},
+    "stir": {"Oracle": (100, 0), "EIL": (83, 3), "BC": (55, 4), "RL": (32, 7),
+             "TCN": (61, 4), "RIL-Co": (54, 7), "Random": (0, 0)},
+}  # fmt: skip
+# paper Table 2: minimum distance (m), mean and std
+PAPER_MIN_DISTANCE = {
+    "reach": {"Oracle": (0.0175, 0.0105), "EIL": (0.0339, 0.0166), "BC": (0.0374, 0.0174),
+              "RL": (0.0716, 0.0224), "TCN": (0.0371, 0.0172), "RIL-Co": (0.0371, 0.0153),
+              "Random": (0.2059, 0.0675)},
+    "push": {"Oracle": (0.0242, 0.0060), "EIL": (0.0290, 0.0350), "BC": (0.0403, 0.0435),
+             "RL": (0.1768, 0.1790), "TCN": (0.0305, 0.0275), "RIL-Co": (0.1011, 0.0484),
+             "Random": (0.1456, 0.0152)},
+    "stir": {"Oracle": (0.0108, 0.0017), "EIL": (0.0388, 0.0173), "BC": (0.0543, 0.0300),
+             "RL": (0.0626, 0.0045), "TCN": (0.0504, 0.0175), "RIL-Co": (0.0723, 0.0410),
+             "Random": (1.2184, 0.1304)},
+}  # fmt: skip
+# paper Table 5: extraneous share (%) of the demos before filtering, and after UVA (psi_I,A)
+PAPER_EXTRANEOUS = {"reach": (28.4, 6.8), "push": (25.1, 2.8), "stir": (30.6, 3.6)}
+PAPER_ORDER = ("Oracle", "EIL", "BC", "RL", "TCN", "RIL-Co", "Random")
+
+
+def _in_paper_order(names) -> list[str]:
+    names = list(dict.fromkeys(names))
+    return [n for n in PAPER_ORDER if n in names] + [n for n in names if n not in PAPER_ORDER]
+
+
+def _pm(stat: dict | None, scale: float, digits: int) -> str:
+    if stat is None:
+        return "-"
+    return f"{scale * stat['mean']:.{digits}f} ± {scale * stat['std']:.{digits}f}"
+
+
+def _paper(pair: tuple[float, float] | None, scale: float, digits: int) -> str:
+    if pair is None:
+        return "-"
+    return f"{scale * pair[0]:.{digits}f} ± {scale * pair[1]:.{digits}f}"
+
+
+def method_table(task: str, methods: dict[str, dict]) -> str:
+    """Ours beside the paper's, one row per method: success (%), minimum distance (cm), and
+    what the paper does not report: success at the episode's end (Reach, Push) and the
+    orbit deviation (Stir)."""
+    final = any("final_success_rate" in m for m in methods.values())
+    stir = any("deviation" in m for m in methods.values())
+    head = ["method", "success (%)", "paper", "min distance (cm)", "paper"]
+    head += ["success at the end (%)"] if final else []
+    head += ["orbit deviation (cm)"] if stir else []
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name in _in_paper_order(methods):
+        m = methods[name]
+        row = [
+            name,
+            _pm(m.get("success_rate"), 100, 1),
+            _paper(PAPER_SUCCESS.get(task, {}).get(name), 1, 0),
+            _pm(m.get("min_distance"), 100, 2),
+            _paper(PAPER_MIN_DISTANCE.get(task, {}).get(name), 100, 2),
+        ]
+        row += [_pm(m.get("final_success_rate"), 100, 1)] if final else []
+        row += [_pm(m.get("deviation"), 100, 2)] if stir else []
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def alignment_table(task: str, overall: dict) -> str:
+    """The extraneous share before and after UVA, and the task frames UVA kept."""
+    before, after = PAPER_EXTRANEOUS.get(task, (None, None))
+    paper = "-" if before is None else f"{before:.1f} % → {after:.1f} %"
+    ours = (
+        f"{100 * overall['extraneous_share_before']:.1f} % → "
+        f"{100 * overall['extraneous_share_after']:.1f} %"
+    )
+    return (
+        "| extraneous share, before → after UVA | paper (ψ_I,A) | task frames kept |\n"
+        "|---|---|---|\n"
+        f"| {ours} | {paper} | {100 * overall['task_kept']:.1f} % |"
+    )
+
+
+def differences(profile: Profile) -> list[str]:
+    """Where this run's setting differs from the paper's, and why, read from its settings."""
+    out = []
+    e, p, c = profile.embed, profile.policy, profile.collect
+    for what, backbone, weights in (
+        ("encoder", e.backbone, e.backbone_weights),
+        ("policy", p.backbone, p.backbone_weights),
+    ):
+        if backbone != "resnet18":
+            out.append(
+                f"{what}: a small conv net, not the paper's ResNet-18 (this profile's CPU budget)"
+            )
+        elif weights is None:
+            out.append(
+                f"{what}: ResNet-18 from random init, not ImageNet weights (none can be "
+                "downloaded here)"
+            )
+    if e.aux != "none":
+        out.append(
+            f"encoder: TCC plus a self-supervised auxiliary ({e.aux}, weight {e.aux_weight:g}; "
+            "from recorded proprioception, no labels): pure TCC from random init does not "
+            "learn progress in this budget"
+        )
+    if e.inputs != "image-action":
+        out.append(f"encoder inputs: {e.inputs} (the paper's table rows use image-action)")
+    if profile.temporal is not None:
+        out.append(
+            f"a GRU temporal head ({profile.temporal.inputs}, target "
+            f"{profile.temporal.target}) over the frame embeddings, which the paper does not have"
+        )
+    if profile.align.lookahead is not None or profile.align.normalize != "none":
+        out.append(
+            f"UVA options not in the paper: lookahead {profile.align.lookahead}, normalize "
+            f"{profile.align.normalize}, stop_ratio {profile.align.stop_ratio}, gap_ratio "
+            f"{profile.align.gap_ratio}"
+        )
+    if c.action_space != "continuous":
+        out.append(f"action space: {c.action_space} (the paper's sim tasks are continuous)")
+    out.append(
+        f"±: the spread over {profile.eval.seeds} evaluation seeds ({profile.eval.episodes} "
+        "scenes each) of one trained policy; the paper's is over 3 training seeds"
+    )
+    return out
+
+
+def run_section(folder: Path) -> str:
+    """One run folder's section of the page."""
+    folder = Path(folder)
+    require_complete(folder, "eil results: run")
+    results = read_json(folder / "results.json")
+    info = read_json(folder / "pipeline.json")
+    profile = Profile.model_validate(info["profile"])
+    task = results["task"]
+    made = (read_marker(folder) or {}).get("created", "?")
+    bullets = "\n".join(f"- {d}" for d in differences(profile))
+    return (
+        f"## {task.capitalize()} ({profile.name} profile)\n\n"
+        f"Run folder `{folder.name}`, made {made}; {profile.collect.episodes} training demos, "
+        f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
+        f"{method_table(task, results['methods'])}\n\n"
+        f"{alignment_table(task, results['alignment'])}\n\n"
+        f"Where this setting differs from the paper's:\n\n{bullets}\n"
+    )
+
+
+def results_page(folders: list[Path], command: str) -> str:
+    """The whole page: a header saying how it was made, then one section per run."""
+    if not folders:
+        raise EilError("eil results: give at least one eil run folder")
+    sections = [run_section(f) for f in folders]
+    head = (
+        "# Results\n\n"
+        f"Generated by `{command}` on {time.strftime('%Y-%m-%d')} from the run folders below; "
+        "do not edit by hand. Paper: Tables 1 (success), 2 (minimum distance) and 5 "
+        "(extraneous share after UVA, its ψ_I,A encoder).\n"
+    )
+    return "\n".join([head, *sections])
+
+
+def summary_table(folders: list[Path]) -> str:
+    """One row per run: each method's success (%), ours with the paper's in brackets."""
+    rows = [read_json(Path(f) / "results.json") for f in folders]
+    names = _in_paper_order(n for r in rows for n in r["methods"])
+    lines = [
+        "| task (profile) | " + " | ".join(names) + " |",
+        "|" + "---|" * (len(names) + 1),
+    ]
+    for r in rows:
+        cells = []
+        for name in names:
+            m = r["methods"].get(name)
+            paper = PAPER_SUCCESS.get(r["task"], {}).get(name)
+            ours = "-" if m is None else f"{100 * m['success_rate']['mean']:.0f}"
+            cells.append(ours + ("" if paper is None else f" ({paper[0]})"))
+        lines.append(f"| {r['task']} ({r['profile']}) | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+BEGIN, END = "<!-- results: generated by eil results -->", "<!-- results: end -->"
+
+
+def with_summary(text: str, table: str, where: Path) -> str:
+    """``text`` (a README) with the block between the results markers replaced by
+    ``table``."""
+    if BEGIN not in text or END not in text:
+        raise EilError(f"{where}: no block to update (the lines {BEGIN} and {END})")
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    return f"{head}{BEGIN}\n{table}\n{END}{tail}"
+
+
+def write_text(out: Path, text: str) -> Path:
+    with atomic_output(Path(out), replace=True) as f:
+        f.write(text.encode())
+    return Path(out)
