@@ -152,10 +152,12 @@ def test_camera_timeout_stops_the_arm(server):
 
 
 def test_the_task_scene_comes_through_the_camera_interface():
-    """The Franka gets its task and task state from the camera's declared interface: the sim
-    mirror camera's scene, none for a real camera (no connection is needed for either)."""
+    """The Franka's task is its camera's, through the declared ``Task`` interface: the sim
+    mirror camera's scene (state, episode attributes), none for a real camera (no connection
+    is needed for either)."""
     from eil.hw import FrankaRobot
     from eil.robots.camera import Camera
+    from eil.robots.task import Task
     from eil.sim.mirror import SimCamera
 
     class Blind(Camera):
@@ -169,16 +171,14 @@ def test_the_task_scene_comes_through_the_camera_interface():
             pass
 
     real = FrankaRobot(camera=Blind(32), image_size=32)
-    assert real.task is None and real.camera_view is None
-    with pytest.raises(EilError, match="needs the sim camera"):
-        real.task_state()
+    assert real.task is None and real.camera_view is None and real.episode_attrs == {}
     mirror = SimCamera("reach", 32)
     robot = FrankaRobot(camera=mirror, image_size=32)
-    assert robot.task is mirror.sim.task
+    assert isinstance(robot.task, Task) and robot.task is mirror.sim.task
     mirror.start()
     try:
-        attrs = mirror.reset(seed=3)
-        assert np.allclose(robot.task_state().goal, attrs["goal"])
+        mirror.reset(seed=3)
+        assert np.allclose(robot.task.state().goal, robot.episode_attrs["goal"])
     finally:
         mirror.stop()
 

@@ -149,3 +149,74 @@ def test_task_config_errors_name_the_key(tmp_path):
     bad.write_text("success_at: final\n")  # Stir's success is its own rule
     with pytest.raises(EilError, match="unknown key 'success_at'"):
         load_task_config("stir", bad)
+
+
+def _log(ee_rows):
+    """An EpisodeLog whose observations have TCP positions ``ee_rows`` (the last: final)."""
+    from eil.robots.base import Applied, Observation
+    from eil.robots.loop import EpisodeLog, Step
+
+    def obs(p):
+        z = np.zeros(3, np.float32)
+        return Observation(np.zeros((2, 2, 3), np.uint8), np.float32(p), z, np.zeros(7), 0.0)
+
+    applied = Applied(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(7), False)
+    steps = [Step(obs(p), np.zeros(3), applied, {}, 0.0, 0.0) for p in ee_rows[:-1]]
+    return EpisodeLog(steps, obs(ee_rows[-1]))
+
+
+def test_task_trace_hands_the_task_both_trails():
+    """TaskTrace records the object at the start and after each step, and gives the task the
+    gripper trail (float64) and the object trace, one row per observation."""
+    from eil.robots.task import Task, TaskState
+    from eil.robots.trace import TaskTrace
+
+    class Sliding(Task):
+        name = "sliding"
+
+        def __init__(self):
+            super().__init__()
+            self.x = 0.0
+
+        def state(self):
+            return TaskState(goal=np.zeros(3), object_pos=np.array([self.x, 0.0, 0.0]))
+
+        def metrics(self, ee_pos, object_pos):
+            return {"ee": ee_pos, "obj": object_pos}
+
+    task = Sliding()
+    trace = TaskTrace(task)
+    trace.start()
+    for _ in range(2):
+        task.x += 0.1
+        trace.record()
+    rows = [[0.5, 0, 0.1], [0.5, 0.01, 0.1], [0.5, 0.02, 0.1]]
+    m = trace.metrics(_log(rows))
+    assert m["ee"].dtype == np.float64 and m["ee"].shape == (3, 3)
+    np.testing.assert_array_equal(m["ee"], np.float32(rows).astype(np.float64))
+    np.testing.assert_allclose(m["obj"][:, 0], [0.0, 0.1, 0.2])
+    with pytest.raises(Exception, match="object trace has 3 positions but the episode 4"):
+        trace.metrics(_log(rows + [[0.5, 0.03, 0.1]]))
+    none = TaskTrace(None)  # a real scene: nothing recorded, no metrics
+    none.start()
+    none.record()
+    assert none.metrics(_log(rows)) == {} and none.object_pos is None
+
+
+def test_sim_robot_is_given_its_task(sim_robot):
+    """A SimRobot takes a SimTask (or a config or name, through make_task); its episode
+    attributes are what the task's last reset placed."""
+    from eil.robots.task import Task
+    from eil.sim import SimRobot
+    from eil.sim.tasks import Push, make_task
+
+    task = make_task("push")
+    robot = SimRobot(task, image_size=32)
+    assert robot.task is task and isinstance(task, (Push, Task))
+    assert robot.task_config is task.config and robot.episode_attrs == {}
+    with robot:
+        robot.reset(seed=4)
+        assert robot.episode_attrs is task.episode_attrs
+        assert set(task.episode_attrs) == {"goal", "object_start"}
+        np.testing.assert_array_equal(task.state().object_pos, task.episode_attrs["object_start"])
+    assert isinstance(sim_robot.task, Task) and sim_robot.task.name == "reach"

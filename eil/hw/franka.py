@@ -1,5 +1,6 @@
 """The real Franka arm through franky (libfranka), with a camera: the same ``Robot`` contract
-as the sim, so the same policy, control loop and safety layer drive it.
+as the sim, so the same policy, control loop and safety layer drive it. Its task is its
+camera's (``Camera.task``: the sim mirror's scene, None for a real camera).
 
 Safety, on top of what ``Robot.act`` already does (action -> workspace/step clamp -> IK ->
 joint-limit and joint-step checks):
@@ -236,7 +237,9 @@ class FrankaRobot(Robot):
         franky_connect_timeout_s: float = 10.0,
         motion_slack: float = 3.0,
     ):
-        super().__init__(action_space, safety, image_size)
+        super().__init__(
+            action_space, safety, image_size, task=None if camera is None else camera.task
+        )
         if not 0 < dynamics_factor <= 1:
             raise EilError(f"dynamics_factor must be in (0, 1], got {dynamics_factor}")
         deadlines = {
@@ -266,7 +269,6 @@ class FrankaRobot(Robot):
         self.home_q = self.kinematics.ik(np.array(HOME_TCP), DEFAULT_Q)
         self.sent: list[dict] = []
         self.arm = None
-        self.episode_attrs: dict = {}
         self._t0 = time.monotonic()
         self._last_ee: tuple[float, np.ndarray] | None = None
 
@@ -303,7 +305,7 @@ class FrankaRobot(Robot):
     def _reset(self, seed: int | None = None) -> None:
         """Home the arm (a joint motion to the same start pose as the sim)."""
         if self.camera is not None:
-            self.episode_attrs = self.camera.reset(seed)
+            self.camera.reset(seed)
         self._check_model()
         self._move(self.home_q, kind="home")
         self._t0 = time.monotonic()
@@ -468,14 +470,3 @@ class FrankaRobot(Robot):
     def _execute(self, q_target: np.ndarray) -> dict:
         self._check_model()
         return self._move(q_target)
-
-    def task_state(self):
-        """The mirrored scene's task state (sim camera only): metrics against franky-sim."""
-        if self.camera is None:
-            raise EilError("task state needs the sim camera (a real scene has no ground truth)")
-        return self.camera.task_state()
-
-    @property
-    def task(self):
-        """The task of the scene the camera films (the sim camera's), None for a real one."""
-        return None if self.camera is None else self.camera.task

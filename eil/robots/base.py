@@ -2,7 +2,8 @@
 
 ``Robot.act`` is written once here: action -> displacement (``ActionSpace``) -> safety clamp
 (``SafetyLimits``) -> Pinocchio IK -> joint-target check -> backend ``_execute``. Backends only
-implement how to connect, observe and execute a joint target.
+implement how to connect, observe and execute a joint target. A robot that acts in a scene
+with ground truth is given its ``Task`` (``eil/robots/task.py``); a real scene has none.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from eil import EilError
 from eil.robots.actions import ActionSpace, Spec
 from eil.robots.kinematics import PandaKinematics, default_kinematics
 from eil.robots.safety import SafetyLimits
+from eil.robots.task import Task
 
 
 class NotConnected(EilError):
@@ -50,9 +52,6 @@ class Robot(ABC):
     """A Panda-like arm with a camera, driven by end-effector displacement actions."""
 
     name = "robot"
-    # the task of the scene this robot acts in, where it has one with ground truth (a sim's,
-    # or the scene of a sim camera mirroring a real arm): its metrics; None for a real scene
-    task = None
 
     def __init__(
         self,
@@ -60,6 +59,7 @@ class Robot(ABC):
         safety: SafetyLimits | None = None,
         image_size: int = 84,
         kinematics: PandaKinematics | None = None,
+        task: Task | None = None,
     ):
         if not 16 <= int(image_size) <= 1024:
             raise EilError(f"image_size must be in 16..1024, got {image_size}")
@@ -69,7 +69,9 @@ class Robot(ABC):
         self.kinematics = kinematics or default_kinematics()
         self._connected = False
         self.dry_run = False  # True: act computes and checks everything but sends nothing
-        self.episode_attrs: dict = {}  # what the last reset placed (a task scene's seed, goal)
+        # the task of the scene this robot acts in, where it has one with ground truth (a
+        # sim's, or the scene of a sim camera mirroring a real arm); None for a real scene
+        self.task: Task | None = task
 
     # ---- specs: readable before connect ------------------------------------------------
     @property
@@ -92,10 +94,11 @@ class Robot(ABC):
         trained on sim images must match; None where a real camera films."""
         return None
 
-    def task_state(self):
-        """The task scene's privileged state (object positions), for task metrics; never
-        part of an Observation."""
-        raise EilError(f"the {self.name} robot films no task scene with ground truth")
+    @property
+    def episode_attrs(self) -> dict:
+        """What the last reset placed (the task's goal, object start, ...), recorded with
+        the episode; {} without a task."""
+        return {} if self.task is None else self.task.episode_attrs
 
     # ---- lifecycle ---------------------------------------------------------------------
     @property

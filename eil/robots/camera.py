@@ -3,8 +3,9 @@ that every camera keeps, real (RealSense, ``eil/hw``) or a simulated mirror of t
 (``eil/sim/mirror.py``).
 
 A camera hands the robot square (S, S, 3) uint8 RGB frames. A camera that films a simulated
-task scene (the mirror) also has that scene's ground truth, ``task`` and ``task_state()``,
-through which the robot reports task metrics; a real camera has none (``task`` is None)."""
+task scene (the mirror) also has that scene's ``Task`` (``eil/robots/task.py``), which the
+robot it films for takes as its own: its state, episode attributes and metrics; a real
+camera has none (``task`` is None)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from eil import EilError
+from eil.robots.task import Task
 
 
 class CameraError(EilError):
@@ -20,8 +22,8 @@ class CameraError(EilError):
 
 
 class Camera(ABC):
-    # the task this camera's scene runs (its metrics), None for a real scene
-    task = None
+    # the task this camera's scene runs, None for a real scene
+    task: Task | None = None
 
     def __init__(self, image_size: int = 84):
         self.image_size = image_size
@@ -37,11 +39,6 @@ class Camera(ABC):
     @abstractmethod
     def stop(self) -> None: ...
 
-    def reset(self, seed: int | None = None) -> dict:
-        """A new episode (a simulated scene is placed from ``seed``); returns the scene's
-        attributes."""
-        return {}
-
-    def task_state(self):
-        """The scene's privileged state (object positions) for task metrics."""
-        raise EilError("task state needs the sim camera (a real scene has no ground truth)")
+    def reset(self, seed: int | None = None) -> None:  # noqa: B027 - most cameras have no scene
+        """A new episode (a simulated scene is placed from ``seed``; its ``task`` then holds
+        what was placed)."""

@@ -14,8 +14,9 @@ import numpy as np
 
 from eil.config import ExtraneousConfig
 from eil.robots.actions import ActionSpace
+from eil.robots.task import TaskState
 from eil.sim.robot import SimRobot
-from eil.sim.tasks import Push, Reach, Stir, Task, TaskState
+from eil.sim.tasks import Push, Reach, SimTask, Stir
 
 
 def _limit(d: np.ndarray, max_norm: float) -> np.ndarray:
@@ -26,7 +27,7 @@ def _limit(d: np.ndarray, max_norm: float) -> np.ndarray:
 class Expert(ABC):
     """Desired displacement (3,) from the TCP position and the task state."""
 
-    def __init__(self, task: Task, space: ActionSpace):
+    def __init__(self, task: SimTask, space: ActionSpace):
         self.task = task
         self.space = space
         self.max_step = min(task.config.expert_max_step_m, space.step_m)
@@ -151,12 +152,12 @@ class StirExpert(Expert):
 EXPERTS = {Reach: ReachExpert, Push: PushExpert, Stir: StirExpert}
 
 
-def make_expert(task: Task, space: ActionSpace) -> Expert:
+def make_expert(task: SimTask, space: ActionSpace) -> Expert:
     return EXPERTS[type(task)](task, space)
 
 
 def excursion_point(
-    task: Task,
+    task: SimTask,
     ee: np.ndarray,
     rng: np.random.Generator,
     reach_m: float,
@@ -213,7 +214,6 @@ class Demonstrator:
         self.expert_steps = 0
         self.segment: dict | None = None
         self.starts = self._plan(rng)
-        self.object_trace: list[np.ndarray] = []
 
     def _plan(self, rng) -> list[int]:
         cfg = self.extraneous
@@ -230,8 +230,7 @@ class Demonstrator:
         return sorted(starts)
 
     def __call__(self, obs):
-        state = self.robot.task_state()
-        self.object_trace.append(state.object_pos)
+        state = self.task.state()
         ee = obs.ee_pos.astype(np.float64)
         if self.segment is None and self.starts and self.starts[0] == self.expert_steps:
             self.starts.pop(0)

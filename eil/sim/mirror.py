@@ -1,6 +1,6 @@
 """The sim camera of the real arm: a PyBullet copy of the task scene, rendered with the Panda
-set to the measured joints, so the whole stack runs against franky-sim and the task metrics
-come from that scene."""
+set to the measured joints, so the whole stack runs against franky-sim; its ``task`` is that
+scene's, which the robot it films for takes as its own (state, episode attributes, metrics)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 
 from eil.robots.camera import Camera
 from eil.sim.robot import SimRobot
-from eil.sim.tasks import Task, TaskState
+from eil.sim.tasks import SimTask
 
 
 class SimCamera(Camera):
@@ -19,18 +19,14 @@ class SimCamera(Camera):
         self.sim = SimRobot(task=task, image_size=image_size)
 
     @property
-    def task(self) -> Task:
+    def task(self) -> SimTask:
         return self.sim.task
-
-    def task_state(self) -> TaskState:
-        return self.sim.task_state()
 
     def start(self) -> None:
         self.sim.connect()
 
-    def reset(self, seed: int | None = None) -> dict:
+    def reset(self, seed: int | None = None) -> None:
         self.sim.reset(seed=seed)
-        return dict(self.sim.episode_attrs)
 
     def read(self, joints: np.ndarray | None = None) -> np.ndarray:
         if joints is not None:

@@ -1,4 +1,6 @@
-"""PyBullet Panda backend: one DIRECT BulletClient per instance, no global state."""
+"""PyBullet Panda backend: one DIRECT BulletClient per instance, no global state. The robot
+is given its task scene (a ``SimTask`` of ``tasks.py``, or a task config or name that
+``make_task`` turns into one), builds it in its simulator and places it at every reset."""
 
 from __future__ import annotations
 
@@ -11,13 +13,13 @@ with quiet_stdout():
     from pybullet_utils.bullet_client import BulletClient
 
 from eil import EilError
-from eil.config import CameraConfig, TaskConfig, load_task_config
+from eil.config import CameraConfig, TaskConfig
 from eil.robots.actions import ActionSpace
 from eil.robots.base import Observation, Robot
 from eil.robots.kinematics import ARM_JOINTS, DEFAULT_Q, FINGER_JOINTS, TCP_FRAME
 from eil.robots.safety import SafetyLimits
 from eil.sim.camera import Camera
-from eil.sim.tasks import Task, TaskState, make_task
+from eil.sim.tasks import SimTask, make_task
 from eil.sim.urdf import bullet_urdf
 
 HOME_TCP = (0.45, 0.0, 0.18)
@@ -41,14 +43,17 @@ class SimRobot(Robot):
     """Simulated Panda on a table with a task scene and a fixed camera.
 
     ``render="fast"`` (default) draws collision geometry (~1 ms a frame at 84 px);
-    ``render="visual"`` draws the original meshes (~30 ms a frame).
+    ``render="visual"`` draws the original meshes (~30 ms a frame). ``task``: the scene, a
+    ``SimTask`` (it then serves this robot alone: the robot builds it in its simulator) or a
+    task config or name.
     """
 
     name = "sim"
+    task: SimTask
 
     def __init__(
         self,
-        task: str | TaskConfig = "reach",
+        task: SimTask | TaskConfig | str = "reach",
         action_space: ActionSpace | None = None,
         image_size: int = 84,
         render: str = "fast",
@@ -60,18 +65,18 @@ class SimRobot(Robot):
     ):
         if render not in ("fast", "visual"):
             raise EilError(f"render must be 'fast' or 'visual', got {render!r}")
-        self.task_config = task if isinstance(task, TaskConfig) else load_task_config(task)
+        sim_task = task if isinstance(task, SimTask) else make_task(task)
+        self.task_config = sim_task.config
         if action_space is None:
             kind = "continuous"
             action_space = ActionSpace(kind, self.task_config.step_m[kind])
-        super().__init__(action_space, safety, image_size)
+        super().__init__(action_space, safety, image_size, task=sim_task)
         self.render_mode = render
         self.camera_config = camera or self.task_config.camera
         self.physics_dt = physics_dt
         self.substeps = substeps
         self.control_dt = physics_dt * substeps
         self.home_q = self.kinematics.ik(np.array(home_tcp), DEFAULT_Q)
-        self.task: Task = make_task(self.task_config)
         self.client: BulletClient | None = None
         self._background: np.ndarray | None = None
 
@@ -146,7 +151,7 @@ class SimRobot(Robot):
             self._connect()
         self._fresh = False
         rng = np.random.default_rng(seed)
-        self.episode_attrs = self.task.reset(rng)
+        self.task.reset(rng)
         self._set_joints(self.home_q)
         self._hold(self.home_q)
         self._hold_fingers()
@@ -187,11 +192,6 @@ class SimRobot(Robot):
     @property
     def camera_view(self) -> dict:
         return self.camera_config.model_dump(mode="json")
-
-    def task_state(self) -> TaskState:
-        """Privileged state for scripted experts and metrics; never part of an Observation."""
-        self._require()
-        return self.task.state()
 
     # ---- actuation ---------------------------------------------------------------------
     def _hold(self, q_target: np.ndarray) -> None:

@@ -1,17 +1,26 @@
 """Reach, Push and Stir (paper section 4.1): scene objects, reset distributions, metrics.
 
-Scripted experts live in ``experts.py``; tasks expose the privileged state they need
+Each is a ``Task`` of the robot core (``eil/robots/task.py``) that also builds its bodies in
+a PyBullet client and places them per episode (``SimTask``); ``make_task`` makes one from a
+task config. Scripted experts live in ``experts.py``; they read the privileged state
 (``TaskState``), which a policy never sees.
 """
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from abc import abstractmethod
 
 import numpy as np
 
-from eil.config import GoalTaskConfig, PushConfig, ReachConfig, StirConfig, TaskConfig
+from eil.config import (
+    GoalTaskConfig,
+    PushConfig,
+    ReachConfig,
+    StirConfig,
+    TaskConfig,
+    load_task_config,
+)
+from eil.robots.task import Task, TaskState
 
 
 def goal_metrics(d: np.ndarray, config: GoalTaskConfig) -> dict:
@@ -28,19 +37,12 @@ def goal_metrics(d: np.ndarray, config: GoalTaskConfig) -> dict:
     }
 
 
-@dataclass
-class TaskState:
-    """Privileged task state at one instant (goal, object, orbit)."""
-
-    goal: np.ndarray  # (3,) goal position (Stir: bowl centre at orbit height)
-    object_pos: np.ndarray | None = None  # (3,) Push cube
-    extra: dict = field(default_factory=dict)
-
-
-class Task(ABC):
-    name = "task"
+class SimTask(Task):
+    """A task scene in a PyBullet client: ``build`` once per simulator, ``reset`` per
+    episode (which sets ``episode_attrs``)."""
 
     def __init__(self, config: TaskConfig):
+        super().__init__()
         self.config = config
         self.client = None
         self.goal = np.zeros(3)
@@ -58,9 +60,13 @@ class Task(ABC):
     def build(self, client) -> None:
         """Create the task's bodies once per simulator."""
 
+    def reset(self, rng: np.random.Generator) -> None:
+        """Place goal/objects from ``rng``; ``episode_attrs`` then says what was placed."""
+        self.episode_attrs = self._place(rng)
+
     @abstractmethod
-    def reset(self, rng: np.random.Generator) -> dict:
-        """Place goal/objects; returns the per-episode attributes to record."""
+    def _place(self, rng: np.random.Generator) -> dict:
+        """Place goal/objects; the per-episode attributes."""
 
     def state(self) -> TaskState:
         return TaskState(goal=self.goal.copy())
@@ -68,12 +74,8 @@ class Task(ABC):
     def object_position(self) -> np.ndarray | None:
         return None
 
-    @abstractmethod
-    def metrics(self, ee_pos: np.ndarray, object_pos: np.ndarray | None) -> dict:
-        """Episode metrics from trajectories ``ee_pos`` (T, 3) and ``object_pos`` (T, 3)."""
 
-
-class Reach(Task):
+class Reach(SimTask):
     name = "reach"
     config: ReachConfig
 
@@ -92,7 +94,7 @@ class Reach(Task):
                 length=0.002,
             )
 
-    def reset(self, rng):
+    def _place(self, rng):
         cfg = self.config
         self.goal = self.centre + rng.uniform(cfg.goal_low, cfg.goal_high)
         self.client.resetBasePositionAndOrientation(self.marker, self.goal, [0, 0, 0, 1])
@@ -105,7 +107,7 @@ class Reach(Task):
         return goal_metrics(np.linalg.norm(ee_pos - self.goal, axis=1), self.config)
 
 
-class Push(Task):
+class Push(SimTask):
     name = "push"
     config: PushConfig
 
@@ -123,7 +125,7 @@ class Push(Task):
             client.GEOM_CYLINDER, [0, 0, -1], [0.1, 0.8, 0.2, 1], radius=h * 1.2, length=0.002
         )
 
-    def reset(self, rng):
+    def _place(self, rng):
         cfg = self.config
         h = cfg.cube_size_m / 2
         while True:  # rejection sampling: goal not on top of the object
@@ -151,7 +153,7 @@ class Push(Task):
         return goal_metrics(d, self.config)
 
 
-class Stir(Task):
+class Stir(SimTask):
     """Circle the bowl centre at ``orbit_radius_m``; the metric is the deviation from it."""
 
     name = "stir"
@@ -176,7 +178,7 @@ class Stir(Task):
         )
         self.start_angle = 0.0
 
-    def reset(self, rng):
+    def _place(self, rng):
         cfg = self.config
         xy = rng.uniform(-cfg.bowl_range_m, cfg.bowl_range_m, size=2)
         self.goal = self.centre + np.array([xy[0], xy[1], cfg.orbit_height_m])
@@ -223,8 +225,10 @@ class Stir(Task):
         }
 
 
-TASKS: dict[str, type[Task]] = {"reach": Reach, "push": Push, "stir": Stir}
+TASKS: dict[str, type[SimTask]] = {"reach": Reach, "push": Push, "stir": Stir}
 
 
-def make_task(config: TaskConfig) -> Task:
+def make_task(task: str | TaskConfig) -> SimTask:
+    """The sim task for a task config (a name: its default config), not yet built."""
+    config = task if isinstance(task, TaskConfig) else load_task_config(task)
     return TASKS[config.name](config)

@@ -16,7 +16,6 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
 from pydantic import Field
 
 from eil import EilError
@@ -26,6 +25,7 @@ from eil.data.episode import episode_data
 from eil.robots.actions import ActionSpace
 from eil.robots.loop import run_episode
 from eil.robots.registry import available_robots
+from eil.robots.trace import TaskTrace
 from eil.seeding import episode_seeds
 
 
@@ -55,7 +55,8 @@ def make_config(task: str, task_file: Path | None = None, **kwargs) -> CollectCo
 
 
 class EpisodeCollector:
-    """Owns one connected sim robot and its demonstrator; collects episodes by index."""
+    """Owns one connected sim robot, its demonstrator and the trace of its task; collects
+    episodes by index."""
 
     def __init__(self, config: CollectConfig):
         # pybullet prints its build banner (on stderr) when imported: only once collection
@@ -72,22 +73,19 @@ class EpisodeCollector:
         ).connect()
         extraneous = None if config.perfect else config.task.extraneous
         self.demonstrator = Demonstrator(self.robot, extraneous)
+        self.trace = TaskTrace(self.robot.task)
 
     def collect(self, index: int) -> EpisodeData:
-        cfg, robot, dem = self.config, self.robot, self.demonstrator
+        cfg, robot, dem, trace = self.config, self.robot, self.demonstrator, self.trace
         scene_seed, inject_rng = episode_seeds(cfg.seed, index)
         obs = robot.reset(seed=scene_seed)
         dem.reset(inject_rng)
-        log = run_episode(robot, dem, obs, dem.max_steps)
+        trace.start()
+        log = run_episode(robot, dem, obs, dem.max_steps, on_step=trace.record)
         if len(log) == 0:
             raise EilError(f"episode {index}: the expert produced no steps")
-        ee = np.stack([st.obs.ee_pos for st in log.steps] + [log.final_obs.ee_pos])
-        # the demonstrator also saw the state it ended in (a call that returned no action)
-        objects = dem.object_trace[: len(log)] + [robot.task_state().object_pos]
-        object_pos = None if objects[0] is None else np.stack(objects)
-        metrics = robot.task.metrics(ee.astype(np.float64), object_pos)
         attrs = {"episode": index, "seed": scene_seed, **robot.episode_attrs}
-        return episode_data(log, cfg.action_space, metrics, attrs, object_pos)
+        return episode_data(log, cfg.action_space, trace.metrics(log), attrs, trace.object_pos)
 
     def close(self) -> None:
         self.robot.close()

@@ -24,6 +24,7 @@ from eil.policy.agent import make_agent
 from eil.robots.actions import ActionSpace
 from eil.robots.loop import Step, run_episode
 from eil.robots.registry import make_robot
+from eil.robots.trace import TaskTrace
 from eil.runs import RunDir
 from eil.stages.cameras import make_camera
 
@@ -149,23 +150,20 @@ def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step) ->
     try:
         with robot:
             obs = robot.reset(seed=cfg.seed)
-            scene = robot.task is not None
-            objects = [robot.task_state().object_pos] if scene else []
+            trace = TaskTrace(robot.task)
+            trace.start()
 
             def on(step: Step) -> None:
                 record(step)
-                if scene:
-                    objects.append(robot.task_state().object_pos)
+                trace.record(step)
 
             log = run_episode(robot, agent, obs, steps, on_step=on)
             report["steps"] = len(log)
             report["clamped_steps"] = sum(s.applied.clamped for s in log.steps)
             lat = [s.policy_s for s in log.steps]
             report["policy_ms"] = 1000 * float(np.median(lat)) if lat else None
-            if scene:
-                ee = np.stack([s.obs.ee_pos for s in log.steps] + [log.final_obs.ee_pos])
-                obj = None if objects[0] is None else np.stack(objects)
-                report["metrics"] = robot.task.metrics(ee.astype(np.float64), obj)
+            if robot.task is not None:  # a real scene has no ground truth to measure
+                report["metrics"] = trace.metrics(log)
     except KeyboardInterrupt:
         report["interrupted"] = True
         run.write_json("report.json", {**report, "steps": count["n"]})

@@ -19,6 +19,7 @@ from eil.policy.agent import make_agent
 from eil.robots.actions import ActionSpace
 from eil.robots.loop import run_episode
 from eil.robots.registry import make_robot
+from eil.robots.trace import TaskTrace
 from eil.runs import RunDir
 from eil.seeding import episode_seeds
 
@@ -86,21 +87,16 @@ def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) 
     steps = math.ceil(cfg.length_factor * task_cfg.episode_steps)
     per_seed: list[list[dict]] = []
     latencies = []
+    trace = TaskTrace(robot.task)  # no render: cheap to record at every step
     with robot:
         for s in range(cfg.seeds):
             episodes = []
             for i in range(cfg.episodes):
                 scene_seed, _ = episode_seeds(EVAL_SEED_BASE + s, i)
                 obs = robot.reset(seed=scene_seed)
-                objects = [robot.task_state().object_pos]  # no render: cheap to record
-
-                def record(step, objects=objects):
-                    objects.append(robot.task_state().object_pos)
-
-                log = run_episode(robot, agent, obs, steps, on_step=record)
-                ee = [st.obs.ee_pos for st in log.steps] + [log.final_obs.ee_pos]
-                obj = None if objects[0] is None else np.stack(objects)
-                m = robot.task.metrics(np.stack(ee).astype(np.float64), obj)
+                trace.start()
+                log = run_episode(robot, agent, obs, steps, on_step=trace.record)
+                m = trace.metrics(log)
                 m.update(seed=s, episode=i, scene_seed=scene_seed, steps=len(log))
                 episodes.append(m)
                 latencies += [st.policy_s for st in log.steps]

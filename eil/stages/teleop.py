@@ -7,8 +7,6 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import numpy as np
-
 from eil import EilError
 from eil.config import load_task_config
 from eil.data.dataset import DatasetWriter
@@ -18,6 +16,7 @@ from eil.robots.actions import ActionSpace
 from eil.robots.base import Robot
 from eil.robots.loop import run_episode
 from eil.robots.registry import make_robot
+from eil.robots.trace import TaskTrace
 from eil.stages.cameras import make_camera
 
 __all__ = ["collect_teleop", "keyboard_keys", "replay_keys", "teleop_robot"]
@@ -61,6 +60,7 @@ def collect_teleop(
         "teleop": True,
     }
     teleop = TeleopPolicy(keys)
+    trace = TaskTrace(robot.task)
     kept = 0
     with DatasetWriter(Path(out), attrs, force=force) as writer, robot:
         for index in range(max_episodes * 10):  # discarded attempts do not count
@@ -68,26 +68,15 @@ def collect_teleop(
                 break
             obs = robot.reset(seed=index)
             teleop.reset()
-            scene = robot.task is not None  # sim, or the sim camera's scene
-            objects = [robot.task_state().object_pos] if scene else []
-
-            def track(step, objects=objects, scene=scene):
-                if scene:
-                    objects.append(robot.task_state().object_pos)
-
+            trace.start()  # the sim's or the sim camera's scene; nothing for a real one
             try:
-                log = run_episode(robot, teleop, obs, max_steps, on_step=track)
+                log = run_episode(robot, teleop, obs, max_steps, on_step=trace.record)
             except Discard:
                 continue
             if len(log) == 0:
                 continue
-            metrics, obj = {}, None
-            if scene:
-                ee = np.stack([s.obs.ee_pos for s in log.steps] + [log.final_obs.ee_pos])
-                obj = None if objects[0] is None else np.stack(objects)
-                metrics = robot.task.metrics(ee.astype(np.float64), obj)
             attrs = {"episode": kept, "seed": index, **robot.episode_attrs}
-            writer.add(episode_data(log, "discrete", metrics, attrs, obj))
+            writer.add(episode_data(log, "discrete", trace.metrics(log), attrs, trace.object_pos))
             kept += 1
             if on_episode is not None:
                 on_episode(kept)
