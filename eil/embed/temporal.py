@@ -15,14 +15,16 @@ it is self-supervised), and scored on held-out demos when given.
 ``temporal.pt`` carries the frame encoder's own checkpoint, so a temporal run is an encoder
 run: ``eil embed encode --encoder RUN`` and ``eil align --encoder RUN`` take it as they take
 an ``eil embed train`` run.
+
+The training loop (checkpoints every ``CHECKPOINT_EVERY`` updates, resume, data-parallel
+under torchrun) is ``eil.training``'s; this module gives its batches and its final artifacts.
 """
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -30,6 +32,8 @@ from pydantic import Field
 
 from eil import EilError, __version__
 from eil import checkpoint as files
+from eil import distributed as dist
+from eil.choices import TemporalInputs
 from eil.config import Strict
 from eil.data.dataset import Dataset
 from eil.embed.data import check_compatible, dataset_spec
@@ -46,7 +50,10 @@ from eil.embed.head import (
 from eil.embed.targets import TargetName, aux_target, target_parts, target_width
 from eil.files import checksum
 from eil.runs import RunDir
-from eil.training import check_finite, plot_history
+from eil.training import LoopConfig, run_training
+
+BATCH_DEMOS = 16  # demos per batch (all of them, for fewer)
+CHECKPOINT_EVERY = 500  # updates between the checkpoints a resume continues from
 
 
 class TemporalConfig(Strict):
@@ -56,13 +63,16 @@ class TemporalConfig(Strict):
     target: TargetName = "contact"
     # what the GRU reads each frame: the frame embedding, the gripper state (position and
     # velocity, standardised), or both
-    inputs: Literal["embedding", "embedding-state", "state"] = "embedding-state"
+    inputs: TemporalInputs = "embedding-state"
     hidden: int = Field(64, ge=1)
     steps: int = Field(1500, ge=1)
-    batch_demos: int = Field(16, ge=1)
     lr: float = Field(3e-3, gt=0)
     contact_height_m: float = Field(0.035, gt=0)  # target contact: the table's height
     seed: int = 0
+
+    # options that are fixed now, with the value each is fixed at: an earlier run's
+    # config.json may still name them (a resume drops them: eil.training.without_retired)
+    retired: ClassVar[dict] = {"batch_demos": BATCH_DEMOS}
 
 
 def _targets(cfg: TemporalConfig, states: list[np.ndarray]) -> list[torch.Tensor]:
@@ -89,26 +99,137 @@ def train_temporal(
     out: Path,
     *,
     force: bool = False,
+    resume: bool = False,
     on_step: Callable[[int, float], None] | None = None,
+    given: set[str] | None = None,
 ) -> dict:
-    """Fit a temporal head on ``cfg.data`` into the run folder ``out``; returns metrics."""
+    """Fit a temporal head on ``cfg.data`` into the run folder ``out``; returns metrics.
+    ``resume`` continues a stopped run from its last checkpoint (to the stored or the
+    given ``steps``, the larger); ``given``: the options set explicitly, which a resume
+    compares with the stored ones (None: all of them)."""
+    return run_training(
+        cfg,
+        out,
+        force=force,
+        resume=resume,
+        given=given,
+        length_key="steps",
+        make_trainer=lambda c, world: TemporalTrainer(c, None, world),
+        callback=None if on_step is None else lambda t, value: on_step(t.step, value),
+    )
+
+
+def _checked_encoder(cfg: TemporalConfig) -> tuple:
+    """The frame encoder (``load_checked``), after checking the inputs fit it."""
     for path in (cfg.data, cfg.val_data):
         if path is not None and not Path(path).is_file():
             raise EilError(f"{path}: no such file")
     if is_temporal(cfg.encoder):
         raise EilError(f"{cfg.encoder}: is a temporal run; give the frame encoder it was fitted on")
-    loaded = load_checked(cfg.encoder, cfg.data)  # errors before the run folder exists
+    loaded = load_checked(cfg.encoder, cfg.data)
     if cfg.val_data is not None:
         where = f"encoder {loaded[1]['path']}"
         task = (loaded[1].get("data") or {}).get("task")
         check_compatible(loaded[0].config, cfg.val_data, dataset_spec(cfg.val_data), where, task)
-    states = demo_states(cfg.data)
-    if len(states) < 2:
-        raise EilError(f"{cfg.data}: needs at least 2 demos, got {len(states)}")
-    with RunDir(out, force=force, inputs=(cfg.encoder, cfg.data, cfg.val_data)) as run:
-        metrics = _fit(cfg, run, loaded, states, on_step)
-        run.mark_complete()
-    return metrics
+    return loaded
+
+
+class TemporalTrainer:
+    """A temporal head's fit, as ``eil.training.fit`` runs it: batches of whole demos (their
+    frame embeddings computed once, here), no validation during the fit (``val_data`` is
+    scored at the end)."""
+
+    def __init__(self, cfg: TemporalConfig, run: RunDir | None, world: dist.World):
+        self.cfg, self.run, self.world = cfg, run, world
+        self.loaded = _checked_encoder(cfg)
+        self.encoder_sha256 = checksum(Path(self.loaded[1]["path"]))
+        self.states = demo_states(cfg.data)
+        if len(self.states) < 2:
+            raise EilError(f"{cfg.data}: needs at least 2 demos, got {len(self.states)}")
+        embs = encode(cfg.encoder, cfg.data, loaded=self.loaded)
+        allstates = np.concatenate(self.states)
+        self.mean, self.std = allstates.mean(0), np.maximum(allstates.std(0), 1e-6)
+        self.seqs = head_inputs(cfg.inputs, embs, self.states, self.mean, self.std)
+        self.targets = _targets(cfg, self.states)
+        # padding comes after each demo's last frame, and the GRU is causal: it never reaches
+        # the output of a real frame (and the loss leaves padded frames out)
+        self.x, self.valid = _padded(self.seqs)
+        self.y, _ = _padded(self.targets)
+        torch.manual_seed(cfg.seed)  # the same initial weights on every rank
+        self.gen = torch.Generator().manual_seed(cfg.seed + 7919 * world.rank)  # own batches
+        self.model = TemporalHead(self.x.shape[2], cfg.hidden, target_width(cfg.target))
+        self.opt = torch.optim.Adam(self.model.parameters(), lr=cfg.lr)
+        self.sched = None
+        self.step = 0
+        self.loop = LoopConfig(
+            what="temporal head training",
+            steps=cfg.steps,
+            validates=False,
+            checkpoint_every=CHECKPOINT_EVERY,
+        )
+
+    def loss(self, model: torch.nn.Module) -> tuple[torch.Tensor, bool]:
+        idx = torch.randperm(len(self.seqs), generator=self.gen)[:BATCH_DEMOS]
+        m = self.valid[idx]
+        sq = ((model(self.x[idx]) - self.y[idx]) ** 2).sum(-1)
+        return (sq * m).sum() / m.sum(), False
+
+    def validate(self) -> dict:
+        return {}
+
+    def save(self, path: Path) -> None:
+        """A checkpoint to resume from: the head and the fit's state (``temporal.pt``, the
+        run's artifact, is written at the end)."""
+        blob = {
+            "format": FORMAT,
+            "eil_version": __version__,
+            "config": self.cfg.model_dump(mode="json"),
+            "step": self.step,
+            "head": {k: v.detach().clone() for k, v in self.model.state_dict().items()},
+            "optimizer": self.opt.state_dict(),
+            "generator": self.gen.get_state(),
+            "encoder_sha256": self.encoder_sha256,
+        }
+        files.write(path, blob)
+
+    def resume_from(self, path: Path) -> None:
+        keys = ("step", "head", "optimizer", "generator", "encoder_sha256")
+        blob = files.read(path, FORMAT, "temporal head", path.name, required=keys)
+        if blob["encoder_sha256"] != self.encoder_sha256:
+            raise EilError(
+                f"--resume: the encoder {self.loaded[1]['path']} changed since the run started "
+                f"(sha256 {blob['encoder_sha256'][:12]}... then, {self.encoder_sha256[:12]}... "
+                "now); start a new run"
+            )
+        self.model.load_state_dict(blob["head"])
+        self.opt.load_state_dict(blob["optimizer"])
+        self.gen.set_state(blob["generator"])
+        self.step = blob["step"]
+
+    def finish(self, history: dict, seconds: float, updates: int) -> dict:
+        """``temporal.pt`` and the plot of the fit (rank 0), and the metrics: the fit's RMSE,
+        and the held-out demos' with ``val_data``."""
+        cfg, run = self.cfg, self.run
+        fitted = apply_head(self.model, self.seqs)
+        metrics = {
+            "steps": self.step,
+            "train_seconds": seconds,
+            "final_loss": history["loss"][-1][1],
+            "demos": len(self.seqs),
+            "target_std": np.concatenate([t.numpy() for t in self.targets]).std(0).tolist(),
+            "rmse": _rmse(fitted, self.targets),
+        }
+        if run is None:
+            return metrics
+        in_dim = int(self.x.shape[2])
+        blob = _blob(cfg, self.loaded[1], self.model, in_dim, self.mean, self.std)
+        files.write(run.file(FILE), blob)
+        if cfg.val_data is not None:
+            val = encode(run.file(FILE), cfg.val_data)
+            metrics["val_rmse"] = _rmse(val, _targets(cfg, demo_states(cfg.val_data)))
+        plot_fit(fitted, self.targets, _labels(cfg.data), run.file("fit.png"), cfg.target)
+        run.log(f"fitted a temporal head ({cfg.target}) on {cfg.data}: rmse {metrics['rmse']}")
+        return metrics
 
 
 def _blob(cfg: TemporalConfig, encoder: dict, head, in_dim: int, mean, std) -> dict:
@@ -127,59 +248,6 @@ def _blob(cfg: TemporalConfig, encoder: dict, head, in_dim: int, mean, std) -> d
         "head": {k: v.detach().clone() for k, v in head.state_dict().items()},
         "data": {"path": str(cfg.data), "sha256": checksum(cfg.data)},
     }
-
-
-def _fit(cfg: TemporalConfig, run: RunDir, loaded, states, on_step) -> dict:
-    run.write_json("config.json", cfg.model_dump(mode="json"))
-    embs = encode(cfg.encoder, cfg.data, loaded=loaded)
-    allstates = np.concatenate(states)
-    mean, std = allstates.mean(0), np.maximum(allstates.std(0), 1e-6)
-    seqs = head_inputs(cfg.inputs, embs, states, mean, std)
-    targets = _targets(cfg, states)
-    # padding comes after each demo's last frame, and the GRU is causal: it never reaches
-    # the output of a real frame (and the loss leaves padded frames out)
-    x, valid = _padded(seqs)
-    y, _ = _padded(targets)
-
-    torch.manual_seed(cfg.seed)
-    gen = torch.Generator().manual_seed(cfg.seed)
-    head = TemporalHead(x.shape[2], cfg.hidden, target_width(cfg.target))
-    opt = torch.optim.Adam(head.parameters(), lr=cfg.lr)
-    history: dict = {"loss": []}
-    t0 = time.perf_counter()
-    for step in range(1, cfg.steps + 1):
-        idx = torch.randperm(len(seqs), generator=gen)[: cfg.batch_demos]
-        m = valid[idx]
-        sq = ((head(x[idx]) - y[idx]) ** 2).sum(-1)
-        loss = (sq * m).sum() / m.sum()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        value = check_finite(loss.item(), step, "temporal head training")
-        history["loss"].append([step, value])
-        if on_step is not None:
-            on_step(step, value)
-    seconds = time.perf_counter() - t0
-
-    fitted = apply_head(head, seqs)
-    metrics = {
-        "steps": cfg.steps,
-        "train_seconds": seconds,
-        "final_loss": history["loss"][-1][1],
-        "demos": len(seqs),
-        "target_std": np.concatenate([t.numpy() for t in targets]).std(0).tolist(),
-        "rmse": _rmse(fitted, targets),
-    }
-    files.write(run.file(FILE), _blob(cfg, loaded[1], head, int(x.shape[2]), mean, std))
-    if cfg.val_data is not None:
-        val = encode(run.file(FILE), cfg.val_data)
-        metrics["val_rmse"] = _rmse(val, _targets(cfg, demo_states(cfg.val_data)))
-    run.write_json("metrics.json", metrics)
-    run.write_json("history.json", history)
-    plot_history(history, run.file("loss.png"), {})
-    plot_fit(fitted, targets, _labels(cfg.data), run.file("fit.png"), cfg.target)
-    run.log(f"fitted a temporal head ({cfg.target}) on {cfg.data}: rmse {metrics['rmse']}")
-    return metrics
 
 
 def _labels(dataset: Path) -> list[np.ndarray | None]:

@@ -1,16 +1,15 @@
 """Behaviour cloning: on all frames (BC), on a selection (EIL) or on perfect demos (Oracle).
-Held-out demos for validation, best and last checkpoints, resume, deterministic on CPU, and
-data-parallel under torchrun."""
+The trainer's own part: epochs of shuffled batches, validation on held-out demos, the
+policy checkpoint; the loop (best and last checkpoints, resume, data-parallel under
+torchrun) is ``eil.training``'s."""
 
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal
+from typing import ClassVar
 
-import numpy as np
 import torch
 from pydantic import Field
 
@@ -18,6 +17,7 @@ from eil import EilError
 from eil import checkpoint as files
 from eil import distributed as dist
 from eil.align.files import load_selection
+from eil.choices import Backbone, Device, PolicyLoss
 from eil.config import Strict
 from eil.data.dataset import Dataset
 from eil.files import checksum
@@ -25,16 +25,17 @@ from eil.policy.augment import augment
 from eil.policy.data import Frames, load_frames
 from eil.policy.model import PolicyConfig, PolicyNet
 from eil.runs import RunDir
-from eil.training import check_finite, plot_history, resolve_device, run_training
+from eil.training import LoopConfig, resolve_device, run_training
 
 FORMAT = "eil-policy/1"
+WEIGHT_DECAY = 1e-4  # AdamW's
 
 
 class BCTrainConfig(Strict):
     data: Path
     selection: Path | None = None
     val_demos: int = Field(4, ge=0)
-    backbone: Literal["resnet18", "conv"] = "resnet18"
+    backbone: Backbone = "resnet18"
     backbone_weights: Path | None = None
     use_state: bool = False
     state_velocity: bool = True
@@ -46,11 +47,14 @@ class BCTrainConfig(Strict):
     lr: float = Field(3e-4, gt=0)
     # continuous actions: l2 (the paper) or huber (robust to the few frames far from the
     # rest, e.g. extraneous ones a selection left in)
-    loss: Literal["l2", "huber"] = "l2"
-    weight_decay: float = Field(1e-4, ge=0)
+    loss: PolicyLoss = "l2"
     augment: bool = True
     seed: int = 0
-    device: Literal["auto", "cpu", "cuda"] = "auto"
+    device: Device = "auto"
+
+    # options that are fixed now, with the value each is fixed at: an earlier run's
+    # config.json may still name them (a resume drops them: eil.training.without_retired)
+    retired: ClassVar[dict] = {"weight_decay": WEIGHT_DECAY}
 
 
 def save_policy(path: Path, *, model: PolicyNet, blob: dict) -> Path:
@@ -71,21 +75,13 @@ def load_policy(path: Path, device: str = "cpu") -> tuple[PolicyNet, dict]:
 
 
 class BCTrainer:
+    """A policy's training, as ``eil.training.fit`` runs it: epochs of shuffled batches
+    (every rank the same shuffle, each its share), validated and checkpointed at the end of
+    each epoch; the best validation loss (else training loss) gives ``best.pt``."""
+
     def __init__(self, cfg: BCTrainConfig, run: RunDir | None, world: dist.World):
         self.cfg, self.run, self.world = cfg, run, world
-        with Dataset(cfg.data) as ds:
-            n, attrs = len(ds), ds.attrs
-        if attrs["action_space"] == "discrete" and cfg.loss != "l2":
-            raise EilError(
-                f"loss {cfg.loss!r} is for continuous actions; {cfg.data} has discrete ones "
-                "(trained with cross-entropy)"
-            )
-        k = min(cfg.val_demos, n - 1)
-        selection = None
-        if cfg.selection is not None:
-            selection = load_selection(cfg.selection, cfg.data)
-        self.train = load_frames(cfg.data, list(range(n - k)), selection)
-        self.val = load_frames(cfg.data, list(range(n - k, n)), selection) if k > 0 else None
+        self.train, self.val, attrs = _load(cfg)
         self.config = PolicyConfig(
             backbone=cfg.backbone,
             action_space=attrs["action_space"],
@@ -98,14 +94,12 @@ class BCTrainer:
         self.model = PolicyNet(self.config, cfg.backbone_weights)
         self.model.set_action_stats(self.train.actions.float())
         self.model = self.model.to(self.device)
-        self.ddp = dist.wrap(self.model, world)
-        self.opt = torch.optim.AdamW(
-            self.model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay
-        )
-        # cosine decay of the learning rate over all batches of all epochs
+        self.opt = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=WEIGHT_DECAY)
         self.per_epoch = -(-len(self.train) // (cfg.batch_size * world.size))
         # --steps is the exact number of updates: the last epoch may stop short
-        total = cfg.epochs * self.per_epoch if cfg.steps is None else cfg.steps
+        self.total_steps = cfg.epochs * self.per_epoch if cfg.steps is None else cfg.steps
+        # cosine decay of the learning rate over all batches of all epochs
+        total = self.total_steps
         self.sched = torch.optim.lr_scheduler.LambdaLR(
             self.opt, lambda i: 0.5 * (1 + math.cos(math.pi * min(i / total, 1.0)))
         )
@@ -113,22 +107,19 @@ class BCTrainer:
         self.aug_gen = torch.Generator().manual_seed(cfg.seed * 1000 + world.rank)
         self.mean = self.train.states.mean(0)
         self.std = self.train.states.std(0).clamp_min(1e-6)
-        self.total_steps = total
-        self.epoch, self.updates = 0, 0
-        self.best = float("inf")
-        self.meta = {
-            "data": {
-                "path": str(cfg.data),
-                "sha256": checksum(cfg.data),
-                "task": attrs.get("task"),
-            },
-            "selection": str(cfg.selection) if cfg.selection else None,
-            "task": attrs.get("task"),
-            # the sim camera the demos were filmed with (None: not recorded, or a real camera)
-            "camera": ((attrs.get("config") or {}).get("task") or {}).get("camera"),
-            "step_m": float(attrs["step_m"]),
-            "train_frames": len(self.train),
-        }
+        self.epoch, self.step, self.best = 0, 0, float("inf")
+        self.position = (0, 0)  # (epoch, batch) of the latest batch, for the progress callback
+        self._epoch_batches: list[torch.Tensor] = []  # what is left of the epoch
+        self.images = 0  # trained on by this run, all ranks together
+        self.meta = _meta(cfg, attrs, len(self.train))
+        self.loop = LoopConfig(
+            what="policy training",
+            steps=self.total_steps,
+            checkpoint="last.pt",
+            best="best.pt",
+            loss_per="validation",
+            curves={"val loss": "val_loss", "val accuracy": "val_accuracy"},
+        )
 
     def _batch(self, frames: Frames, idx: torch.Tensor, train: bool):
         rgb = frames.rgb[idx]
@@ -137,10 +128,28 @@ class BCTrainer:
         states = ((frames.states[idx] - self.mean) / self.std).to(self.device)
         return rgb.to(self.device), states, frames.actions[idx].to(self.device)
 
+    def loss(self, model: torch.nn.Module) -> tuple[torch.Tensor, bool]:
+        """The loss of the epoch's next batch; the epoch ends with its last batch, or with
+        the last update where the step budget ends inside it."""
+        if not self._epoch_batches:  # an epoch begins: a new shuffle, this rank's share
+            perm = torch.randperm(len(self.train), generator=self.gen)
+            mine = perm[self.world.rank :: self.world.size]
+            self._epoch_batches = list(mine.split(self.cfg.batch_size))
+            self.position = (self.epoch, -1)
+        self.position = (self.epoch, self.position[1] + 1)
+        rgb, states, actions = self._batch(self.train, self._epoch_batches.pop(0), train=True)
+        self.images += len(rgb) * self.world.size
+        ends = not self._epoch_batches or self.step + 1 == self.total_steps
+        if ends:
+            self.epoch += 1
+            self._epoch_batches = []
+        return self.model.loss(model(rgb, states), actions, self.cfg.loss), ends
+
     @torch.no_grad()
     def validate(self) -> dict:
+        """The epoch, and the loss (and accuracy, discrete actions) on the held-out demos."""
         if self.val is None:
-            return {}
+            return {"epoch": self.epoch}
         self.model.eval()
         losses, correct, n = [], 0, 0
         for s in range(0, len(self.val), 256):
@@ -152,18 +161,18 @@ class BCTrainer:
                 correct += int((out.argmax(-1) == actions).sum())
             n += len(idx)
         self.model.train()
-        res = {"val_loss": sum(losses) / n}
+        res = {"epoch": self.epoch, "val_loss": sum(losses) / n}
         if self.config.action_space == "discrete":
             res["val_accuracy"] = correct / n
         return res
 
-    def _blob(self) -> dict:
-        return {
+    def save(self, path: Path) -> None:
+        blob = {
             "train_config": self.cfg.model_dump(mode="json"),
             "state_mean": self.mean,
             "state_std": self.std,
             "epoch": self.epoch,
-            "updates": self.updates,
+            "updates": self.step,
             "best_val": self.best,
             "optimizer": self.opt.state_dict(),
             "scheduler": self.sched.state_dict(),
@@ -171,6 +180,7 @@ class BCTrainer:
             "aug_generator": self.aug_gen.get_state(),
             **self.meta,
         }
+        save_policy(path, model=self.model, blob=blob)
 
     def resume_from(self, path: Path) -> None:
         keys = ("model", "optimizer", "scheduler", "generator", "aug_generator")
@@ -182,66 +192,53 @@ class BCTrainer:
         self.gen.set_state(blob["generator"])
         self.aug_gen.set_state(blob["aug_generator"])
         self.epoch, self.best = blob["epoch"], blob["best_val"]
-        self.updates = blob.get("updates", self.epoch * self.per_epoch)
+        self.step = blob.get("updates", self.epoch * self.per_epoch)
 
-    def fit(self, on_batch: Callable[[int, int, float], None] | None = None) -> dict:
-        cfg, run, world = self.cfg, self.run, self.world
-        history = {"loss": [], "val": []}
-        if run is not None and run.file("history.json").exists():
-            history = run.read_json("history.json")
-        self.model.train()
-        t0, images = time.perf_counter(), 0
-        while self.updates < self.total_steps:
-            perm = torch.randperm(len(self.train), generator=self.gen)
-            mine = perm[world.rank :: world.size]  # each rank its share of the epoch
-            losses = []
-            for b, s in enumerate(range(0, len(mine), cfg.batch_size)):
-                if self.updates >= self.total_steps:
-                    break  # --steps reached inside the last epoch
-                rgb, states, actions = self._batch(self.train, mine[s : s + cfg.batch_size], True)
-                loss = self.model.loss(self.ddp(rgb, states), actions, cfg.loss)
-                self.opt.zero_grad()
-                loss.backward()
-                self.opt.step()
-                self.sched.step()
-                self.updates += 1
-                losses.append(check_finite(loss.item(), self.updates, "policy training"))
-                images += len(rgb) * world.size
-                if on_batch is not None:
-                    on_batch(self.epoch, b, losses[-1])
-            self.epoch += 1
-            train_loss = dist.mean(float(np.mean(losses)) if losses else float("nan"), world)
-            val = self.validate()
-            history["loss"].append([self.updates, train_loss])
-            history["val"].append({"step": self.updates, "epoch": self.epoch, **val})
-            score = val.get("val_loss", train_loss)
-            improved = score < self.best
-            self.best = min(self.best, score)
-            if run is not None:
-                run.log(f"epoch {self.epoch} train_loss {train_loss:.4f} {val}")
-                if improved:
-                    save_policy(run.file("best.pt"), model=self.model, blob=self._blob())
-                save_policy(run.file("last.pt"), model=self.model, blob=self._blob())
-                run.write_json("history.json", history)
-        elapsed = time.perf_counter() - t0
-        final = history["val"][-1] if history["val"] else {}
-        metrics = {
+    def finish(self, history: dict, seconds: float, updates: int) -> dict:
+        return {
             "epochs": self.epoch,
-            "steps": self.updates,
+            "steps": self.step,
             "train_frames": len(self.train),
             "val_frames": len(self.val) if self.val is not None else 0,
             "final_train_loss": history["loss"][-1][1] if history["loss"] else None,
-            "final": final,
+            "final": history["val"][-1] if history["val"] else {},
             "best_val": self.best,
-            "train_seconds": elapsed,
-            "images_per_s": images / elapsed if elapsed > 0 and images else None,
-            "world_size": world.size,
+            "train_seconds": seconds,
+            "images_per_s": self.images / seconds if seconds > 0 and self.images else None,
+            "world_size": self.world.size,
         }
-        if run is not None:
-            run.write_json("metrics.json", metrics)
-            curves = {"val loss": "val_loss", "val accuracy": "val_accuracy"}
-            plot_history(history, run.file("loss.png"), curves)
-        return metrics
+
+
+def _load(cfg: BCTrainConfig) -> tuple[Frames, Frames | None, dict]:
+    """The training frames, the validation frames (the last ``val_demos`` demos; None
+    without) and the dataset's attributes."""
+    with Dataset(cfg.data) as ds:
+        n, attrs = len(ds), ds.attrs
+    if attrs["action_space"] == "discrete" and cfg.loss != "l2":
+        raise EilError(
+            f"loss {cfg.loss!r} is for continuous actions; {cfg.data} has discrete ones "
+            "(trained with cross-entropy)"
+        )
+    k = min(cfg.val_demos, n - 1)
+    selection = None
+    if cfg.selection is not None:
+        selection = load_selection(cfg.selection, cfg.data)
+    train = load_frames(cfg.data, list(range(n - k)), selection)
+    val = load_frames(cfg.data, list(range(n - k, n)), selection) if k > 0 else None
+    return train, val, attrs
+
+
+def _meta(cfg: BCTrainConfig, attrs: dict, train_frames: int) -> dict:
+    """What a policy checkpoint says of its data, besides the weights."""
+    return {
+        "data": {"path": str(cfg.data), "sha256": checksum(cfg.data), "task": attrs.get("task")},
+        "selection": str(cfg.selection) if cfg.selection else None,
+        "task": attrs.get("task"),
+        # the sim camera the demos were filmed with (None: not recorded, or a real camera)
+        "camera": ((attrs.get("config") or {}).get("task") or {}).get("camera"),
+        "step_m": float(attrs["step_m"]),
+        "train_frames": train_frames,
+    }
 
 
 def train_policy(
@@ -262,9 +259,6 @@ def train_policy(
         resume=resume,
         length_key="epochs" if cfg.steps is None else "steps",  # the length that was given
         make_trainer=lambda c, world: BCTrainer(c, None, world),
-        last_checkpoint=lambda folder: (
-            folder / "last.pt" if (folder / "last.pt").exists() else None
-        ),
-        callback=on_batch,
+        callback=None if on_batch is None else lambda t, value: on_batch(*t.position, value),
         given=given,
     )
