@@ -8,7 +8,7 @@ from __future__ import annotations
 from typing import Literal
 
 TaskName = Literal["reach", "push", "stir"]
-ActionSpace = Literal["continuous", "discrete"]
+ActionKind = Literal["continuous", "discrete"]
 Device = Literal["auto", "cpu", "cuda"]
 Backbone = Literal["conv", "resnet18"]
 Render = Literal["fast", "visual"]
@@ -18,7 +18,8 @@ Runtime = Literal["auto", "onnx", "torch"]  # policy inference
 
 EmbedLoss = Literal["tcc", "tcn"]
 EncoderInputs = Literal["image", "image-action", "image-action-state"]
-AuxTarget = Literal["none", "progress", "hindsight", "hindsight-next", "remaining", "contact"]
+AuxName = Literal["progress", "hindsight", "hindsight-next", "remaining", "contact"]
+AuxTarget = Literal["none", AuxName]  # an encoder's auxiliary; a temporal head fits an AuxName
 AuxReadout = Literal["linear", "embedding"]
 TemporalInputs = Literal["embedding", "embedding-state", "state"]
 PolicyLoss = Literal["l2", "huber"]

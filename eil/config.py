@@ -14,6 +14,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, model_validator
 
 from eil import EilError
+from eil.choices import ActionKind
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 
@@ -60,7 +61,7 @@ class TaskConfig(Strict):
     episode_steps: int = Field(50, ge=1, le=1000)
     success_threshold_m: float = Field(0.05, gt=0)
     centre: tuple[float, float, float] = (0.5, 0.0, 0.0)
-    step_m: dict[Literal["continuous", "discrete"], float] = {"continuous": 0.05, "discrete": 0.02}
+    step_m: dict[ActionKind, float] = {"continuous": 0.05, "discrete": 0.02}
     expert_max_step_m: float = Field(0.03, gt=0)
     extraneous: ExtraneousConfig = ExtraneousConfig()
     camera: CameraConfig = CameraConfig()

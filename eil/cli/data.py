@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from eil import EilError
-from eil.choices import ActionSpace, CameraName, Render, TaskName, TeleopName
+from eil.choices import ActionKind, CameraName, Render, TaskName, TeleopName
 from eil.cli import LazyBar, app
 
 
@@ -19,7 +19,7 @@ def collect(
     task: TaskName = typer.Option("reach"),
     episodes: int = typer.Option(40, help="number of demonstrations"),
     perfect: bool = typer.Option(False, "--perfect", help="no extraneous segments"),
-    action_space: ActionSpace = typer.Option("continuous"),
+    action_space: ActionKind = typer.Option("continuous"),
     step_m: float = typer.Option(None, help="action step in metres (default: the task's)"),
     image_size: int = typer.Option(84, help="square image size in pixels"),
     render: Render = typer.Option("fast", help="fast: collision meshes; visual: full meshes"),

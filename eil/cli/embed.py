@@ -8,6 +8,7 @@ import typer
 
 from eil import EilError
 from eil.choices import (
+    AuxName,
     AuxReadout,
     AuxTarget,
     Backbone,
@@ -99,13 +100,12 @@ def _print_encoder(out: Path, metrics: dict) -> None:
 
 @embed_app.command("temporal")
 def embed_temporal(
+    ctx: typer.Context,
     encoder: Path = typer.Option(..., "--encoder", help="frame encoder run (eil embed train)"),
     data: Path = typer.Option(..., "--data", help="demos to fit on: those to align (.h5)"),
     out: Path = typer.Option(..., "--out", help="run folder"),
     val_data: Path = typer.Option(None, help="demos to score the fit on (.h5)"),
-    target: str = typer.Option(
-        "contact", help="progress, hindsight, hindsight-next, remaining or contact"
-    ),
+    target: AuxName = typer.Option("contact", help="what the head is fitted to"),
     inputs: TemporalInputs = typer.Option("embedding-state"),
     hidden: int = typer.Option(64, help="GRU width"),
     steps: int = typer.Option(1500),
@@ -113,6 +113,7 @@ def embed_temporal(
     contact_height: float = typer.Option(0.035, help="target contact: table height (m)"),
     seed: int = typer.Option(0),
     force: bool = typer.Option(False, "--force"),
+    resume: bool = typer.Option(False, "--resume"),
 ) -> None:
     """Fit a causal GRU over a frame encoder's embeddings to a self-supervised target; the
     run is an encoder for eil embed encode / eil align --encoder."""
@@ -123,7 +124,12 @@ def embed_temporal(
     )
     with LazyBar(total=cfg.steps, unit="step", desc=f"temporal {cfg.target}") as bar:
         m = train_temporal(
-            cfg, out, force=force, on_step=lambda i, v: bar.update(1, loss=f"{v:.4f}")
+            cfg,
+            out,
+            force=force,
+            resume=resume,
+            on_step=lambda i, v: bar.update_to(i, loss=f"{v:.4f}"),
+            given=given_options(ctx),
         )
     rmse = " ".join(f"{v:.3f}" for v in m["rmse"])
     spread = " ".join(f"{v:.3f}" for v in m["target_std"])

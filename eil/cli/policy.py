@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from eil import EilError
-from eil.choices import ActionSpace, Backbone, Device, PolicyLoss, Runtime
+from eil.choices import ActionKind, Backbone, Device, PolicyLoss, Runtime
 from eil.cli import LazyBar, app, given_options, refuse_unused
 from eil.config import validate_options
 
@@ -71,7 +71,7 @@ def eval_(
     episodes: int = typer.Option(50),
     seeds: int = typer.Option(3),
     videos: int = typer.Option(0, help="rollout videos to write (seed 0)"),
-    action_space: ActionSpace = typer.Option(None, help="for --policy random"),
+    action_space: ActionKind = typer.Option(None, help="for --policy random"),
     image_size: int = typer.Option(84, help="for --policy random"),
     runtime: Runtime = typer.Option("auto", help="policy inference"),
     allow_incomplete: bool = typer.Option(

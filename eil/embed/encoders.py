@@ -4,24 +4,24 @@ MLP psi_E that maps their concatenation to a D-dimensional embedding."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
 
 import torch
 from pydantic import Field
 from torch import nn
 
+from eil.choices import ActionKind, Backbone, EncoderInputs
 from eil.config import Strict
 from eil.nets import image_backbone, prepare_images
 
-Inputs = Literal["image", "image-action", "image-action-state"]
+Inputs = EncoderInputs
 
 
 class EncoderConfig(Strict):
     """Architecture of an embedding network; stored in every checkpoint."""
 
     inputs: Inputs = "image-action"
-    backbone: Literal["conv", "resnet18"] = "conv"
-    action_space: Literal["continuous", "discrete"] = "continuous"
+    backbone: Backbone = "conv"
+    action_space: ActionKind = "continuous"
     n_moves: int = 6
     image_size: int = Field(84, ge=16, le=1024)
     embed_dim: int = Field(32, ge=2, le=1024)

@@ -23,12 +23,13 @@ targets are of order one.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal
 
 import torch
 
+from eil.choices import AuxName
+
 # the names of the targets below, for configs (a test keeps them equal to TARGETS' keys)
-TargetName = Literal["progress", "hindsight", "hindsight-next", "remaining", "contact"]
+TargetName = AuxName
 
 UNIT_M = 0.1
 

@@ -6,12 +6,12 @@ logits over the six discrete moves trained with cross-entropy."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Literal
 
 import torch
 from pydantic import Field
 from torch import nn
 
+from eil.choices import ActionKind, Backbone
 from eil.config import Strict
 from eil.nets import image_backbone, prepare_images
 from eil.robots.actions import DISCRETE_MOVES
@@ -20,8 +20,8 @@ from eil.robots.actions import DISCRETE_MOVES
 class PolicyConfig(Strict):
     """Architecture of a policy network; stored in every policy checkpoint."""
 
-    backbone: Literal["resnet18", "conv"] = "resnet18"
-    action_space: Literal["continuous", "discrete"] = "continuous"
+    backbone: Backbone = "resnet18"
+    action_space: ActionKind = "continuous"
     image_size: int = Field(84, ge=16, le=1024)
     use_state: bool = False
     # with use_state: also the velocity? Velocity lets a policy copy its previous action

@@ -7,19 +7,17 @@ discrete:   one of {front, back, left, right, up, down} = +-``step_m`` along bas
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
 from eil import EilError
+from eil.choices import ActionKind
 
 DISCRETE_MOVES: tuple[str, ...] = ("front", "back", "left", "right", "up", "down")
 _MOVE_VECTORS = np.array(
     [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64
 )
 DEFAULT_STEP_M = 0.05
-
-ActionKind = Literal["continuous", "discrete"]
 
 
 class ActionError(EilError):

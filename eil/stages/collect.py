@@ -19,6 +19,7 @@ from typing import Literal
 from pydantic import Field
 
 from eil import EilError
+from eil.choices import ActionKind, Render
 from eil.config import Strict, TaskConfig, load_task_config, validate
 from eil.data.dataset import DatasetWriter, EpisodeData
 from eil.data.episode import episode_data
@@ -36,10 +37,10 @@ class CollectConfig(Strict):
     task: TaskConfig
     episodes: int = Field(40, ge=1, le=100_000)
     perfect: bool = False
-    action_space: Literal["continuous", "discrete"] = "continuous"
+    action_space: ActionKind = "continuous"
     step_m: float | None = Field(None, gt=0, le=0.2)
     image_size: int = Field(84, ge=16, le=1024)
-    render: Literal["fast", "visual"] = "fast"
+    render: Render = "fast"
     seed: int = Field(0, ge=0)
 
     @property

@@ -19,6 +19,7 @@ import numpy as np
 from pydantic import Field
 
 from eil import EilError
+from eil.choices import ActionKind, CameraName, Runtime
 from eil.config import Strict, load_task_config
 from eil.policy.agent import make_agent
 from eil.robots.actions import ActionSpace
@@ -34,11 +35,11 @@ class DeployConfig(Strict):
     policy: str = "random"
     task: str | None = None  # the scene (sim, sim camera); default: the policy's task
     host: str = "172.16.0.2"
-    camera: Literal["realsense", "sim"] | None = None  # default: sim for --robot sim
+    camera: CameraName | None = None  # default: sim for --robot sim
     max_steps: int | None = Field(None, ge=1)  # default: 1.2 x the task's demo length
     dry_run: bool = False
     seed: int = 0
-    action_space: Literal["continuous", "discrete"] | None = None  # --policy random only
+    action_space: ActionKind | None = None  # --policy random only
     image_size: int = Field(84, ge=16)  # --policy random only
     dynamics_factor: float = Field(0.1, gt=0, le=1)
     fk_tolerance_m: float = Field(0.005, gt=0)
@@ -48,7 +49,7 @@ class DeployConfig(Strict):
     handshake_timeout_s: float = Field(5.0, gt=0, le=60)
     franky_connect_timeout_s: float = Field(10.0, gt=0, le=60)
     camera_serial: str | None = None
-    runtime: Literal["auto", "onnx", "torch"] = "auto"  # policy inference (policy/agent.py)
+    runtime: Runtime = "auto"  # policy inference (policy/agent.py)
     allow_incomplete: bool = False  # a policy whose training did not finish: warn, not refuse
 
 

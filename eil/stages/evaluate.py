@@ -7,12 +7,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from eil import EilError
+from eil.choices import ActionKind, Render, Runtime, TaskName
 from eil.config import GoalTaskConfig, Strict, load_task_config
 from eil.data.video import write_episode_video
 from eil.policy.agent import make_agent
@@ -27,16 +27,16 @@ EVAL_SEED_BASE = 1_000_003  # scenes no collection seed (0, 1, ... or 1000) prod
 
 
 class EvalConfig(Strict):
-    task: str = "reach"
+    task: TaskName = "reach"
     policy: str = "random"
     episodes: int = Field(50, ge=1)
     seeds: int = Field(3, ge=1)
     videos: int = Field(0, ge=0)
     length_factor: float = Field(1.2, gt=0)
-    action_space: str | None = None  # for --policy random (a trained policy knows its own)
+    action_space: ActionKind | None = None  # for --policy random (a trained policy knows its own)
     image_size: int = Field(84, ge=16)
-    render: str = "fast"
-    runtime: Literal["auto", "onnx", "torch"] = "auto"  # policy inference (agent.py)
+    render: Render = "fast"
+    runtime: Runtime = "auto"  # policy inference (agent.py)
     allow_incomplete: bool = False  # a policy whose training did not finish: warn, not refuse
 
 

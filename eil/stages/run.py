@@ -25,7 +25,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from eil import EilError
 from eil.align.uva import UVAConfig
-from eil.choices import ActionSpace
+from eil.choices import ActionKind
 from eil.config import CONFIG_DIR, TASK_CONFIGS, Strict, read_yaml, settings_of, validate
 from eil.embed.encode import encode, save_embeddings
 from eil.embed.temporal import TemporalConfig, train_temporal
@@ -46,7 +46,7 @@ class CollectStage(Strict):
     perfect_episodes: int = Field(40, ge=2)
     heldout_episodes: int = Field(16, ge=2)
     image_size: int = Field(84, ge=16)
-    action_space: ActionSpace = "continuous"
+    action_space: ActionKind = "continuous"
     workers: int = Field(2, ge=1)
 
 
