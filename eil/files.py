@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import hashlib
 import os
 import secrets
@@ -215,7 +216,15 @@ def output_lock(path: Path) -> Iterator[None]:
 
 
 def checksum(path: Path) -> str:
-    """SHA-256 of the file bytes (alignment results name the dataset they belong to)."""
+    """SHA-256 of the file bytes (alignment results name the dataset they belong to). A
+    file is read once per process while it stays the same file (device, inode, size,
+    modification time): a training run names its dataset in several places."""
+    st = os.stat(path)
+    return _checksum(os.path.realpath(path), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _checksum(path: str, dev: int, ino: int, size: int, mtime_ns: int) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):

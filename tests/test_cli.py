@@ -28,10 +28,10 @@ def test_collect_info_video(tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["collect", "--task", "fold"], "unknown task 'fold'"),
+        (["collect", "--task", "fold"], "'fold' is not one of 'reach', 'push', 'stir'"),
         (["collect", "--robot", "ur5"], "unknown robot 'ur5'"),
         (["collect", "--episodes", "0"], "--episodes must be at least 1"),
-        (["collect", "--action-space", "joint"], "action_space"),
+        (["collect", "--action-space", "joint"], "Invalid value for '--action-space'"),
         (["collect", "--image-size", "4"], "image_size"),
     ],
 )

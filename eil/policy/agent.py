@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from eil import EilError
+from eil.config import load_task_config
 from eil.policy.runtime import OnnxPolicyRunner, onnx_available
 from eil.policy.train import load_policy
 from eil.robots.actions import ActionSpace
@@ -152,3 +153,24 @@ def make_agent(
     agent = PolicyAgent.load(Path(policy), runtime=runtime)  # a corrupt file fails first
     require_complete(Path(policy), "policy", allow_incomplete)
     return agent
+
+
+def task_agent(
+    policy: str | Path,
+    task: str | None,
+    action_space: str | None,
+    image_size: int,
+    **options,
+) -> tuple[PolicyAgent | RandomAgent, str]:
+    """The agent of ``policy`` and the task it will act in (``make_agent``'s ``options``).
+    ``"random"`` moves in ``action_space`` with the step of ``task`` (default reach); a
+    trained policy brings its own space and task, and one trained on another ``task`` is
+    refused."""
+    space = None
+    if str(policy) == "random" and action_space is not None:
+        space = ActionSpace(action_space, load_task_config(task or "reach").step_m[action_space])
+    agent = make_agent(policy, space, image_size, **options)
+    name = task or agent.task or "reach"
+    if agent.task is not None and agent.task != name:
+        raise EilError(f"policy {policy} was trained on {agent.task}, not {name}")
+    return agent, name

@@ -21,8 +21,7 @@ from pydantic import Field
 from eil import EilError
 from eil.choices import ActionKind, CameraName, Runtime
 from eil.config import Strict, load_task_config
-from eil.policy.agent import make_agent
-from eil.robots.actions import ActionSpace
+from eil.policy.agent import task_agent
 from eil.robots.loop import Step, run_episode
 from eil.robots.registry import make_robot
 from eil.robots.trace import TaskTrace
@@ -55,22 +54,15 @@ class DeployConfig(Strict):
 
 def build(cfg: DeployConfig, command_log: Path | None = None):
     """(agent, robot) for ``cfg``, checked against each other; nothing is connected yet."""
-    space = None
-    if str(cfg.policy) == "random":
-        task_cfg = load_task_config(cfg.task or "reach")
-        kind = cfg.action_space or "continuous"
-        space = ActionSpace(kind, task_cfg.step_m[kind])
-    agent = make_agent(
+    agent, task = task_agent(
         cfg.policy,
-        space,
+        cfg.task,
+        cfg.action_space or "continuous",
         cfg.image_size,
         seed=cfg.seed,
         runtime=cfg.runtime,
         allow_incomplete=cfg.allow_incomplete,
     )
-    task = cfg.task or agent.task or "reach"
-    if agent.task is not None and agent.task != task:
-        raise EilError(f"policy {cfg.policy} was trained on {agent.task}, not {task}")
     if cfg.robot == "sim":
         if cfg.camera not in (None, "sim"):
             raise EilError("--robot sim renders its own camera; drop --camera realsense")

@@ -11,12 +11,10 @@ from pathlib import Path
 import numpy as np
 from pydantic import Field
 
-from eil import EilError
 from eil.choices import ActionKind, Render, Runtime, TaskName
 from eil.config import GoalTaskConfig, Strict, load_task_config
 from eil.data.video import write_episode_video
-from eil.policy.agent import make_agent
-from eil.robots.actions import ActionSpace
+from eil.policy.agent import task_agent
 from eil.robots.loop import run_episode
 from eil.robots.registry import make_robot
 from eil.robots.trace import TaskTrace
@@ -53,21 +51,14 @@ def evaluate(
     on_episode: Callable[[int], None] | None = None,
 ) -> dict:
     task_cfg = load_task_config(cfg.task)
-    space = None
-    if cfg.action_space is not None:
-        kind = cfg.action_space
-        if kind not in ("continuous", "discrete"):
-            raise EilError(f"--action-space must be continuous or discrete, got {kind!r}")
-        space = ActionSpace(kind, task_cfg.step_m[kind])
-    agent = make_agent(
+    agent, _ = task_agent(
         cfg.policy,
-        space,
+        cfg.task,
+        cfg.action_space,
         cfg.image_size,
         runtime=cfg.runtime,
         allow_incomplete=cfg.allow_incomplete,
     )
-    if agent.task is not None and agent.task != cfg.task:
-        raise EilError(f"policy {cfg.policy} was trained on {agent.task}, not {cfg.task}")
     robot = make_robot(
         "sim",
         task=task_cfg,
