@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 from cli_runner import EIL, writing_into
 
-from eil.hw import franka
-from eil.hw.franka import (
+from eil.hw import franka, libfranka
+from eil.hw.libfranka import (
     FrankaError,
     call_with_deadline,
     check_handshake,
@@ -39,7 +39,7 @@ class Listener:
         for _ in range(50):
             self.host = f"127.0.{random.randint(1, 250)}.{random.randint(2, 250)}"
             try:
-                self.sock.bind((self.host, franka.FCI_PORT))
+                self.sock.bind((self.host, libfranka.FCI_PORT))
                 break
             except OSError:
                 continue
@@ -123,7 +123,7 @@ def test_handshake_probe_unit(bare):
     """The probe itself: the wire format, a silent host, a host that closes, a host that
     answers something else, and one that answers as libfranka does."""
     request = connect_request(40000, command_id=7)
-    assert struct.unpack("<IIIHH", request) == (0, 7, 16, franka.LIBFRANKA_VERSION, 40000)
+    assert struct.unpack("<IIIHH", request) == (0, 7, 16, libfranka.LIBFRANKA_VERSION, 40000)
     start = time.monotonic()
     with pytest.raises(FrankaError, match=HANDSHAKE_ERROR):
         check_handshake(bare.host, handshake_timeout_s=0.5)
@@ -137,14 +137,14 @@ def test_handshake_probe_unit(bare):
         conn.recv(16)
         conn.sendall(b"HTTP/1.1 400 Bad\r\n")
 
-    def libfranka(conn):
+    def like_libfranka(conn):
         command, command_id, _ = struct.unpack("<III", conn.recv(16)[:12])
         conn.sendall(struct.pack("<III", command, command_id, 20) + bytes(8))
 
     for answer, message in [
         (close, "closed the connection without answering"),
         (garbage, "answered the libfranka handshake with something else"),
-        (libfranka, None),
+        (like_libfranka, None),
     ]:
         server = Listener(answer)
         try:
@@ -180,7 +180,7 @@ def test_installed_libfranka_speaks_the_probed_version(bare):
         proc.kill()
         proc.wait(10)
     command, _, size, version, _ = struct.unpack("<IIIHH", data)
-    assert (command, size, version) == (0, 16, franka.LIBFRANKA_VERSION)
+    assert (command, size, version) == (0, 16, libfranka.LIBFRANKA_VERSION)
 
 
 def test_motion_deadline_and_call_deadline():

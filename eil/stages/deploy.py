@@ -5,7 +5,7 @@ The policy's action space, step and image size are checked against the robot and
 before anything connects. ``dry_run`` computes and logs every command (IK, safety clamps
 included) and sends none. Ctrl-C (and SIGTERM, through the CLI) stops the arm and
 disconnects; the log written so far is kept. Every exchange with the arm has a deadline
-(``DeployConfig``'s ``*_timeout_s``; motions: ``eil.hw.franka.motion_deadline_s``).
+(``DeployConfig``'s ``*_timeout_s``; motions: ``eil.hw.libfranka.motion_deadline_s``).
 """
 
 from __future__ import annotations
