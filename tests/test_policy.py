@@ -79,6 +79,8 @@ def test_profile_task_overrides():
         Profile(name="x", embed={"steps": "many"})
     with pytest.raises(Exception, match="gap_ratio"):
         Profile(name="x", align={"gap_ratio": -1})
+    with pytest.raises(EilError, match=r"tasks.stir: unknown key 'embed.stepz'"):  # every task's
+        Profile(name="x", tasks={"stir": {"embed": {"stepz": 5}}})
     assert Profile(name="x").temporal is None  # no temporal head unless a profile asks
     assert (
         Profile(name="x", tasks={"push": {"temporal": {"hidden": 8}}})

@@ -74,6 +74,8 @@ class Profile(Strict):
         unknown = sorted(set(self.tasks) - set(TASK_CONFIGS))
         if unknown:
             raise ValueError(f"tasks: unknown task(s) {unknown} (known: {sorted(TASK_CONFIGS)})")
+        for task in self.tasks:  # each task's settings checked now, not when it runs
+            self.for_task(task)
         return self
 
     def for_task(self, task: str) -> Profile:
