@@ -81,6 +81,15 @@ def test_profile_task_overrides():
         Profile(name="x", align={"gap_ratio": -1})
     with pytest.raises(EilError, match=r"tasks.stir: unknown key 'embed.stepz'"):  # every task's
         Profile(name="x", tasks={"stir": {"embed": {"stepz": 5}}})
+    # a run's pipeline.json from before an option was retired: dropped at its one value
+    from eil.stages.run import stored_profile
+
+    old = {**Profile(name="x").model_dump(mode="json")}
+    old["policy"] = {**old["policy"], "weight_decay": 1e-4}
+    assert stored_profile(old, "pipeline.json") == Profile(name="x")
+    old["policy"]["weight_decay"] = 0.1
+    with pytest.raises(EilError, match="weight_decay 0.1 is no longer an option"):
+        stored_profile(old, "pipeline.json")
     assert Profile(name="x").temporal is None  # no temporal head unless a profile asks
     assert (
         Profile(name="x", tasks={"push": {"temporal": {"hidden": 8}}})

@@ -15,7 +15,7 @@ from pathlib import Path
 from eil import EilError
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
-from eil.stages.run import Profile
+from eil.stages.run import Profile, stored_profile
 
 # paper Table 1: success rate (%), mean and std over its 3 training seeds
 PAPER_SUCCESS = {
@@ -151,7 +151,7 @@ def run_section(folder: Path) -> str:
     require_complete(folder, "eil results: run")
     results = read_json(folder / "results.json")
     info = read_json(folder / "pipeline.json")
-    profile = Profile.model_validate(info["profile"])
+    profile = stored_profile(info.get("profile") or {}, str(folder / "pipeline.json"))
     task = results["task"]
     made = (read_marker(folder) or {}).get("created", "?")
     bullets = "\n".join(f"- {d}" for d in differences(profile))

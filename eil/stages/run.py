@@ -21,7 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, model_validator
 
 from eil import EilError
 from eil.align.uva import UVAConfig
@@ -39,6 +39,7 @@ from eil.stages.collect import collect as collect_dataset
 from eil.stages.collect import make_config
 from eil.stages.evaluate import EvalConfig, format_results
 from eil.stages.evaluate import evaluate as evaluate_policy
+from eil.training import without_retired
 
 
 class CollectStage(Strict):
@@ -86,6 +87,21 @@ class Profile(Strict):
         return validate(Profile, merged, f"profile {self.name}, tasks.{task}")
 
 
+def stored_profile(data: dict, where: str) -> Profile:
+    """A profile as a run's ``pipeline.json`` holds it. An option retired since is dropped
+    at the one value it always had (``eil.training.without_retired``); stored with another
+    value, it is refused."""
+    data = dict(data)
+    for section, model in (
+        ("embed", EmbedTrainConfig),
+        ("temporal", TemporalConfig),
+        ("policy", BCTrainConfig),
+    ):
+        if isinstance(data.get(section), dict):
+            data[section] = without_retired(model, data[section], f"{where}: {section}")
+    return validate(Profile, data, where)
+
+
 def load_profile(name_or_path: str) -> Profile:
     path = Path(name_or_path)
     if not path.suffix:
@@ -115,8 +131,8 @@ def _check_same_run(previous: dict, task: str, profile: Profile, out: Path) -> N
             "use --force or another --out"
         )
     try:
-        same = Profile.model_validate(previous.get("profile")) == profile
-    except ValidationError:
+        same = stored_profile(previous.get("profile") or {}, str(out)) == profile
+    except EilError:
         same = False  # settings this version no longer has
     if not same:
         raise EilError(
