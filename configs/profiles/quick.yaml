@@ -1,4 +1,5 @@
-# quick: the whole pipeline on this 2-core CPU machine in well under 30 minutes.
+# quick: the whole pipeline on this 2-core CPU machine in under an hour (each of the three
+# policies takes 11-14 minutes of it).
 # The light conv backbone stands in for ResNet-18 (the paper profile uses ResNet-18).
 name: quick
 collect:
