@@ -46,7 +46,7 @@ def results(
     from eil.stages.results import results_page, summary_table, with_summary, write_text
 
     command = " ".join(["eil results", *map(str, runs), *(["--out", str(out)] if out else [])])
-    page = results_page(runs, command)
+    page = results_page(runs, command, None if out is None else out.parent)
     if readme is not None:
         text = with_summary(readme.read_text(), summary_table(runs), readme)
     if out is None:
