@@ -307,25 +307,18 @@ class Pipeline:
             ),
         )
 
+    def _each(self, label: str, folder: str, names, config, run) -> None:
+        """One stage per name: ``run(config(name), folder/name, force=True)``."""
+        for name in names:
+            cfg, out = config(name), self.path(folder, name)
+            self._stage(f"{label} {name}", out, lambda c=cfg, o=out: run(c, o, force=True))
+
     def policies(self) -> None:
-        for name in self.POLICIES:
-            cfg = self._policy_config(name)
-            out = self.path("policies", name)
-            self._stage(
-                f"train {name}",
-                out,
-                lambda cfg=cfg, out=out: train_policy(cfg, out, force=True),
-            )
+        self._each("train", "policies", self.POLICIES, self._policy_config, train_policy)
 
     def evaluate(self) -> None:
-        for name in (*self.POLICIES, "random"):
-            cfg = self._eval_config(name)
-            out = self.path("eval", name)
-            self._stage(
-                f"eval {name}",
-                out,
-                lambda cfg=cfg, out=out: evaluate_policy(cfg, out, force=True),
-            )
+        names = (*self.POLICIES, "random")
+        self._each("eval", "eval", names, self._eval_config, evaluate_policy)
 
     def results(self) -> dict:
         reports = {
