@@ -59,20 +59,82 @@ def test_expert_succeeds_quick(task, kind):
     assert wins >= 4
 
 
-def test_continuous_push_expert_pushes_in_one_bout():
-    """Coming down to the table once and staying there until the cube is home: going round
-    the cube at push height, not above it, keeps demos alike (a rise and descent in the
-    middle of a push looks like an upward extraneous excursion)."""
+def _push_expert(kind="continuous"):
     from eil.config import load_task_config
+    from eil.robots.actions import ActionSpace
+    from eil.sim.experts import PushExpert
+    from eil.sim.tasks import Push
 
     cfg = load_task_config("push")
-    collector = EpisodeCollector(make_config("push", episodes=6, perfect=True, seed=3))
+    expert = PushExpert(Push(cfg), ActionSpace(kind, cfg.step_m[kind]))
+    expert.reset()
+    return expert, cfg
+
+
+def test_continuous_push_expert_has_no_sharp_switches():
+    """Where the gripper stands 1 mm further, the continuous expert asks for nearly the same
+    displacement, across every phase (approach, descent, push): a clone cannot copy a
+    switch between two phases that frames a millimetre apart do not show."""
+    from eil.robots.task import TaskState
+
+    expert, cfg = _push_expert()
+    rng = np.random.default_rng(0)
+    centre = np.array(cfg.centre)
+    worst = 0.0
+    for _ in range(3000):
+        cube = centre[:2] + rng.uniform(-0.12, 0.12, 2)
+        goal = centre[:2] + rng.uniform(-0.12, 0.12, 2)
+        if np.linalg.norm(goal - cube) < 0.08:
+            continue
+        state = TaskState(goal=np.r_[goal, 0.02], object_pos=np.r_[cube, 0.02])
+        ee = np.r_[cube + rng.uniform(-0.08, 0.08, 2), rng.uniform(0.02, 0.1)]
+        step = rng.normal(size=3)
+        step *= 0.001 / np.linalg.norm(step)
+        expert.done = False
+        a = expert.displacement(ee, state)
+        b = expert.displacement(ee + step, state)
+        worst = max(worst, float(np.linalg.norm(a - b)))
+    assert worst < 0.008, worst  # under 8 mm of change for 1 mm of gripper
+
+
+def test_push_demos_end_once_the_cube_is_home():
+    """Every continuous demo ends the same way, once the task is done: the cube within 2 cm
+    of the goal, the gripper at push height holding still for HOLD_STEPS frames (a stop a
+    policy can see: the cube on the goal), and no more (a demo that held still for its
+    remaining time taught a clone to stop anywhere near the cube)."""
+    from eil.config import load_task_config
+    from eil.sim.experts import Demonstrator
+
+    cfg = load_task_config("push")
+    hold = Demonstrator.HOLD_STEPS
+    collector = EpisodeCollector(make_config("push", episodes=4, perfect=True, seed=3))
     try:
-        for i in range(6):
+        for i in range(4):
             ep = collector.collect(i)
-            low = ep.obs["ee_pos"][:, 2] < cfg.push_height_m + 0.01
-            descents = int((np.diff(np.r_[0, low.astype(int)]) == 1).sum())
-            assert ep.attrs["success"] and descents == 1, (i, descents)
+            assert ep.attrs["metrics"]["success_final"], i
+            assert ep.attrs["metrics"]["final_distance"] < 0.02, i
+            assert len(ep) < cfg.episode_steps, (i, len(ep))
+            np.testing.assert_array_equal(ep.actions[-hold:], 0.0)
+            assert np.abs(ep.actions[-hold - 1]).max() > 0, i
+            assert ep.obs["ee_pos"][-1, 2] < cfg.push_height_m + 0.01
+    finally:
+        collector.close()
+
+
+def test_discrete_demo_ends_where_its_expert_would_hold_still():
+    """Six moves have no "stay": a zero displacement is refused, not read as "front", and a
+    discrete Push demo ends once the cube is home (it drifted on towards +x before)."""
+    from eil.robots.actions import ActionError, ActionSpace
+
+    with pytest.raises(ActionError, match="zero displacement"):
+        ActionSpace("discrete").from_displacement(np.zeros(3))
+    collector = EpisodeCollector(
+        make_config("push", episodes=2, perfect=True, action_space="discrete", seed=3)
+    )
+    try:
+        for i in range(2):
+            ep = collector.collect(i)
+            assert ep.attrs["success"] and len(ep) < 60, (i, len(ep))
     finally:
         collector.close()
 

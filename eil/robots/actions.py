@@ -71,10 +71,13 @@ class ActionSpace:
 
     def from_displacement(self, displacement: np.ndarray):
         """The action that best realises ``displacement`` (3,): clipped for continuous,
-        the dominant axis for discrete. Used by scripted experts in both spaces."""
+        the dominant axis for discrete (a zero displacement has no move). Used by scripted
+        experts in both spaces."""
         d = np.asarray(displacement, dtype=np.float64)
         if self.kind == "continuous":
             return np.clip(d / self.step_m, -1.0, 1.0).astype(np.float32)
+        if not np.any(d):  # argmax would say "front": the six moves have no "stay"
+            raise ActionError("no discrete move realises a zero displacement (there is no stay)")
         axis = int(np.argmax(np.abs(d)))
         return np.int64(2 * axis + (0 if d[axis] >= 0 else 1))
 

@@ -24,6 +24,11 @@ def _limit(d: np.ndarray, max_norm: float) -> np.ndarray:
     return d if n <= max_norm else d * (max_norm / n)
 
 
+def _ramp(x: float, zero_at: float, one_at: float) -> float:
+    """0 at ``zero_at``, 1 at ``one_at``, linear between and flat beyond (either order)."""
+    return float(np.clip((x - zero_at) / (one_at - zero_at), 0.0, 1.0))
+
+
 class Expert(ABC):
     """Desired displacement (3,) from the TCP position and the task state."""
 
@@ -31,6 +36,10 @@ class Expert(ABC):
         self.task = task
         self.space = space
         self.max_step = min(task.config.expert_max_step_m, space.step_m)
+
+    # True once the task is done and the expert would only hold still (Push: the cube is
+    # home); Reach and Stir have no end before their time is up
+    done = False
 
     def reset(self) -> None:  # noqa: B027 - optional hook, most experts are stateless
         """Forget per-episode progress."""
@@ -59,46 +68,84 @@ class ReachExpert(Expert):
 
 
 class PushExpert(Expert):
-    """Get behind the cube on the line towards the goal, descend, push along the line.
+    """Get behind the cube on the line towards the goal, come down, push along the line.
 
-    When the cube drifts off the line while it is pushed, continuous actions take the gripper
-    round it at push height (99 of 100 demos push in one bout); discrete axis moves cannot
-    follow that circle, so they rise, go round above the cube and come down again.
-    With discrete actions the push goes along one base axis at a time (the larger offset
-    first, kept until it is done), since axis moves cannot follow a diagonal line.
+    Continuous actions follow one field over (gripper, cube, goal), the same sequence of
+    phases in every demo: the gripper heads for a point ``PRE_PUSH_M`` behind the cube's back
+    face at clearance height, and comes down as it gets near that point (or is already in
+    the corridor behind the cube); down there it pushes ``push_speed_m`` a step, steering
+    back onto the line. How high it flies and whether it pushes change gradually with where
+    the gripper stands, so the frames either side of a change look alike and call for alike
+    actions (the earlier expert switched sharply between phases, and a clone blended them).
+    Once the cube is within ``DONE_M`` of the goal it is done and holds still, a stop a
+    policy sees (the cube on the goal); the demonstrator ends the demo soon after. An MLP
+    cloned from the privileged state of 40 demos succeeds in 50 % with the earlier expert,
+    67 % with this field and 77 % once demos end when done (docs/results.md).
+
+    Discrete axis moves cannot follow that field; they push along one base axis at a time
+    (the larger offset first, kept until it is done) and go over the cube to get behind it.
     """
+
+    PRE_PUSH_M = 0.025  # the approach point: this far behind the cube's back face
+    DONE_M = 0.012
 
     def reset(self):
         self.axis = None
+        self.done = False
         # a discrete push moves the cube a whole step at ~0.5 m/s and it slides on after
         # contact ends: stop that much early
-        cfg = self.task.config
-        self.done_m = 0.012 if self.space.kind == "continuous" else cfg.discrete_stop_m
-
-    def _push_direction(self, delta: np.ndarray) -> np.ndarray:
-        if self.space.kind == "continuous":
-            return delta
-        if self.axis is None or abs(delta[self.axis]) < self.done_m:
-            self.axis = int(np.argmax(np.abs(delta)))
-        return np.where(np.arange(2) == self.axis, delta, 0.0)
+        self.discrete_done_m = self.task.config.discrete_stop_m
 
     def displacement(self, ee, state):
+        if self.space.kind == "continuous":
+            return self._field(ee, state)
+        return self._axis_push(ee, state)
+
+    def _field(self, ee, state):
+        cfg = self.task.config
+        half = cfg.cube_size_m / 2
+        h, safe_z = cfg.push_height_m, cfg.cube_size_m + 0.04
+        obj = state.object_pos[:2]
+        delta = state.goal[:2] - obj
+        dist = float(np.linalg.norm(delta))
+        if self.done or dist < self.DONE_M:
+            self.done = True  # kept: the cube is home, and nudging it again moves it away
+            return np.zeros(3)
+        u = delta / dist
+        rel = ee[:2] - obj
+        along = float(rel @ u)  # negative when the TCP is behind the cube
+        lateral = float(np.linalg.norm(rel - along * u))
+        to_pre = float(np.linalg.norm(rel + u * (half + self.PRE_PUSH_M)))
+        near_pre = _ramp(to_pre, 0.03, 0.01)
+        # behind the back face (in contact counts) and within 2 cm of the line
+        corridor = _ramp(-along - half, -0.005, 0.005) * _ramp(lateral, 0.035, 0.02)
+        z = safe_z - (safe_z - h) * max(near_pre, corridor)
+        pushing = _ramp(ee[2], h + 0.015, h + 0.005) * corridor
+        push_along = along + min(cfg.push_speed_m, 0.5 * dist)
+        target = obj + u * ((1 - pushing) * -(half + self.PRE_PUSH_M) + pushing * push_along)
+        return _limit(np.array([*(target - ee[:2]), z - ee[2]]), self.max_step)
+
+    def _axis_push(self, ee, state):
         cfg = self.task.config
         half = cfg.cube_size_m / 2
         obj = state.object_pos[:2]
-        delta = self._push_direction(state.goal[:2] - obj)
+        delta = state.goal[:2] - obj
+        if self.axis is None or abs(delta[self.axis]) < self.discrete_done_m:
+            self.axis = int(np.argmax(np.abs(delta)))
+        delta = np.where(np.arange(2) == self.axis, delta, 0.0)
         dist = float(np.linalg.norm(delta))
         rel = ee[:2] - obj
         h, safe_z = cfg.push_height_m, cfg.cube_size_m + 0.04
-        if dist < self.done_m:  # done: back off the cube (lifting in contact drags it),
-            # rise to the clearance height and hold there (rising further would look like
-            # the upward extraneous excursions)
+        if dist < self.discrete_done_m:  # done: back off the cube (lifting in contact drags
+            # it), rise to the clearance height and hold there
             if ee[2] < cfg.cube_size_m + 0.01 and np.linalg.norm(rel) < half + 0.035:
                 away = rel / max(float(np.linalg.norm(rel)), 1e-6)
                 return np.array([*(away * 0.012), 0.004])
-            return np.array([0.0, 0.0, float(np.clip(safe_z - ee[2], 0.0, self.max_step))])
+            rise = float(np.clip(safe_z - ee[2], 0.0, self.max_step))
+            self.done = rise == 0.0
+            return np.array([0.0, 0.0, rise])
         u = delta / dist
-        along = float(rel @ u)  # negative when the TCP is behind the cube
+        along = float(rel @ u)
         lateral = float(np.linalg.norm(rel - along * u))
         on_line = lateral < cfg.line_tolerance_m
         if on_line and along < -half and ee[2] < h + 0.012:  # push, steering onto the line
@@ -107,28 +154,10 @@ class PushExpert(Expert):
         if on_line and along < -(half + 0.02):  # clear of the cube: descend onto the line
             target = obj + u * along
             return _limit(np.array([*(target - ee[:2]), h - ee[2]]), self.max_step)
-        if ee[2] < h + 0.012 and self.space.kind == "continuous":  # go round at push height
-            return self._round_the_cube(ee, obj, u, h)
         if ee[2] < safe_z - 0.01 and np.linalg.norm(rel) < half + 0.05:  # clear the cube first
             return np.array([0.0, 0.0, min(self.max_step, safe_z - ee[2])])
         behind = obj - u * (half + 0.03)
         return _limit(np.array([*(behind - ee[:2]), safe_z - ee[2]]), self.max_step)
-
-    def _round_the_cube(self, ee, obj, u, h):
-        """Back behind the cube without rising: out to a circle round it, along the circle to
-        the side facing away from the goal (rising and coming down again made demos push in
-        a different number of bouts, each like an upward excursion)."""
-        radius = self.task.config.cube_size_m / 2 + 0.035
-        rel = ee[:2] - obj
-        r = float(np.linalg.norm(rel))
-        if r < radius - 0.005:  # too close to go round: straight out first
-            target = obj + rel / max(r, 1e-6) * radius
-        else:
-            angle = np.arctan2(rel[1], rel[0])
-            turn = (np.arctan2(-u[1], -u[0]) - angle + np.pi) % (2 * np.pi) - np.pi
-            angle += np.sign(turn) * min(abs(turn), self.max_step / radius)
-            target = obj + radius * np.array([np.cos(angle), np.sin(angle)])
-        return _limit(np.array([*(target - ee[:2]), h - ee[2]]), self.max_step)
 
 
 class StirExpert(Expert):
@@ -185,7 +214,7 @@ class Demonstrator:
 
     Call ``reset(rng)`` after ``robot.reset``; then ``__call__(obs)`` gives ``(action, info)``
     with ``info["extraneous"]`` the ground-truth label, or ``(None, {})`` when the expert has
-    taken its ``episode_steps`` steps.
+    taken its ``episode_steps`` steps or is done (``Expert.done``).
     """
 
     def __init__(self, robot: SimRobot, extraneous: ExtraneousConfig | None):
@@ -212,6 +241,8 @@ class Demonstrator:
         self.rng = rng
         self.expert.reset()
         self.expert_steps = 0
+        self.expert_done = False
+        self.held = 0
         self.segment: dict | None = None
         self.starts = self._plan(rng)
 
@@ -232,7 +263,8 @@ class Demonstrator:
     def __call__(self, obs):
         state = self.task.state()
         ee = obs.ee_pos.astype(np.float64)
-        if self.segment is None and self.starts and self.starts[0] == self.expert_steps:
+        due = self.starts and (self.starts[0] == self.expert_steps or self.expert_done)
+        if self.segment is None and due:
             self.starts.pop(0)
             cfg = self.extraneous
             reach = cfg.away_steps * self.expert.max_step
@@ -247,12 +279,23 @@ class Demonstrator:
             action = self._segment_step(ee)
             if action is not None:
                 return action, {"extraneous": True}
-        if self.expert_steps >= self.episode_steps:
+        if self.expert_done or self.expert_steps >= self.episode_steps:
             return None, {}
         self.expert_steps += 1
         d = self.expert.displacement(ee, state)
+        if self.expert.done:
+            # the task is done: the demo ends, as a teleoperator stops recording (and
+            # panda-gym an episode on success), after HOLD_STEPS frames of holding still
+            # that show a policy where to stop; with discrete moves at once, since the six
+            # moves have no "stay". A segment still planned happens first (the
+            # demonstrator fumbles before stopping).
+            self.held += 1
+            if self.space.kind == "discrete" or self.held > self.HOLD_STEPS:
+                self.expert_done = True
+                return self(obs)
         return self.space.from_displacement(d), {"extraneous": False}
 
+    HOLD_STEPS = 3  # frames of holding still that end a continuous demo whose task is done
     SETTLE_STEPS = 4  # extra return steps allowed when the arm lags behind the back leg
 
     def _segment_step(self, ee):
