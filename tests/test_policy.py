@@ -272,6 +272,9 @@ def test_eval_cli_report_and_errors(data, tmp_path, eil_cli):
         float(ends[2] + ends[3]) / 2,
     ]
     assert report["max_steps"] == 60  # 1.2 x Reach's 50 steps
+    # the report says what was evaluated: the policy's training options and data
+    assert report["training"]["train_config"]["epochs"] == 1
+    assert report["training"]["data"]["sha256"] and report["training"]["train_frames"] > 0
     assert (tmp_path / "e" / "rollout_00.mp4").stat().st_size > 0
     # a continuous policy on another task, and a corrupt checkpoint: clear errors, no run
     r = eil_cli(

@@ -36,7 +36,7 @@ def run_pipeline(
 
 @app.command("results")
 def results(
-    runs: list[Path] = typer.Argument(..., help="eil run folders"),
+    runs: list[Path] = typer.Argument(..., help="eil run folders, and eil eval folders"),
     out: Path = typer.Option(None, "--out", help="markdown file (default: print it)"),
     readme: Path = typer.Option(
         None, help="also update the success summary between its results markers"

@@ -58,6 +58,12 @@ class PolicyAgent:
     def image_size(self) -> int:
         return self.config.image_size
 
+    @property
+    def training(self) -> dict:
+        """What the policy was trained with and on, as its checkpoint records it."""
+        keys = ("train_config", "data", "selection", "train_frames")
+        return {k: self.blob.get(k) for k in keys}
+
     def check(self, robot: Robot) -> None:
         check_fits(self, robot)
 
@@ -97,6 +103,7 @@ class RandomAgent:
     task = None
     camera = None
     runtime = None
+    training = None
 
     def __init__(self, action_space: ActionSpace, image_size: int, seed: int = 0):
         self.action_space, self.image_size = action_space, image_size

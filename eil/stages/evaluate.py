@@ -107,6 +107,7 @@ def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) 
         "min_distance": _summary([np.mean([e["min_distance"] for e in eps]) for eps in per_seed]),
         "policy_ms": 1000 * float(np.median(latencies)) if latencies else None,
         "runtime": agent.runtime,
+        "training": agent.training,
         "per_episode": [e for eps in per_seed for e in eps],
     }
     if isinstance(task_cfg, GoalTaskConfig):  # Reach, Push: the stricter reading as well
