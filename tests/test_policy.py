@@ -380,6 +380,13 @@ def _check_results_page(run, tmp_path, eil_cli, results):
     readme.write_text("no block\n")
     r = eil_cli("results", run, "--readme", readme)
     assert r.returncode == 2 and "no block to update" in r.stderr
+    # an eil eval folder beside the run: one row saying what its policy was trained on
+    r = eil_cli("results", run, run / "eval" / "oracle")
+    assert r.returncode == 0, r.stderr[-2000:]
+    oracle = results["methods"]["Oracle"]["success_rate"]
+    row = next(line for line in r.stdout.splitlines() if line.startswith("| `oracle` |"))
+    assert "| reach | `perfect.h5`" in row and "| none |" in row, row
+    assert f"| {100 * oracle['mean']:.1f} ± {100 * oracle['std']:.1f} | 100 ± 0 |" in row, row
 
 
 def test_pipeline_end_to_end_tiny(tmp_path, eil_cli):

@@ -66,3 +66,10 @@ tasks:
       # median match distance is small and the stop rule (3 x it) would end walks early
       lookahead: null
       stop_ratio: null
+    policy:
+      # the gripper's position as an input (the paper's Table 3 has policies with and
+      # without the gripper state): the Oracle from 40 perfect demos succeeds in 54 % with
+      # it, 36 % without, 10 % with position and velocity (velocity lets a clone copy its
+      # last action); measured with demos that held still to the end (docs/results.md)
+      use_state: true
+      state_velocity: false

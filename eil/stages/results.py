@@ -137,6 +137,11 @@ def differences(profile: Profile) -> list[str]:
             f"{profile.align.normalize}, stop_ratio {profile.align.stop_ratio}, gap_ratio "
             f"{profile.align.gap_ratio}"
         )
+    if p.use_state and not p.state_velocity:
+        out.append(
+            "policy inputs: the image and the gripper's position; the paper optionally gives "
+            "position and velocity (velocity lets a clone copy its last action)"
+        )
     if c.action_space != "continuous":
         out.append(f"action space: {c.action_space} (the paper's sim tasks are continuous)")
     out.append(
