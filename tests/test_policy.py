@@ -385,7 +385,7 @@ def _check_results_page(run, tmp_path, eil_cli, results):
     assert r.returncode == 0, r.stderr[-2000:]
     oracle = results["methods"]["Oracle"]["success_rate"]
     row = next(line for line in r.stdout.splitlines() if line.startswith("| `oracle` |"))
-    assert "| reach | `perfect.h5`" in row and "| none |" in row, row
+    assert "| reach | 2 × 2 | `perfect.h5`" in row and "| none |" in row, row
     assert f"| {100 * oracle['mean']:.1f} ± {100 * oracle['std']:.1f} | 100 ± 0 |" in row, row
 
 

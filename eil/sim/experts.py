@@ -79,8 +79,8 @@ class PushExpert(Expert):
     actions (the earlier expert switched sharply between phases, and a clone blended them).
     Once the cube is within ``DONE_M`` of the goal it is done and holds still, a stop a
     policy sees (the cube on the goal); the demonstrator ends the demo soon after. An MLP
-    cloned from the privileged state of 40 demos succeeds in 50 % with the earlier expert,
-    67 % with this field and 77 % once demos end when done (docs/results.md).
+    cloned from the privileged state of 36 demos succeeds in 50 % of 30 scenes with the
+    earlier expert, 67 % with this field and 77 % once demos end when done.
 
     Discrete axis moves cannot follow that field; they push along one base axis at a time
     (the larger offset first, kept until it is done) and go over the cube to get behind it.

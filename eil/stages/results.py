@@ -191,7 +191,8 @@ def _gripper_state(train: dict) -> str:
 def evaluations_table(folders: list[Path]) -> str:
     """One row per ``eil eval`` folder: what its policy was trained with and on (the
     training record of its report) and what it measured, the paper's Oracle beside."""
-    head = ["evaluation", "task", "trained on", "gripper state", "updates", "success (%)"]
+    head = ["evaluation", "task", "scenes", "trained on", "gripper state", "updates"]
+    head += ["success (%)"]
     head += ["paper Oracle", "success at the end (%)", "min distance (cm)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for folder in folders:
@@ -204,6 +205,7 @@ def evaluations_table(folders: list[Path]) -> str:
         row = [
             f"`{Path(folder).name}`",
             report["task"],
+            f"{report['seeds']} × {report['episodes']}",
             on,
             _gripper_state(train) if train else "-",
             str(train.get("steps") or "-"),
@@ -232,8 +234,8 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
     if evals:
         sections.append(
             "## Policy evaluations\n\n"
-            "Single policies evaluated by `eil eval` (3 × 50 scenes no collection seed makes), "
-            "each trained as its report records.\n\n"
+            "Single policies evaluated by `eil eval` on scenes no collection seed makes (seeds "
+            "× episodes), each trained as its report records.\n\n"
             f"{evaluations_table(evals)}\n"
         )
     head = (
