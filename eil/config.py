@@ -8,7 +8,7 @@ from __future__ import annotations
 import copy
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model, model_validator
@@ -24,12 +24,17 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+LegSteps = Annotated[int, Field(ge=1, le=100)]
+
+
 class ExtraneousConfig(Strict):
     """Extraneous segments injected into a demonstration (paper section 4.1.1)."""
 
     count: int = Field(1, ge=0, le=10)
-    away_steps: int = Field(8, ge=1, le=100)
-    back_steps: int = Field(8, ge=1, le=100)
+    # steps of a segment's way out and back: one number, or one per action space (a discrete
+    # demo can be much shorter than a continuous one, and its way back takes more moves)
+    away_steps: LegSteps | dict[ActionKind, LegSteps] = 8
+    back_steps: LegSteps | dict[ActionKind, LegSteps] = 8
     # expert-phase step at which a segment may start, inclusive range
     start: tuple[int, int] = (5, 30)
     min_gap: int = Field(3, ge=0)
@@ -38,7 +43,21 @@ class ExtraneousConfig(Strict):
     def _check(self) -> ExtraneousConfig:
         if self.start[0] < 0 or self.start[0] > self.start[1]:
             raise ValueError(f"extraneous.start must be 0 <= lo <= hi, got {list(self.start)}")
+        for key in ("away_steps", "back_steps"):
+            value = getattr(self, key)
+            if isinstance(value, dict) and set(value) != {"continuous", "discrete"}:
+                raise ValueError(
+                    f"extraneous.{key} needs both continuous and discrete, got {value}"
+                )
         return self
+
+    def legs(self, kind: ActionKind) -> tuple[int, int]:
+        """A segment's (away, back) steps in the ``kind`` action space."""
+        away, back = self.away_steps, self.back_steps
+        return (
+            away[kind] if isinstance(away, dict) else away,
+            back[kind] if isinstance(back, dict) else back,
+        )
 
 
 class CameraConfig(Strict):

@@ -123,18 +123,66 @@ def test_push_demos_end_once_the_cube_is_home():
 
 def test_discrete_demo_ends_where_its_expert_would_hold_still():
     """Six moves have no "stay": a zero displacement is refused, not read as "front", and a
-    discrete Push demo ends once the cube is home (it drifted on towards +x before)."""
+    discrete Reach or Push demo ends once its task is done (Reach: no move brings the
+    gripper closer; before, it stepped to and fro about the goal for most of the demo)."""
     from eil.robots.actions import ActionError, ActionSpace
 
     with pytest.raises(ActionError, match="zero displacement"):
         ActionSpace("discrete").from_displacement(np.zeros(3))
-    collector = EpisodeCollector(
-        make_config("push", episodes=2, perfect=True, action_space="discrete", seed=3)
-    )
+    for task, episodes in (("reach", 3), ("push", 2)):
+        config = make_config(task, episodes=episodes, perfect=True, action_space="discrete", seed=3)
+        collector = EpisodeCollector(config)
+        try:
+            for i in range(episodes):
+                ep = collector.collect(i)
+                assert ep.attrs["success"], (task, i)
+                assert len(ep) < config.task.episode_steps, (task, i, len(ep))
+                if task == "reach":  # within half a move along each axis
+                    final = ep.attrs["metrics"]["final_distance"]
+                    assert final < config.space.step_m, (i, final)
+        finally:
+            collector.close()
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_discrete_expert_moves_depend_on_the_scene_alone(task):
+    """The same scene calls for the same move whatever came before: each frame's move, asked
+    again of a fresh expert in another order, is the same (Stir once it is on its orbit).
+    Before, Push kept to the axis it chose first, and Stir and Reach took turns between two
+    axes from frame to frame. Reach also goes one axis at a time, y, then x, then z."""
+    from eil.seeding import episode_seeds
+    from eil.sim.experts import ReachExpert, make_expert
+
+    config = make_config(task, episodes=1, perfect=True, action_space="discrete", seed=7)
+    collector = EpisodeCollector(config)
+    robot, space = collector.robot, config.space
     try:
-        for i in range(2):
-            ep = collector.collect(i)
-            assert ep.attrs["success"] and len(ep) < 60, (i, len(ep))
+        for i in range(3):
+            obs = robot.reset(seed=episode_seeds(config.seed, i)[0])
+            expert = make_expert(robot.task, space)
+            expert.reset()
+            frames = []
+            for _ in range(config.task.episode_steps):
+                ee, state = obs.ee_pos.astype(np.float64), robot.task.state()
+                entering = getattr(expert, "angle", 0.0) is None  # Stir, on its way in
+                d = expert.displacement(ee, state)
+                if expert.done:
+                    break
+                move = space.from_displacement(d)
+                if not entering:
+                    frames.append((ee, state, move))
+                robot.act(move)
+                obs = robot.observe()
+            assert len(frames) > 10, (task, i, len(frames))
+            fresh = make_expert(robot.task, space)
+            fresh.reset()
+            fresh.angle = 0.0  # Stir: entered (the others have no such attribute)
+            for k in np.random.default_rng(i).permutation(len(frames)):
+                ee, state, move = frames[k]
+                assert space.from_displacement(fresh.displacement(ee, state)) == move, (i, k)
+            if task == "reach":
+                ranks = [ReachExpert.AXIS_ORDER.index(int(m) // 2) for _, _, m in frames]
+                assert ranks == sorted(ranks), ranks
     finally:
         collector.close()
 
@@ -211,6 +259,11 @@ def test_task_config_errors_name_the_key(tmp_path):
     bad.write_text("success_at: final\n")  # Stir's success is its own rule
     with pytest.raises(EilError, match="unknown key 'success_at'"):
         load_task_config("stir", bad)
+    bad.write_text("extraneous: {away_steps: {discrete: 4}}\n")
+    with pytest.raises(EilError, match="away_steps needs both continuous and discrete"):
+        load_task_config("reach", bad)
+    legs = load_task_config("reach").extraneous.legs
+    assert legs("continuous") == (8, 8) and legs("discrete") == (4, 4)
 
 
 def _log(ee_rows):

@@ -7,6 +7,9 @@ goal_low: [-0.15, -0.15, 0.05]
 goal_high: [0.15, 0.15, 0.30]
 extraneous:
   count: 1
-  away_steps: 8
-  back_steps: 8
+  # a discrete demo goes straight to the goal and ends there (about 17 moves), and its way
+  # back takes more moves than its way out: shorter legs keep its extraneous share near the
+  # continuous one's
+  away_steps: {continuous: 8, discrete: 4}
+  back_steps: {continuous: 8, discrete: 4}
   start: [3, 25]

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from eil import interrupts
-from eil.choices import Device, TaskName
+from eil.choices import ActionKind, Device, TaskName
 from eil.cli import app
 
 
@@ -16,6 +16,9 @@ def run_pipeline(
     out: Path = typer.Option(..., "--out", help="run folder (stages reused on rerun)"),
     task: TaskName = typer.Option("reach"),
     profile: str = typer.Option("quick", help="quick (this CPU), paper (GPU), tiny, or a YAML"),
+    action_space: ActionKind = typer.Option(
+        None, help="replaces the profile's collect.action_space (discrete: the six moves)"
+    ),
     device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force", help="start over"),
 ) -> None:
@@ -27,6 +30,8 @@ def run_pipeline(
         print(line)
 
     prof = load_profile(profile)
+    if action_space is not None:
+        prof = prof.with_action_space(action_space)
     inputs = (Path(profile),) if Path(profile).suffix else ()  # a YAML of the user's
     result = Pipeline(task, prof, out, force=force, device=device, log=say, inputs=inputs).run()
     print()

@@ -24,6 +24,19 @@ def _limit(d: np.ndarray, max_norm: float) -> np.ndarray:
     return d if n <= max_norm else d * (max_norm / n)
 
 
+def _axis_move(offset: np.ndarray, step_m: float, order: tuple[int, ...]) -> np.ndarray | None:
+    """One whole discrete move along the first axis of ``order`` whose offset is over half a
+    move (None when no move brings it closer). A fixed order, not the largest offset: that
+    one flips between two axes from frame to frame whenever their offsets are alike (a
+    staircase), and frames that look the same then call for different moves."""
+    for axis in order:
+        if abs(offset[axis]) > step_m / 2:
+            move = np.zeros(3)
+            move[axis] = np.copysign(step_m, offset[axis])
+            return move
+    return None
+
+
 def _ramp(x: float, zero_at: float, one_at: float) -> float:
     """0 at ``zero_at``, 1 at ``one_at``, linear between and flat beyond (either order)."""
     return float(np.clip((x - zero_at) / (one_at - zero_at), 0.0, 1.0))
@@ -53,18 +66,30 @@ class ReachExpert(Expert):
     1 % of it is left at ``arrive_fraction`` of the episode. It does not dash there and idle
     (a demo that idles at the goal for 40 of its 50 steps has nothing to align), and, unlike
     pacing by the steps left, its action depends on what the camera sees alone, so a policy
-    can imitate it. Discrete moves go straight there."""
+    can imitate it.
+
+    Discrete moves go there one axis at a time, in the order ``AXIS_ORDER``: y (across the
+    image), then x, then z, when the gripper is right above or below the goal and the image
+    shows which way to go. Once no move brings it closer it is done (a discrete demo ends
+    there: the six moves have no "stay", and an expert that steps to and fro about the goal
+    for the rest of its time fills most of a demo with moves no image can tell apart).
+    """
+
+    AXIS_ORDER = (1, 0, 2)
 
     def reset(self):
         cfg = self.task.config
         arrive = max(1, round(cfg.arrive_fraction * cfg.episode_steps))
         self.gain = 1.0 - 0.01 ** (1.0 / arrive)
+        self.done = False
 
     def displacement(self, ee, state):
         step = state.goal - ee
         if self.space.kind == "continuous":
-            step = self.gain * step
-        return _limit(step, self.max_step)
+            return _limit(self.gain * step, self.max_step)
+        move = _axis_move(step, self.space.step_m, self.AXIS_ORDER)
+        self.done = move is None
+        return np.zeros(3) if move is None else move
 
 
 class PushExpert(Expert):
@@ -82,15 +107,19 @@ class PushExpert(Expert):
     cloned from the privileged state of 36 demos succeeds in 50 % of 30 scenes with the
     earlier expert, 67 % with this field and 77 % once demos end when done.
 
-    Discrete axis moves cannot follow that field; they push along one base axis at a time
-    (the larger offset first, kept until it is done) and go over the cube to get behind it.
+    Discrete axis moves cannot follow that field; they push along one base axis at a time,
+    x until the cube is within ``discrete_stop_m`` of the goal along it, then y (then the
+    larger, while it is still that far from the goal overall), and go over
+    the cube to get behind it, one axis at a time (``_axis_move``). Every move depends on
+    where the gripper, cube and goal stand alone, so the same scene calls for the same move
+    whatever came before (the earlier expert pushed the larger offset first and kept to it).
     """
 
     PRE_PUSH_M = 0.025  # the approach point: this far behind the cube's back face
     DONE_M = 0.012
+    AXIS_ORDER = (0, 1)
 
     def reset(self):
-        self.axis = None
         self.done = False
         # a discrete push moves the cube a whole step at ~0.5 m/s and it slides on after
         # contact ends: stop that much early
@@ -127,41 +156,47 @@ class PushExpert(Expert):
 
     def _axis_push(self, ee, state):
         cfg = self.task.config
-        half = cfg.cube_size_m / 2
+        half, step = cfg.cube_size_m / 2, self.space.step_m
+        h, safe_z = cfg.push_height_m, cfg.cube_size_m + 0.04
         obj = state.object_pos[:2]
         delta = state.goal[:2] - obj
-        if self.axis is None or abs(delta[self.axis]) < self.discrete_done_m:
-            self.axis = int(np.argmax(np.abs(delta)))
-        delta = np.where(np.arange(2) == self.axis, delta, 0.0)
-        dist = float(np.linalg.norm(delta))
         rel = ee[:2] - obj
-        h, safe_z = cfg.push_height_m, cfg.cube_size_m + 0.04
-        if dist < self.discrete_done_m:  # done: back off the cube (lifting in contact drags
-            # it), rise to the clearance height and hold there
-            if ee[2] < cfg.cube_size_m + 0.01 and np.linalg.norm(rel) < half + 0.035:
+        low = ee[2] < h + 0.012
+        near = float(np.linalg.norm(rel)) < half + 0.035
+        stop = self.discrete_done_m
+        axis = next((a for a in self.AXIS_ORDER if abs(delta[a]) >= stop), None)
+        if axis is None and np.linalg.norm(delta) >= stop:  # under it along each, not overall
+            axis = int(np.argmax(np.abs(delta)))
+        if axis is None:  # done: back off the cube (lifting in contact drags it), rise to the
+            # clearance height, and the demo ends
+            if ee[2] < cfg.cube_size_m + 0.01 and near:
                 away = rel / max(float(np.linalg.norm(rel)), 1e-6)
                 return np.array([*(away * 0.012), 0.004])
-            rise = float(np.clip(safe_z - ee[2], 0.0, self.max_step))
-            self.done = rise == 0.0
-            return np.array([0.0, 0.0, rise])
-        u = delta / dist
-        along = float(rel @ u)
-        lateral = float(np.linalg.norm(rel - along * u))
-        on_line = lateral < cfg.line_tolerance_m
-        if on_line and along < -half and ee[2] < h + 0.012:  # push, steering onto the line
-            target = obj + u * (along + min(cfg.push_speed_m, 0.5 * dist))
-            return _limit(np.array([*(target - ee[:2]), h - ee[2]]), self.max_step)
-        if on_line and along < -(half + 0.02):  # clear of the cube: descend onto the line
-            target = obj + u * along
-            return _limit(np.array([*(target - ee[:2]), h - ee[2]]), self.max_step)
-        if ee[2] < safe_z - 0.01 and np.linalg.norm(rel) < half + 0.05:  # clear the cube first
-            return np.array([0.0, 0.0, min(self.max_step, safe_z - ee[2])])
-        behind = obj - u * (half + 0.03)
-        return _limit(np.array([*(behind - ee[:2]), safe_z - ee[2]]), self.max_step)
+            self.done = ee[2] >= safe_z - step / 2
+            return np.array([0.0, 0.0, step])
+        u = np.zeros(2)
+        u[axis] = np.sign(delta[axis])
+        along, lateral = float(rel @ u), abs(float(rel[1 - axis]))
+        if lateral < cfg.line_tolerance_m and along < -(half + 0.02) and not low:
+            return np.array([0.0, 0.0, -step])  # over the line, clear of the cube: come down
+        if lateral < cfg.line_tolerance_m and along < -half and low:
+            return np.array([*u, 0.0]) * step  # push
+        if ee[2] < safe_z - step / 2 and near:
+            return np.array([0.0, 0.0, step])  # clear the cube first
+        behind = obj - u * (half + 0.05)  # past "near" even a half move off
+        offset = np.array([*(behind - ee[:2]), safe_z - ee[2]])
+        move = _axis_move(offset, step, (2, 1 - axis, axis))
+        return np.array([0.0, 0.0, -step]) if move is None else move
 
 
 class StirExpert(Expert):
-    """Move to the orbit at the task's start angle, then advance ``angular_step_rad`` a step."""
+    """Move to the orbit at the task's start angle, then advance ``angular_step_rad`` a step.
+
+    Discrete moves (longer than a continuous step's arc) enter the same way one axis at a
+    time (``ReachExpert.AXIS_ORDER``), then make for the orbit point one move ahead of where
+    the gripper stands: what each move is depends on the gripper's place on the orbit
+    alone, which the image shows, not on a count of steps taken, which it does not.
+    """
 
     def reset(self):
         self.angle = None
@@ -169,13 +204,27 @@ class StirExpert(Expert):
     def displacement(self, ee, state):
         task: Stir = self.task
         cfg = task.config
+        start = task.orbit_point(state.extra["start_angle"])
+        if self.space.kind == "discrete":
+            return self._discrete(ee, state, start)
         if self.angle is None:
-            start = task.orbit_point(state.extra["start_angle"])
             if np.linalg.norm(start - ee) > cfg.entry_tolerance_m / 2:
                 return _limit(start - ee, self.max_step)
             self.angle = state.extra["start_angle"]
         self.angle += cfg.angular_step_rad
         return _limit(task.orbit_point(self.angle) - ee, self.max_step)
+
+    def _discrete(self, ee, state, start):
+        step = self.space.step_m
+        if self.angle is None:
+            move = _axis_move(start - ee, step, ReachExpert.AXIS_ORDER)
+            if move is not None:
+                return move
+            self.angle = state.extra["start_angle"]
+        rel = ee - state.goal
+        here = float(np.arctan2(rel[1], rel[0]))
+        ahead = self.task.orbit_point(here + step / self.task.config.orbit_radius_m)
+        return ahead - ee
 
 
 EXPERTS = {Reach: ReachExpert, Push: PushExpert, Stir: StirExpert}
@@ -233,9 +282,7 @@ class Demonstrator:
         cfg = self.extraneous
         if cfg is None:
             return self.episode_steps
-        return self.episode_steps + cfg.count * (
-            cfg.away_steps + cfg.back_steps + self.SETTLE_STEPS
-        )
+        return self.episode_steps + cfg.count * (sum(cfg.legs(self.space.kind)) + self.SETTLE_STEPS)
 
     def reset(self, rng: np.random.Generator) -> None:
         self.rng = rng
@@ -267,13 +314,14 @@ class Demonstrator:
         if self.segment is None and due:
             self.starts.pop(0)
             cfg = self.extraneous
-            reach = cfg.away_steps * self.expert.max_step
+            away, back = cfg.legs(self.space.kind)
+            reach = away * self.expert.max_step
             point = excursion_point(self.task, ee, self.rng, reach, self.low, self.high)
             self.segment = {
                 "home": ee.copy(),
                 "point": point,
-                "away": cfg.away_steps,
-                "back": cfg.back_steps,
+                "away": away,
+                "back": back,
             }
         if self.segment is not None:
             action = self._segment_step(ee)

@@ -79,6 +79,12 @@ class Profile(Strict):
             self.for_task(task)
         return self
 
+    def with_action_space(self, kind: ActionKind) -> Profile:
+        """This profile collecting (and so training and evaluating) in the ``kind`` space."""
+        merged = self.model_dump()
+        merged["collect"]["action_space"] = kind
+        return validate(Profile, merged, f"profile {self.name}, action space {kind}")
+
     def for_task(self, task: str) -> Profile:
         """This profile with ``tasks[task]``'s settings merged in (and ``tasks`` dropped)."""
         merged = self.model_dump(exclude={"tasks"})
