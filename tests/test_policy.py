@@ -99,6 +99,19 @@ def test_profile_task_overrides():
     )
     from eil.embed.temporal import TemporalConfig
 
+    # settings per action space (eil run --action-space), then per task
+    p = Profile(
+        name="x",
+        spaces={"discrete": {"policy": {"use_state": True, "steps": 7}}},
+        tasks={"push": {"policy": {"steps": 9}}},
+    )
+    assert not p.for_task("reach").policy.use_state
+    d = p.with_action_space("discrete")
+    assert d.for_task("reach").collect.action_space == "discrete"
+    assert (d.for_task("reach").policy.use_state, d.for_task("reach").policy.steps) == (True, 7)
+    assert d.for_task("push").policy.steps == 9  # the task's setting wins
+    with pytest.raises(EilError, match=r"discrete actions, tasks.reach: unknown key 'policy.x'"):
+        Profile(name="x", spaces={"discrete": {"policy": {"x": 1}}})
     for name in ("quick", "paper", "tiny"):  # every shipped profile resolves for every task
         for task in ("reach", "push", "stir"):
             prof = load_profile(name).for_task(task)
@@ -385,7 +398,7 @@ def _check_results_page(run, tmp_path, eil_cli, results):
     assert r.returncode == 0, r.stderr[-2000:]
     oracle = results["methods"]["Oracle"]["success_rate"]
     row = next(line for line in r.stdout.splitlines() if line.startswith("| `oracle` |"))
-    assert "| reach | 2 × 2 | `perfect.h5`" in row and "| none |" in row, row
+    assert "| reach | continuous | 2 × 2 | `perfect.h5`" in row and "| none |" in row, row
     assert f"| {100 * oracle['mean']:.1f} ± {100 * oracle['std']:.1f} | 100 ± 0 |" in row, row
 
 

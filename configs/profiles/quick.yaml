@@ -34,6 +34,15 @@ eval:
   episodes: 50
   seeds: 3
   videos: 2
+spaces:
+  discrete:
+    policy:
+      # the gripper's position as an input with the six moves (eil run --action-space
+      # discrete): the discrete Stir Oracle from 40 perfect demos succeeds in 100 % with it,
+      # 70 % without (it stops coming down a move early and circles above the orbit; the
+      # camera shows height poorly); Push 33 % without (docs/results.md)
+      use_state: true
+      state_velocity: false
 tasks:
   reach:
     embed:

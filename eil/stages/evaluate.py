@@ -100,6 +100,7 @@ def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) 
     report = {
         "task": cfg.task,
         "policy": cfg.policy,
+        "action_space": agent.action_space.kind,
         "episodes": cfg.episodes,
         "seeds": cfg.seeds,
         "max_steps": steps,

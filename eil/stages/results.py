@@ -172,7 +172,8 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     made = (read_marker(folder) or {}).get("created", "?")
     bullets = "\n".join(f"- {d}" for d in differences(profile))
     return (
-        f"## {task.capitalize()} ({profile.name} profile)\n\n"
+        f"## {task.capitalize()} ({profile.name} profile, {profile.collect.action_space} "
+        "actions)\n\n"
         f"Run folder `{folder.name}`, made {made}; {profile.collect.episodes} training demos, "
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
         f"{method_table(task, results['methods'])}\n\n"
@@ -191,7 +192,7 @@ def _gripper_state(train: dict) -> str:
 def evaluations_table(folders: list[Path]) -> str:
     """One row per ``eil eval`` folder: what its policy was trained with and on (the
     training record of its report) and what it measured, the paper's Oracle beside."""
-    head = ["evaluation", "task", "scenes", "trained on", "gripper state", "updates"]
+    head = ["evaluation", "task", "actions", "scenes", "trained on", "gripper state", "updates"]
     head += ["success (%)"]
     head += ["paper Oracle", "success at the end (%)", "min distance (cm)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -205,6 +206,7 @@ def evaluations_table(folders: list[Path]) -> str:
         row = [
             f"`{Path(folder).name}`",
             report["task"],
+            report.get("action_space", "-"),
             f"{report['seeds']} × {report['episodes']}",
             on,
             _gripper_state(train) if train else "-",
@@ -249,20 +251,28 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
 
 def summary_table(folders: list[Path]) -> str:
     """One row per run: each method's success (%), ours with the paper's in brackets."""
-    rows = [read_json(Path(f) / "results.json") for f in folders if is_run_folder(f)]
+    runs = [Path(f) for f in folders if is_run_folder(f)]
+    rows = [read_json(f / "results.json") for f in runs]
+    kinds = [
+        ((read_json(f / "pipeline.json").get("profile") or {}).get("collect") or {}).get(
+            "action_space", "continuous"
+        )
+        for f in runs
+    ]
     names = _in_paper_order(n for r in rows for n in r["methods"])
     lines = [
         "| task (profile) | " + " | ".join(names) + " |",
         "|" + "---|" * (len(names) + 1),
     ]
-    for r in rows:
+    for r, kind in zip(rows, kinds, strict=True):
         cells = []
         for name in names:
             m = r["methods"].get(name)
             paper = PAPER_SUCCESS.get(r["task"], {}).get(name)
             ours = "-" if m is None else f"{100 * m['success_rate']['mean']:.0f}"
             cells.append(ours + ("" if paper is None else f" ({paper[0]})"))
-        lines.append(f"| {r['task']} ({r['profile']}) | " + " | ".join(cells) + " |")
+        label = r["profile"] + ("" if kind == "continuous" else f", {kind}")
+        lines.append(f"| {r['task']} ({label}) | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

@@ -67,6 +67,9 @@ class Profile(Strict):
     align: UVAConfig = UVAConfig()
     policy: PolicySettings = PolicySettings()
     eval: EvalSettings = EvalSettings()
+    # per action space, per stage: settings for runs that collect in that space (applied
+    # before a task's)
+    spaces: dict[ActionKind, dict[Stage, dict]] = {}
     # per task, per stage: settings that replace the ones above for that task only
     tasks: dict[str, dict[Stage, dict]] = {}
 
@@ -75,8 +78,12 @@ class Profile(Strict):
         unknown = sorted(set(self.tasks) - set(TASK_CONFIGS))
         if unknown:
             raise ValueError(f"tasks: unknown task(s) {unknown} (known: {sorted(TASK_CONFIGS)})")
-        for task in self.tasks:  # each task's settings checked now, not when it runs
-            self.for_task(task)
+        # each task's and space's settings checked now, not when they run (a resolved
+        # profile has neither, and is not resolved again)
+        if self.tasks or self.spaces:
+            for kind in {self.collect.action_space, *self.spaces}:
+                for task in self.tasks or ["reach"]:
+                    self._resolved(kind, task)
         return self
 
     def with_action_space(self, kind: ActionKind) -> Profile:
@@ -86,11 +93,17 @@ class Profile(Strict):
         return validate(Profile, merged, f"profile {self.name}, action space {kind}")
 
     def for_task(self, task: str) -> Profile:
-        """This profile with ``tasks[task]``'s settings merged in (and ``tasks`` dropped)."""
-        merged = self.model_dump(exclude={"tasks"})
-        for stage, values in self.tasks.get(task, {}).items():
-            merged[stage] = {**(merged[stage] or {}), **values}
-        return validate(Profile, merged, f"profile {self.name}, tasks.{task}")
+        """This profile with the settings of its action space (``spaces``), then of
+        ``tasks[task]``, merged in (and both dropped)."""
+        return self._resolved(self.collect.action_space, task)
+
+    def _resolved(self, kind: ActionKind, task: str) -> Profile:
+        merged = self.model_dump(exclude={"tasks", "spaces"})
+        merged["collect"]["action_space"] = kind
+        for section in (self.spaces.get(kind, {}), self.tasks.get(task, {})):
+            for stage, values in section.items():
+                merged[stage] = {**(merged[stage] or {}), **values}
+        return validate(Profile, merged, f"profile {self.name}, {kind} actions, tasks.{task}")
 
 
 def stored_profile(data: dict, where: str) -> Profile:
