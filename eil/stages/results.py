@@ -192,7 +192,8 @@ def _gripper_state(train: dict) -> str:
 def evaluations_table(folders: list[Path]) -> str:
     """One row per ``eil eval`` folder: what its policy was trained with and on (the
     training record of its report) and what it measured, the paper's Oracle beside."""
-    head = ["evaluation", "task", "actions", "scenes", "trained on", "gripper state", "updates"]
+    head = ["evaluation", "task", "actions", "scenes", "trained on", "gripper state"]
+    head += ["augmentation", "updates"]
     head += ["success (%)"]
     head += ["paper Oracle", "success at the end (%)", "min distance (cm)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -210,6 +211,7 @@ def evaluations_table(folders: list[Path]) -> str:
             f"{report['seeds']} × {report['episodes']}",
             on,
             _gripper_state(train) if train else "-",
+            ("crop, colour" if train.get("augment", True) else "none") if train else "-",
             str(train.get("steps") or "-"),
             _pm(report.get("success_rate"), 100, 1),
             _paper(PAPER_SUCCESS.get(report["task"], {}).get("Oracle"), 1, 0),
