@@ -121,9 +121,12 @@ class PushExpert(Expert):
 
     def reset(self):
         self.done = False
+        cfg = self.task.config
+        self.half, self.push_z = cfg.cube_size_m / 2, cfg.push_height_m
+        self.safe_z = cfg.cube_size_m + 0.04  # clearance height, over the cube
         # a discrete push moves the cube a whole step at ~0.5 m/s and it slides on after
         # contact ends: stop that much early
-        self.discrete_done_m = self.task.config.discrete_stop_m
+        self.discrete_done_m = cfg.discrete_stop_m
 
     def displacement(self, ee, state):
         if self.space.kind == "continuous":
@@ -132,8 +135,7 @@ class PushExpert(Expert):
 
     def _field(self, ee, state):
         cfg = self.task.config
-        half = cfg.cube_size_m / 2
-        h, safe_z = cfg.push_height_m, cfg.cube_size_m + 0.04
+        half, h, safe_z = self.half, self.push_z, self.safe_z
         obj = state.object_pos[:2]
         delta = state.goal[:2] - obj
         dist = float(np.linalg.norm(delta))
@@ -156,8 +158,7 @@ class PushExpert(Expert):
 
     def _axis_push(self, ee, state):
         cfg = self.task.config
-        half, step = cfg.cube_size_m / 2, self.space.step_m
-        h, safe_z = cfg.push_height_m, cfg.cube_size_m + 0.04
+        half, h, safe_z, step = self.half, self.push_z, self.safe_z, self.space.step_m
         obj = state.object_pos[:2]
         delta = state.goal[:2] - obj
         rel = ee[:2] - obj
