@@ -265,3 +265,30 @@ def test_eval_and_deploy_options_that_do_not_apply(data, tmp_path, eil_cli, args
     r = eil_cli(*args, "--policy", pol, "--out", tmp_path / "o")
     assert r.returncode == 2 and message in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_run_seed_derives_every_collection_seed_and_until_stops_early(tmp_path, eil_cli):
+    """eil run --seed S collects from S*3000 + 0/1000/2000, recorded in pipeline.json and in
+    each dataset; --until collect stops there, incomplete, and a rerun of another seed into
+    the folder is refused in one line."""
+    from eil.stages.evaluate import EVAL_SEED_BASE
+    from eil.stages.run import collection_seeds
+
+    out = tmp_path / "run"
+    r = eil_cli("run", "--profile", "tiny", "--seed", "3", "--until", "collect", "--out", out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "stopped here (--until collect)" in r.stdout
+    info = json.loads((out / "pipeline.json").read_text())
+    assert info["seed"] == 3
+    assert info["collection_seeds"] == {"extraneous": 9000, "perfect": 10000, "heldout": 11000}
+    for name, seed in info["collection_seeds"].items():
+        with h5py.File(out / "data" / f"{name}.h5") as f:
+            assert json.loads(f.attrs["config"])["seed"] == seed, name
+    assert not (out / "embed").exists() and not is_complete(out)
+    r = eil_cli("run", "--profile", "tiny", "--seed", "4", "--until", "collect", "--out", out)
+    assert r.returncode == 2 and "seed 3, not 4" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert collection_seeds(0, 3) == {"extraneous": 0, "perfect": 1000, "heldout": 2000}
+    clash = (EVAL_SEED_BASE - 1000) // 3000  # a run seed whose perfect demos are evaluated on
+    with pytest.raises(EilError, match="one of the evaluation seeds"):
+        collection_seeds(clash, 1000)

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from eil import interrupts
-from eil.choices import ActionKind, Device, TaskName
+from eil.choices import ActionKind, Device, TaskName, Until
 from eil.cli import app
 
 
@@ -19,6 +19,10 @@ def run_pipeline(
     action_space: ActionKind = typer.Option(
         None, help="replaces the profile's collect.action_space (discrete: the six moves)"
     ),
+    seed: int = typer.Option(
+        0, min=0, help="collection seeds S*3000 + 0/1000/2000 (extraneous/perfect/heldout)"
+    ),
+    until: Until = typer.Option(None, help="stop after this stage (the run stays incomplete)"),
     device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force", help="start over"),
 ) -> None:
@@ -33,7 +37,13 @@ def run_pipeline(
     if action_space is not None:
         prof = prof.with_action_space(action_space)
     inputs = (Path(profile),) if Path(profile).suffix else ()  # a YAML of the user's
-    result = Pipeline(task, prof, out, force=force, device=device, log=say, inputs=inputs).run()
+    pipeline = Pipeline(
+        task, prof, out, force=force, device=device, log=say, inputs=inputs, seed=seed
+    )
+    result = pipeline.run(until)
+    if until is not None:
+        print(f"{out}: the stages up to {until} are done")
+        return
     print()
     print(result["table"])
     print(f"wrote {out}/results.md, results.json")

@@ -174,7 +174,8 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     return (
         f"## {task.capitalize()} ({profile.name} profile, {profile.collect.action_space} "
         "actions)\n\n"
-        f"Run folder `{folder.name}`, made {made}; {profile.collect.episodes} training demos, "
+        f"Run folder `{folder.name}`, made {made}, seed {info.get('seed', 0)}; "
+        f"{profile.collect.episodes} training demos, "
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
         f"{method_table(task, results['methods'])}\n\n"
         f"{alignment_table(task, results['alignment'])}\n\n"

@@ -25,7 +25,7 @@ from pydantic import Field, model_validator
 
 from eil import EilError
 from eil.align.uva import UVAConfig
-from eil.choices import ActionKind
+from eil.choices import ActionKind, Until
 from eil.config import CONFIG_DIR, TASK_CONFIGS, Strict, read_yaml, settings_of, validate
 from eil.embed.encode import encode, save_embeddings
 from eil.embed.temporal import TemporalConfig, train_temporal
@@ -37,7 +37,7 @@ from eil.runs import RunDir, is_complete, read_json
 from eil.stages.align import align as align_stage
 from eil.stages.collect import collect as collect_dataset
 from eil.stages.collect import make_config
-from eil.stages.evaluate import EvalConfig, format_results
+from eil.stages.evaluate import EVAL_SEED_BASE, EvalConfig, format_results
 from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.training import without_retired
 
@@ -57,6 +57,21 @@ TemporalSettings = settings_of(TemporalConfig, "encoder", "data", "val_data")
 PolicySettings = settings_of(BCTrainConfig, "data", "selection", "device")
 EvalSettings = settings_of(EvalConfig, "task", "policy", "action_space", "image_size")
 Stage = Literal["collect", "embed", "temporal", "align", "policy", "eval"]
+SEED_STRIDE = 3000  # run seed S collects from S * 3000 + (0, 1000, 2000)
+
+
+def collection_seeds(seed: int, eval_seeds: int) -> dict[str, int]:
+    """The collection seed of each dataset of run seed ``seed`` (0: 0, 1000 and 2000), none
+    of them an evaluation seed (EVAL_SEED_BASE, ... + ``eval_seeds`` - 1)."""
+    base = SEED_STRIDE * seed
+    seeds = {"extraneous": base, "perfect": base + 1000, "heldout": base + 2000}
+    clash = [k for k, v in seeds.items() if 0 <= v - EVAL_SEED_BASE < eval_seeds]
+    if clash:
+        raise EilError(
+            f"run seed {seed} collects {clash[0]} demos from seed {seeds[clash[0]]}, one of the "
+            f"evaluation seeds {EVAL_SEED_BASE}..{EVAL_SEED_BASE + eval_seeds - 1}: choose another"
+        )
+    return seeds
 
 
 class Profile(Strict):
@@ -140,13 +155,18 @@ def _done(output: Path) -> bool:
     return output.exists() if output.suffix else is_complete(output)
 
 
-def _check_same_run(previous: dict, task: str, profile: Profile, out: Path) -> None:
+def _check_same_run(previous: dict, task: str, profile: Profile, out: Path, seed: int) -> None:
     """A rerun continues only the run it was: the same task and the same settings (compared
     as validated profiles, so how they were written down does not matter)."""
     name = (previous.get("profile") or {}).get("name")
     if previous.get("task") != task or name != profile.name:
         raise EilError(
             f"{out} holds a run of another task or profile ({previous.get('task')}, {name}); "
+            "use --force or another --out"
+        )
+    if previous.get("seed", 0) != seed:
+        raise EilError(
+            f"{out} holds a run of seed {previous.get('seed', 0)}, not {seed} (pipeline.json); "
             "use --force or another --out"
         )
     try:
@@ -171,14 +191,21 @@ class Pipeline:
         device: str = "auto",
         log: Callable[[str], None] = print,
         inputs: tuple[Path, ...] = (),
+        seed: int = 0,
     ):
         """``inputs``: files the run reads besides its own (a profile YAML), which
-        ``force`` never deletes."""
+        ``force`` never deletes; ``seed``: every collection seed derives from it."""
         profile = profile.for_task(task)
         self.task, self.profile, self.out = task, profile, Path(out)
         self.device, self.say = device, log
+        self.seeds = collection_seeds(seed, profile.eval.seeds)
         self._check_settings()  # a bad key fails now, not after the stages before it ran
-        info = {"task": task, "profile": profile.model_dump(mode="json")}
+        info = {
+            "task": task,
+            "seed": seed,
+            "collection_seeds": self.seeds,
+            "profile": profile.model_dump(mode="json"),
+        }
         marker = self.out / "pipeline.json"
         again = self.out.is_dir() and any(self.out.iterdir()) and not force
         if again:  # a rerun continues: checked before the folder is touched
@@ -187,7 +214,7 @@ class Pipeline:
                     f"{self.out} already exists and holds no eil run (no pipeline.json); "
                     "choose another --out"
                 )
-            _check_same_run(read_json(marker), task, profile, self.out)
+            _check_same_run(read_json(marker), task, profile, self.out, seed)
         self.folder = RunDir(self.out, force=force, resume=again, inputs=inputs)
         self.folder.write_json("pipeline.json", info)
         self.timings: dict[str, float] = {}
@@ -274,13 +301,19 @@ class Pipeline:
         c = self.profile.collect
         self.path("data").mkdir(exist_ok=True)
         sets = {
-            "extraneous": {"episodes": c.episodes, "perfect": False, "seed": 0},
-            "perfect": {"episodes": c.perfect_episodes, "perfect": True, "seed": 1000},
-            "heldout": {"episodes": c.heldout_episodes, "perfect": True, "seed": 2000},
+            "extraneous": {"episodes": c.episodes, "perfect": False},
+            "perfect": {"episodes": c.perfect_episodes, "perfect": True},
+            "heldout": {"episodes": c.heldout_episodes, "perfect": True},
         }
         for name, kw in sets.items():
             out = self.path("data", f"{name}.h5")
-            cfg = make_config(self.task, image_size=c.image_size, action_space=c.action_space, **kw)
+            cfg = make_config(
+                self.task,
+                image_size=c.image_size,
+                action_space=c.action_space,
+                seed=self.seeds[name],
+                **kw,
+            )
             self._stage(
                 f"collect {name}",
                 out,
@@ -358,6 +391,7 @@ class Pipeline:
         summary = {
             "task": self.task,
             "profile": self.profile.name,
+            "collection_seeds": self.seeds,
             "methods": {
                 k: {
                     key: v[key]
@@ -372,13 +406,22 @@ class Pipeline:
         self.folder.write_json("results.json", summary)
         return {"table": text, **summary}
 
-    def run(self) -> dict:
+    def run(self, until: Until | None = None) -> dict:
+        """Every stage, or those up to ``until`` (the run is then left incomplete, and a
+        later run without it goes on from there): the results, or {"until": stage}."""
+        stages = {
+            "collect": self.collect,
+            "embed": self.embed,
+            "align": self.align,
+            "policy": self.policies,
+            "eval": self.evaluate,
+        }
         try:
-            self.collect()
-            self.embed()
-            self.align()
-            self.policies()
-            self.evaluate()
+            for name, stage in stages.items():
+                stage()
+                if name == until:
+                    self.say(f"[{name}] stopped here (--until {until}); rerun without it to go on")
+                    return {"until": until}
             result = self.results()
             self.folder.mark_complete()
             return result
