@@ -44,6 +44,19 @@ def test_uva_excursions_at_the_edges(where):
     assert recall >= 0.8 and kept >= 0.9, (recall, kept)
 
 
+@pytest.mark.parametrize("k", [3, 10])
+@pytest.mark.parametrize("where", ["start", "end", "random"])
+def test_uva_on_small_demo_sets(where, k):
+    """A handful of demos, the stretch where real demos have it (fumbling before starting,
+    after finishing, or anywhere): at most 5 % extraneous left, at least 85 % of the task
+    kept (70 % with 3 demos), over five datasets."""
+    for seed in range(5):
+        embs, labels = synthetic_demos(k, where=where, seed=seed)
+        m = selection_metrics(uva(embs), labels)["overall"]
+        assert m["extraneous_share_after"] <= 0.05, (seed, m)
+        assert m["task_kept"] >= (0.70 if k == 3 else 0.85), (seed, m)
+
+
 def test_uva_with_two_demos():
     embs, labels = synthetic_demos(2, where="middle", seed=5)
     recall, kept = _scores(uva(embs), labels)
