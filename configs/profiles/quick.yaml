@@ -38,9 +38,11 @@ spaces:
   discrete:
     policy:
       # the gripper's position as an input with the six moves (eil run --action-space
-      # discrete): the discrete Stir Oracle from 40 perfect demos succeeds in 100 % with it,
-      # 70 % without (it stops coming down a move early and circles above the orbit; the
-      # camera shows height poorly); Push 33 % without (docs/results.md)
+      # discrete), the Oracle from 40 perfect demos with it and without: Stir 100 % / 70 %
+      # (without, it stops coming down a move early and circles above the orbit: the camera
+      # shows height poorly), Push 36.7 % / 33.3 %, Reach 82.7 % / 93.3 % (the same demos;
+      # one training seed each). One setting for every task, as issue 17 asks: the better
+      # on the whole (docs/results.md)
       use_state: true
       state_velocity: false
 tasks:
