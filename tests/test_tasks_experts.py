@@ -98,15 +98,13 @@ def test_continuous_push_expert_has_no_sharp_switches():
 
 
 def test_push_demos_end_once_the_cube_is_home():
-    """Every continuous demo ends the same way, once the task is done: the cube within 2 cm
-    of the goal, the gripper at push height holding still for HOLD_STEPS frames (a stop a
-    policy can see: the cube on the goal), and no more (a demo that held still for its
-    remaining time taught a clone to stop anywhere near the cube)."""
+    """Every continuous demo ends the same way, the moment the task is done: the cube within
+    2 cm of the goal, the gripper still at push height and pushing, and no frame of holding
+    still (frames that held still, for the rest of the demo or for 3 frames, taught a clone
+    to stop short of the goal)."""
     from eil.config import load_task_config
-    from eil.sim.experts import Demonstrator
 
     cfg = load_task_config("push")
-    hold = Demonstrator.HOLD_STEPS
     collector = EpisodeCollector(make_config("push", episodes=4, perfect=True, seed=3))
     try:
         for i in range(4):
@@ -114,8 +112,7 @@ def test_push_demos_end_once_the_cube_is_home():
             assert ep.attrs["metrics"]["success_final"], i
             assert ep.attrs["metrics"]["final_distance"] < 0.02, i
             assert len(ep) < cfg.episode_steps, (i, len(ep))
-            np.testing.assert_array_equal(ep.actions[-hold:], 0.0)
-            assert np.abs(ep.actions[-hold - 1]).max() > 0, i
+            assert np.abs(ep.actions).max(axis=1).min() > 0, i  # never a still frame
             assert ep.obs["ee_pos"][-1, 2] < cfg.push_height_m + 0.01
     finally:
         collector.close()

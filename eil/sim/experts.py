@@ -102,10 +102,10 @@ class PushExpert(Expert):
     back onto the line. How high it flies and whether it pushes change gradually with where
     the gripper stands, so the frames either side of a change look alike and call for alike
     actions (the earlier expert switched sharply between phases, and a clone blended them).
-    Once the cube is within ``DONE_M`` of the goal it is done and holds still, a stop a
-    policy sees (the cube on the goal); the demonstrator ends the demo soon after. An MLP
-    cloned from the privileged state of 36 demos succeeds in 50 % of 30 scenes with the
-    earlier expert, 67 % with this field and 77 % once demos end when done.
+    Once the cube is within ``DONE_M`` of the goal it is done (and would hold still); the
+    demonstrator ends the demo there. An MLP cloned from the privileged state of 36 demos
+    succeeds in 50 % of 30 scenes with the earlier expert, 67 % with this field and 77 % once
+    demos end when done.
 
     Discrete axis moves cannot follow that field; they push along one base axis at a time,
     x until the cube is within ``discrete_stop_m`` of the goal along it, then y (then the
@@ -290,7 +290,6 @@ class Demonstrator:
         self.expert.reset()
         self.expert_steps = 0
         self.expert_done = False
-        self.held = 0
         self.segment: dict | None = None
         self.starts = self._plan(rng)
 
@@ -333,18 +332,16 @@ class Demonstrator:
         self.expert_steps += 1
         d = self.expert.displacement(ee, state)
         if self.expert.done:
-            # the task is done: the demo ends, as a teleoperator stops recording (and
-            # panda-gym an episode on success), after HOLD_STEPS frames of holding still
-            # that show a policy where to stop; with discrete moves at once, since the six
-            # moves have no "stay". A segment still planned happens first (the
-            # demonstrator fumbles before stopping).
-            self.held += 1
-            if self.space.kind == "discrete" or self.held > self.HOLD_STEPS:
-                self.expert_done = True
-                return self(obs)
+            # the task is done: the demo ends at once, as a teleoperator stops recording
+            # (and panda-gym an episode on success); a segment still planned happens first
+            # (the demonstrator fumbles before stopping). Frames of holding still would
+            # teach a clone to stop short of the goal: a Push Oracle from demos that held
+            # still for 3 frames succeeds in 54.7 %, from demos that end at once in 64.7 %;
+            # and the six discrete moves have no "stay".
+            self.expert_done = True
+            return self(obs)
         return self.space.from_displacement(d), {"extraneous": False}
 
-    HOLD_STEPS = 3  # frames of holding still that end a continuous demo whose task is done
     SETTLE_STEPS = 4  # extra return steps allowed when the arm lags behind the back leg
 
     def _segment_step(self, ee):
