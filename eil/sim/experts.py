@@ -109,10 +109,10 @@ class PushExpert(Expert):
 
     Discrete axis moves cannot follow that field; they push along one base axis at a time,
     x until the cube is within ``discrete_stop_m`` of the goal along it, then y (then the
-    larger, while it is still that far from the goal overall), and go over
-    the cube to get behind it, one axis at a time (``_axis_move``). Every move depends on
-    where the gripper, cube and goal stand alone, so the same scene calls for the same move
-    whatever came before (the earlier expert pushed the larger offset first and kept to it).
+    larger, while it is still that far from the goal overall), and go over the cube to get
+    behind it, one axis at a time (``_axis_move``). Every move depends on where the gripper,
+    cube and goal stand alone, so the same scene calls for the same move whatever came
+    before (the earlier expert pushed the larger offset first and kept to it).
     """
 
     PRE_PUSH_M = 0.025  # the approach point: this far behind the cube's back face
