@@ -84,6 +84,9 @@ class TaskConfig(Strict):
     expert_max_step_m: float = Field(0.03, gt=0)
     extraneous: ExtraneousConfig = ExtraneousConfig()
     camera: CameraConfig = CameraConfig()
+    # the scene and the task look the same in a mirror in the robot's xz plane (ranges
+    # symmetric in y, no turning sense), so a policy may train on mirrored frames too
+    mirror_symmetric: bool = False
 
 
 class GoalTaskConfig(TaskConfig):

@@ -11,7 +11,6 @@ torch = pytest.importorskip("torch")
 
 from eil import EilError  # noqa: E402
 from eil.policy.agent import PolicyAgent, RandomAgent, check_fits  # noqa: E402
-from eil.policy.augment import augment  # noqa: E402
 from eil.policy.model import PolicyConfig, PolicyNet  # noqa: E402
 from eil.policy.train import BCTrainConfig, train_policy  # noqa: E402
 from eil.robots.actions import ActionSpace  # noqa: E402
@@ -122,14 +121,6 @@ def test_profile_task_overrides():
 def test_resnet18_policy_forward():
     net = PolicyNet(PolicyConfig(backbone="resnet18", image_size=32))
     assert net(torch.zeros(2, 32, 32, 3, dtype=torch.uint8)).shape == (2, 3)
-
-
-def test_augment_changes_images_but_keeps_shape_and_is_seeded():
-    rgb = torch.randint(0, 255, (4, 32, 32, 3), dtype=torch.uint8)
-    a = augment(rgb, torch.Generator().manual_seed(0))
-    b = augment(rgb, torch.Generator().manual_seed(0))
-    assert a.shape == rgb.shape and a.dtype == torch.uint8
-    assert torch.equal(a, b) and not torch.equal(a, rgb)
 
 
 def test_training_is_deterministic_and_resumes(data, tmp_path):

@@ -84,3 +84,9 @@ tasks:
       # last action); measured with demos that held still to the end (docs/results.md)
       use_state: true
       state_velocity: false
+      # a shallower random crop: a Push policy reads where to stand from where the cube and
+      # the goal are in the image, and a deep crop moves them by centimetres. Oracle, 40
+      # perfect demos (one training seed each, 3 x 50 episodes): crop 0.8 78.0 %, 0.95
+      # 87.3 %, 1 (colour jitter only) 56.7 %. Mirrored frames too (--mirror): 80.7 % with
+      # crop 0.8, 86.0 % with 0.95, no gain (docs/results.md)
+      crop_scale: 0.95

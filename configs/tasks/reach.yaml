@@ -5,6 +5,9 @@ episode_steps: 50
 success_threshold_m: 0.05
 goal_low: [-0.15, -0.15, 0.05]
 goal_high: [0.15, 0.15, 0.30]
+# goal range and camera symmetric about the robot's xz plane: a policy may learn from
+# mirrored frames too (eil train --mirror)
+mirror_symmetric: true
 extraneous:
   count: 1
   # a discrete demo goes straight to the goal and ends there (about 17 moves), and its way

@@ -31,6 +31,10 @@ def train(
     loss: PolicyLoss = typer.Option("l2", help="continuous actions; l2: the paper's"),
     val_demos: int = typer.Option(4, help="demos held out for validation"),
     augment: bool = typer.Option(True, "--augment/--no-augment", help="crop + colour jitter"),
+    crop_scale: float = typer.Option(0.8, help="smallest crop side, a fraction of the image"),
+    mirror: bool = typer.Option(
+        False, "--mirror/--no-mirror", help="also mirrored frames (a mirror-symmetric task)"
+    ),
     seed: int = typer.Option(0),
     device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force"),
@@ -44,6 +48,7 @@ def train(
         ctx,
         state_velocity=None if use_state else "without --use-state",
         epochs=None if steps is None else "with --steps (which sets the length)",
+        crop_scale=None if augment else "with --no-augment",
     )
     cfg = validate_options(BCTrainConfig, locals(), "train options")
     with LazyBar(unit="batch", desc="train") as bar:

@@ -1,6 +1,7 @@
-"""Training-time image augmentation for the policy, batched on tensors: random resized crop
-(an affine zoom-and-shift resampled back to the input size) and colour jitter (brightness,
-contrast, saturation), each drawn per image from a seeded generator."""
+"""Training-time augmentation for the policy, batched on tensors and drawn per frame from a
+seeded generator: random resized crop (an affine zoom-and-shift resampled back to the input
+size) and colour jitter (brightness, contrast, saturation) of the image; and the mirror image
+of a whole frame (image, gripper state and action) for a scene that is symmetric."""
 
 from __future__ import annotations
 
@@ -14,7 +15,8 @@ def augment(
     min_scale: float = 0.8,
     jitter: float = 0.2,
 ) -> torch.Tensor:
-    """(N, H, W, 3) uint8 -> (N, H, W, 3) uint8, augmented."""
+    """(N, H, W, 3) uint8 -> (N, H, W, 3) uint8, augmented. ``min_scale``: the smallest
+    crop's side, as a fraction of the image."""
     n = rgb.shape[0]
     x = rgb.permute(0, 3, 1, 2).float() / 255.0  # (N, 3, H, W)
     u = torch.rand(n, 6, generator=gen).to(x.device)
@@ -33,3 +35,27 @@ def augment(
     grey = x.mean(dim=1, keepdim=True)
     x = (x - grey) * sat + grey
     return (x.clamp(0, 1) * 255).round().to(torch.uint8).permute(0, 2, 3, 1)
+
+
+# the discrete moves (eil.robots.actions.DISCRETE_MOVES) in a mirror: left and right swap
+MIRRORED_MOVES = torch.tensor([0, 1, 3, 2, 4, 5])
+
+
+def mirror(
+    rgb: torch.Tensor, states: torch.Tensor, actions: torch.Tensor, gen: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Half of the frames (drawn from ``gen``) as seen in a mirror in the robot's xz plane:
+    the image flipped left-right, y of the raw gripper state (N, 6: position, velocity) and
+    of the action negated, the left and right moves swapped. For a scene and a camera that
+    are symmetric about that plane (``TaskConfig.mirror_symmetric``), a mirrored demo is
+    another demo of the task, with the cube, the goal or the target on the other side."""
+    flip = torch.rand(len(rgb), generator=gen) < 0.5
+    rgb = torch.where(flip[:, None, None, None], rgb.flip(2), rgb)
+    sign = torch.ones(states.shape[1])
+    sign[[1, 4]] = -1
+    states = torch.where(flip[:, None], states * sign, states)
+    if actions.ndim == 2:  # continuous (N, 3)
+        actions = torch.where(flip[:, None], actions * torch.tensor([1.0, -1.0, 1.0]), actions)
+    else:
+        actions = torch.where(flip, MIRRORED_MOVES[actions], actions)
+    return rgb, states, actions

@@ -21,7 +21,7 @@ from eil.choices import Backbone, Device, PolicyLoss
 from eil.config import Strict
 from eil.data.dataset import Dataset
 from eil.files import checksum
-from eil.policy.augment import augment
+from eil.policy.augment import augment, mirror
 from eil.policy.data import Frames, load_frames
 from eil.policy.model import PolicyConfig, PolicyNet
 from eil.runs import RunDir
@@ -49,6 +49,13 @@ class BCTrainConfig(Strict):
     # rest, e.g. extraneous ones a selection left in)
     loss: PolicyLoss = "l2"
     augment: bool = True
+    # the smallest random crop's side, as a fraction of the image (with augment). A Push
+    # policy reads where to go from where the cube and the goal stand in the image, and a
+    # deep crop moves them by centimetres: its Oracle succeeds in 78 % with 0.8, 87 % with 0.95
+    crop_scale: float = Field(0.8, gt=0, le=1)
+    # half of each batch seen in a mirror (eil.policy.augment.mirror): only for a task
+    # whose config says its scene is mirror-symmetric
+    mirror: bool = False
     seed: int = 0
     device: Device = "auto"
 
@@ -122,11 +129,13 @@ class BCTrainer:
         )
 
     def _batch(self, frames: Frames, idx: torch.Tensor, train: bool):
-        rgb = frames.rgb[idx]
+        rgb, states, actions = frames.rgb[idx], frames.states[idx], frames.actions[idx]
+        if train and self.cfg.mirror:
+            rgb, states, actions = mirror(rgb, states, actions, self.aug_gen)
         if train and self.cfg.augment:
-            rgb = augment(rgb, self.aug_gen)
-        states = ((frames.states[idx] - self.mean) / self.std).to(self.device)
-        return rgb.to(self.device), states, frames.actions[idx].to(self.device)
+            rgb = augment(rgb, self.aug_gen, min_scale=self.cfg.crop_scale)
+        states = ((states - self.mean) / self.std).to(self.device)
+        return rgb.to(self.device), states, actions.to(self.device)
 
     def loss(self, model: torch.nn.Module) -> tuple[torch.Tensor, bool]:
         """The loss of the epoch's next batch; the epoch ends with its last batch, or with
@@ -219,6 +228,8 @@ def _load(cfg: BCTrainConfig) -> tuple[Frames, Frames | None, dict]:
             f"loss {cfg.loss!r} is for continuous actions; {cfg.data} has discrete ones "
             "(trained with cross-entropy)"
         )
+    if cfg.mirror:
+        check_mirror_symmetric(cfg.data, attrs)
     k = min(cfg.val_demos, n - 1)
     selection = None
     if cfg.selection is not None:
@@ -226,6 +237,25 @@ def _load(cfg: BCTrainConfig) -> tuple[Frames, Frames | None, dict]:
     train = load_frames(cfg.data, list(range(n - k)), selection)
     val = load_frames(cfg.data, list(range(n - k, n)), selection) if k > 0 else None
     return train, val, attrs
+
+
+def check_mirror_symmetric(data: Path, attrs: dict) -> None:
+    """Refuse ``mirror`` for demos whose recorded task config does not declare its scene
+    mirror-symmetric, or whose camera stands off the robot's xz plane."""
+    task = (attrs.get("config") or {}).get("task") or {}
+    if not task.get("mirror_symmetric", False):
+        raise EilError(
+            f"{data}: mirror needs demos of a task whose scene is symmetric about the robot's "
+            f"xz plane (mirror_symmetric: true in its task config); {task.get('name', 'this')} "
+            "is not declared so"
+        )
+    cam = task.get("camera") or {}
+    off = [v[1] for v in (cam.get("eye"), cam.get("target")) if v is not None]
+    if any(abs(y) > 1e-9 for y in off) or tuple(cam.get("up", (0, 0, 1))) != (0, 0, 1):
+        raise EilError(
+            f"{data}: mirror needs a camera in the robot's xz plane, level (y = 0, up +z); "
+            f"this one has eye {cam.get('eye')}, target {cam.get('target')}, up {cam.get('up')}"
+        )
 
 
 def _meta(cfg: BCTrainConfig, attrs: dict, train_frames: int) -> dict:

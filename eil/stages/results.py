@@ -196,6 +196,14 @@ def _gripper_state(train: dict) -> str:
     return "position, velocity" if train.get("state_velocity", True) else "position"
 
 
+def _augmentation(train: dict) -> str:
+    """A policy's training augmentation, as its training config records it (an older one
+    that names no crop scale used 0.8)."""
+    parts = [f"crop {train.get('crop_scale', 0.8):g}, colour"] if train.get("augment", True) else []
+    parts += ["mirror"] if train.get("mirror") else []
+    return ", ".join(parts) or "none"
+
+
 def evaluations_table(folders: list[Path]) -> str:
     """One row per ``eil eval`` folder: what its policy was trained with and on (the
     training record of its report) and what it measured, the paper's Oracle beside."""
@@ -218,7 +226,7 @@ def evaluations_table(folders: list[Path]) -> str:
             f"{report['seeds']} × {report['episodes']}",
             on,
             _gripper_state(train) if train else "-",
-            ("crop, colour" if train.get("augment", True) else "none") if train else "-",
+            _augmentation(train) if train else "-",
             str(train.get("steps") or "-"),
             _pm(report.get("success_rate"), 100, 1),
             _paper(PAPER_SUCCESS.get(report["task"], {}).get("Oracle"), 1, 0),
