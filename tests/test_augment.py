@@ -26,10 +26,7 @@ def test_mirror_flips_image_state_and_action_of_about_half_the_frames(kind):
     n = 400
     rgb = torch.randint(0, 255, (n, 8, 8, 3), dtype=torch.uint8)
     states = torch.randn(n, 6)
-    if kind == "continuous":
-        actions = torch.rand(n, 3) * 2 - 1
-    else:
-        actions = torch.randint(0, 6, (n,))
+    actions = torch.rand(n, 3) * 2 - 1 if kind == "continuous" else torch.randint(0, 6, (n,))
     r, s, a = mirror(rgb, states, actions, torch.Generator().manual_seed(0))
     flipped = ~(r == rgb).flatten(1).all(1)
     assert 0.4 < flipped.float().mean() < 0.6
@@ -78,6 +75,7 @@ def test_mirrored_scene_is_the_mirror_image():
         # take a pixel sideways (where the lens centre falls)
         now = np.abs(after - empty).max(-1) > 40
         mirrored = (np.abs(before - empty).max(-1) > 40)[:, ::-1]
+
         def widened(mask):
             return np.any([np.roll(mask, dx, axis=1) for dx in (-1, 0, 1)], axis=0)
 
