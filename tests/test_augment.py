@@ -45,9 +45,9 @@ def test_mirror_flips_image_state_and_action_of_about_half_the_frames(kind):
 def test_mirrored_scene_is_the_mirror_image():
     """What ``mirror_symmetric: true`` claims, for each task that says it: move the goal and
     the cube to the other side of the robot's xz plane, and they are filmed where the mirror
-    image of the scene shows them. (The arm at its start
-    pose stands in that plane, but its hand is turned 45 degrees: in a mirror it turns the
-    other way, a difference a policy trained on both learns to ignore.)"""
+    image of the scene shows them. (The arm at its start pose stands in that plane, but its
+    hand is turned 45 degrees: in a mirror it turns the other way, a difference a policy
+    trained on both has to learn to ignore.)"""
     from eil.sim import SimRobot
 
     for task in ("reach", "push", "stir"):
