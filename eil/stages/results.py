@@ -160,10 +160,11 @@ def _picture(folder: Path, page_dir: Path | None) -> str:
     return f"![UVA alignment, extraneous frames shaded]({rel})\n\n"
 
 
-def _run_profile(folder: Path) -> Profile:
-    """The profile a run folder's pipeline.json records."""
-    info = read_json(Path(folder) / "pipeline.json")
-    return stored_profile(info.get("profile") or {}, str(Path(folder) / "pipeline.json"))
+def _run_info(folder: Path) -> tuple[dict, Profile]:
+    """A run folder's pipeline.json, and the profile it records."""
+    path = Path(folder) / "pipeline.json"
+    info = read_json(path)
+    return info, stored_profile(info.get("profile") or {}, str(path))
 
 
 def run_section(folder: Path, page_dir: Path | None = None) -> str:
@@ -172,8 +173,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     folder = Path(folder)
     require_complete(folder, "eil results: run")
     results = read_json(folder / "results.json")
-    info = read_json(folder / "pipeline.json")
-    profile = _run_profile(folder)
+    info, profile = _run_info(folder)
     task = results["task"]
     made = (read_marker(folder) or {}).get("created", "?")
     bullets = "\n".join(f"- {d}" for d in differences(profile))
@@ -270,7 +270,7 @@ def summary_table(folders: list[Path]) -> str:
     """One row per run: each method's success (%), ours with the paper's in brackets."""
     runs = [Path(f) for f in folders if is_run_folder(f)]
     rows = [read_json(f / "results.json") for f in runs]
-    kinds = [_run_profile(f).collect.action_space for f in runs]
+    kinds = [_run_info(f)[1].collect.action_space for f in runs]
     names = _in_paper_order(n for r in rows for n in r["methods"])
     lines = [
         "| task (profile) | " + " | ".join(names) + " |",
