@@ -4,7 +4,6 @@ naming the file, the demo or key, the value and what was expected; no traceback,
 silently accepted file, nothing allocated that the file does not hold."""
 
 import sys
-import time
 import zipfile
 
 import h5py
@@ -251,24 +250,42 @@ def test_every_problem_is_listed_and_counted(sound, monkeypatch, capsys):
     assert code == 2 and '"problems"' in out and "demo_0 has no actions" in out
 
 
+def _record_reads(monkeypatch) -> list[tuple[str, int]]:
+    """Every HDF5 array read from now on, as (name, elements of the array): what a check
+    reads, counted rather than timed (these machines are noisy)."""
+    reads: list[tuple[str, int]] = []
+    getitem, to_array = h5py.Dataset.__getitem__, h5py.Dataset.__array__
+
+    def recorded_getitem(self, *args, **kwargs):
+        reads.append((self.name, self.size))
+        return getitem(self, *args, **kwargs)
+
+    def recorded_array(self, *args, **kwargs):
+        reads.append((self.name, self.size))
+        return to_array(self, *args, **kwargs)
+
+    monkeypatch.setattr(h5py.Dataset, "__getitem__", recorded_getitem)
+    monkeypatch.setattr(h5py.Dataset, "__array__", recorded_array)
+    return reads
+
+
 def test_sparse_file_is_refused_before_anything_is_allocated(sound, monkeypatch, capsys):
-    """Refused from the metadata: quickly, and without reading a frame."""
+    """Refused from the metadata, without reading a frame."""
     with h5py.File(sound, "a") as f:
         _sparse_frames(f)
-    started = time.perf_counter()
+    reads = _record_reads(monkeypatch)
     code, _, err = eil(monkeypatch, capsys, "video", sound, "--out", sound.with_suffix(".png"))
     assert code == 2 and "declares (1000000, 8, 8, 3)" in err and "Traceback" not in err
-    assert time.perf_counter() - started < 10
+    assert not [name for name, _ in reads if name.endswith("/rgb")], reads
     assert not sound.with_suffix(".png").exists()
 
 
-def test_opening_a_40_demo_dataset_reads_metadata_and_small_arrays_only(tmp_path):
+def test_opening_a_40_demo_dataset_reads_metadata_and_small_arrays_only(tmp_path, monkeypatch):
     path = write_dataset(tmp_path / "d40.h5", demos=40, t=60, size=32)
-    Dataset(path).close()  # warm the imports and the file cache
-    started = time.perf_counter()
-    for _ in range(3):
-        Dataset(path).close()
-    assert (time.perf_counter() - started) / 3 < 0.5
+    reads = _record_reads(monkeypatch)
+    Dataset(path).close()
+    assert not [name for name, _ in reads if name.endswith("/rgb")], reads
+    assert reads and max(size for _, size in reads) <= 60 * 32, reads  # (T, 32) at most
 
 
 def test_video_refuses_a_negative_episode(sound, monkeypatch, capsys):
@@ -390,6 +407,15 @@ def test_selection_masks_must_be_1d_bool(sound, tmp_path, mask, monkeypatch, cap
     assert code == 2 and "bool keep mask" in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize("quality", ["{not json", "[1, 2]"])
+def test_a_selections_quality_entry_must_be_a_json_dict(
+    sound, tmp_path, quality, monkeypatch, capsys
+):
+    sel = _selection(sound, tmp_path / "s.npz", quality=quality)
+    code, _, err = eil(monkeypatch, capsys, "info", sound, "--selection", sel)
+    assert code == 2 and "s.npz: its quality entry is" in err and "Traceback" not in err
+
+
 # checkpoints
 
 
@@ -442,10 +468,8 @@ def _bomb(path, levels: int, width: int = 9):
 def test_yaml_alias_bomb_is_refused_quickly(tmp_path):
     bomb = _bomb(tmp_path / "bomb.yaml", 8)  # 9^8: 43 million strings, tens of GB
     assert bomb.stat().st_size < 600
-    started = time.perf_counter()
     with pytest.raises(EilError, match="expands to more than 10000 YAML nodes"):
-        read_yaml(bomb)
-    assert time.perf_counter() - started < 2
+        read_yaml(bomb)  # refused while counting nodes: expanded, it would fill the memory
     # 9^5 (today's code validates it whole, in a second, and accepts it)
     with pytest.raises(EilError, match="small.yaml: expands to more than 10000 YAML nodes"):
         load_profile(str(_bomb(tmp_path / "small.yaml", 5)))
