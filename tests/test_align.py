@@ -231,8 +231,10 @@ def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path, eil_cli):
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     overall = report["metrics"]["overall"]
     assert overall["recall"] >= 0.8 and overall["task_kept"] >= 0.9, overall
+    assert len(report["quality"]["per_demo"]) == 4
+    assert report["quality"]["overall"]["supported_kept"] >= 0.8, report["quality"]
     r = eil_cli("info", dataset, "--selection", tmp_path / "run" / "selection.npz")
-    assert r.returncode == 0 and "task frames kept" in r.stdout
+    assert r.returncode == 0 and "task frames kept" in r.stdout and "label-free:" in r.stdout
     # nn with a reference given as embeddings
     r = eil_cli(
         "align",
@@ -317,3 +319,37 @@ def test_selection_of_another_dataset_is_refused(dataset, tmp_path):
     sel = save_selection(tmp_path / "s.npz", [np.ones(3, bool)] * 4, other, "uva")
     with pytest.raises(EilError, match="another dataset"):
         load_selection(sel, dataset)
+
+
+def test_a_selection_of_unlabelled_demos_is_judged_by_its_label_free_quality(
+    dataset, tmp_path, eil_cli
+):
+    """A user's own demos carry no labels: eil align and eil info --selection report the
+    label-free quality alone, and a selection without one has nothing to be scored by."""
+    import shutil
+
+    import h5py
+
+    bare = tmp_path / "bare.h5"
+    shutil.copy(dataset, bare)
+    with h5py.File(bare, "r+") as f:
+        for name in f["data"]:
+            del f["data"][name]["extraneous"]
+    emb = _embeddings_for(dataset, tmp_path / "e.npz")
+    z = dict(np.load(emb))
+    from eil.data.dataset import checksum
+
+    np.savez(emb, **{**z, "dataset_sha256": checksum(bare), "dataset_path": str(bare)})
+    r = eil_cli("align", "--data", bare, "--embeddings", emb, "--out", tmp_path / "run")
+    assert r.returncode == 0, r.stderr
+    assert "no labels" in r.stdout and "label-free:" in r.stdout and "stability" in r.stdout
+    r = eil_cli("info", bare, "--selection", tmp_path / "run" / "selection.npz")
+    assert r.returncode == 0, r.stderr
+    assert "label-free:" in r.stdout and "task frames kept" not in r.stdout
+    old = tmp_path / "old.npz"  # as eil wrote selections before they recorded a quality
+    z = dict(np.load(tmp_path / "run" / "selection.npz"))
+    del z["quality"]
+    np.savez(old, **z)
+    r = eil_cli("info", bare, "--selection", old)
+    assert r.returncode != 0 and "records no label-free quality" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr

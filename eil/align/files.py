@@ -2,12 +2,14 @@
 
 Both are one .npz (``eil.data.dataset.save_demo_arrays``): plain arrays ``demo_0`` ..
 ``demo_<K-1>``, one per demo of the dataset, beside the strings ``dataset_path`` and
-``dataset_sha256`` (and ``encoder`` / ``method``). ``read_demo_arrays`` is the one check of
-that container; ``load_embeddings`` and ``load_selection`` add what their arrays must be.
+``dataset_sha256`` (and ``encoder`` / ``method``; a selection's label-free ``quality`` as
+JSON text). ``read_demo_arrays`` is the one check of that container; ``load_embeddings``
+and ``load_selection`` add what their arrays must be.
 """
 
 from __future__ import annotations
 
+import json
 import re
 import zipfile
 import zlib
@@ -127,9 +129,29 @@ def load_embeddings(path: Path, dataset: Path | None = None) -> list[np.ndarray]
     return arrays
 
 
-def save_selection(path: Path, keep: list[np.ndarray], dataset: Path, method: str) -> Path:
-    """Per demo the keep mask (``demo_<i>``), the dataset's path and checksum (atomic)."""
-    return save_demo_arrays(path, [k.astype(bool) for k in keep], dataset, method=method)
+def save_selection(
+    path: Path, keep: list[np.ndarray], dataset: Path, method: str, quality: dict | None = None
+) -> Path:
+    """Per demo the keep mask (``demo_<i>``), the dataset's path and checksum, and the
+    selection's label-free quality (``quality``, JSON text), atomically."""
+    meta = {"method": method}
+    if quality is not None:
+        meta["quality"] = json.dumps(quality)
+    return save_demo_arrays(path, [k.astype(bool) for k in keep], dataset, **meta)
+
+
+def selection_quality_of(path: Path) -> dict | None:
+    """The label-free quality a selection file records (None: written without it)."""
+    _, meta = read_demo_arrays(path)
+    if "quality" not in meta:
+        return None
+    try:
+        quality = json.loads(meta["quality"])
+    except json.JSONDecodeError as err:
+        raise EilError(f"{path}: its quality entry is not JSON ({err})") from None
+    if not isinstance(quality, dict):
+        raise EilError(f"{path}: its quality entry is {type(quality).__name__}, expected a dict")
+    return quality
 
 
 def load_selection(path: Path, dataset: Path) -> list[np.ndarray]:

@@ -1,7 +1,9 @@
 """Alignment curves in the style of the paper's figure: per demo, frame index against
 reference progress; extraneous frames shaded red, kept frames solid, dropped ones dashed,
 and a strip at the right edge that is green where frames are kept (so the selection can be
-read against the red bands without following the path)."""
+read against the red bands without following the path), orange where a kept frame lacks
+support in the other demos (``eil/align/quality.py``: label-free, a likely extraneous
+frame left in)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from eil.align.quality import Quality
 from eil.align.uva import Alignment
 
 
@@ -24,6 +27,7 @@ def plot_alignment(
     extraneous: list[np.ndarray | None] | None = None,
     max_demos: int = 12,
     title: str = "",
+    quality: Quality | None = None,
 ) -> Path:
     import matplotlib
 
@@ -53,13 +57,21 @@ def plot_alignment(
             ax.plot([s0, s1], [f0, f1], style, color="tab:blue", lw=1.2)
         for a, b in _runs(keep):  # the selection itself, frame by frame
             ax.axhspan(a - 0.5, b - 0.5, xmin=0.97, xmax=1.0, color="tab:green", lw=0)
+        title = f"demo {i}: kept {keep.sum()}/{len(keep)}"
+        if quality is not None:
+            for a, b in _runs(keep & ~quality.supported[i]):
+                ax.axhspan(a - 0.5, b - 0.5, xmin=0.97, xmax=1.0, color="tab:orange", lw=0)
+            if quality.stability is not None:
+                title += f", stability {quality.stability[i]:.2f}"
         ax.set_ylim(-0.5, len(keep) - 0.5)
         ax.set_xlim(-0.5, 1.06 * max(int(steps.max()), 1) + 0.5)  # clear of the strip
-        ax.set_title(f"demo {i}: kept {keep.sum()}/{len(keep)}", fontsize=9)
+        ax.set_title(title, fontsize=9)
         ax.set_xlabel("reference progress", fontsize=8)
         ax.set_ylabel("frame", fontsize=8)
         ax.tick_params(labelsize=7)
     handles = [Patch(color="tab:green", label="kept frames (right edge)")]
+    if quality is not None:
+        handles.append(Patch(color="tab:orange", label="kept, no support in other demos"))
     if extraneous is not None:
         handles.insert(0, Patch(color="tab:red", alpha=0.2, label="extraneous (labels)"))
     handles.append(plt.Line2D([], [], color="tab:blue", ls="--", label="path over dropped"))

@@ -116,7 +116,8 @@ def info(
     as_json: bool = typer.Option(False, "--json", help="print JSON"),
 ) -> None:
     """Summarise a dataset: episodes, frames, extraneous share, expert success, spaces;
-    with --selection, how well that selection removes the labelled extraneous frames.
+    with --selection, that selection's label-free quality and how well it removes the
+    labelled extraneous frames.
     A dataset that breaks the format is not summarised: every problem is listed (exit 2)."""
     from eil.stages.info import dataset_info, dataset_problems, selection_table
 
@@ -134,7 +135,7 @@ def info(
     _print_summary(s)
     if selection is not None:
         print()
-        print(selection_table(selection.parent.name or str(selection), s["selection"]))
+        print(selection_table(selection.parent.name or str(selection), s))
 
 
 @app.command()

@@ -12,6 +12,7 @@ from eil import EilError
 from eil.align.files import load_embeddings, save_selection
 from eil.align.metrics import format_table, selection_metrics
 from eil.align.plot import plot_alignment
+from eil.align.quality import quality_line, selection_quality
 from eil.align.reference import dtw_alignment, nn_alignment
 from eil.align.uva import UVAConfig, uva_alignment
 from eil.choices import AlignMethod
@@ -88,6 +89,7 @@ def align(
         alignment = (nn_alignment if method == "nn" else dtw_alignment)(embs, ref)
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
+    quality = selection_quality(embs, alignment.keep, uva if method == "uva" else None)
     report = {
         "method": method,
         "options": uva.model_dump() if method == "uva" else {},
@@ -100,16 +102,21 @@ def align(
         "kept_frames": int(sum(k.sum() for k in alignment.keep)),
         "frames": int(sum(len(k) for k in alignment.keep)),
     }
+    # label-free: what a user without labels judges the selection by (eil/align/quality.py)
+    report["quality"] = quality.summary(alignment.keep)
     if all(lab is not None for lab in labels):
         report["metrics"] = selection_metrics(alignment.keep, labels)
     with RunDir(out, force=force, inputs=(data, embeddings, encoder, reference)) as run:
-        save_selection(run.file("selection.npz"), alignment.keep, data, method)
+        save_selection(
+            run.file("selection.npz"), alignment.keep, data, method, report["quality"]["overall"]
+        )
         run.write_json("report.json", report)
         plot_alignment(
             alignment,
             run.file("alignment.png"),
             labels if "metrics" in report else None,
             title=f"{method.upper()} on {data.name}",
+            quality=quality,
         )
         run.log(f"aligned {data} with {method}: kept {report['kept_frames']}/{report['frames']}")
         run.mark_complete()
@@ -117,6 +124,10 @@ def align(
 
 
 def report_table(report: dict) -> str:
+    """The label metrics' table (or the kept count, without labels), and the label-free
+    quality's line."""
     if "metrics" not in report:
-        return f"kept {report['kept_frames']} of {report['frames']} frames (dataset has no labels)"
-    return format_table({report["method"]: report["metrics"]["overall"]})
+        table = f"kept {report['kept_frames']} of {report['frames']} frames (dataset has no labels)"
+    else:
+        table = format_table({report["method"]: report["metrics"]["overall"]})
+    return f"{table}\n{quality_line(report['quality']['overall'])}"

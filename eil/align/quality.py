@@ -1,0 +1,159 @@
+"""Label-free quality of a selection: what a user whose demos carry no labels can judge a
+selection by. Computed from the embeddings alone, so it serves a real robot's demos as it
+serves the sim's; where labels exist they score the same selection beside it.
+
+- Support. A frame is *supported* when at least ``quorum`` of the other demos (a fixed
+  random ``others`` of them) hold a frame within ``ratio`` x the typical distance between a
+  frame and its nearest frame in another demo. Task frames recur in every demo; an
+  extraneous stretch is one demonstrator's fumble and recurs in few. Two estimates follow,
+  in the units of the label metrics: the share of kept frames that are unsupported (an
+  estimate of the extraneous share left) and the share of supported frames that are kept
+  (of the task frames kept).
+- Stability (UVA only). UVA run again on ``subsets`` random subsets of the demos (each
+  ``fraction`` of them); per demo, the mean intersection over union of its kept frames in
+  those runs with its kept frames in the full one. A selection that changes with which
+  other demos happen to be there is not one to trust. Keeping every frame is perfectly
+  stable, so stability judges the embedding and the walk, and the support estimates say how
+  much was dropped.
+
+Both rest on the embedding: where the encoder maps an excursion onto the task's path, both
+miss it alike. They are estimates, and the results report them beside the label metrics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import ConfigDict, Field
+
+from eil.align.uva import UVAConfig, uva_alignment
+from eil.config import Strict
+
+
+class QualityConfig(Strict):
+    """The support and stability measures' options (the module docstring says what each
+    does)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    others: int = Field(32, ge=1)  # demos a frame is compared with
+    ratio: float = Field(2.0, gt=0)  # x the median nearest-frame distance
+    quorum: float = Field(0.5, gt=0, le=1)  # share of those demos that must hold a match
+    subsets: int = Field(8, ge=0)  # UVA reruns for stability; 0: none
+    fraction: float = Field(0.75, gt=0, lt=1)  # of the demos, in each rerun
+    seed: int = 0
+
+
+@dataclass
+class Quality:
+    """Per demo the supported frames and (UVA) the stability of its selection."""
+
+    supported: list[np.ndarray]  # (T_i,) bool
+    stability: np.ndarray | None  # (K,) in [0, 1]; None: not computed
+
+    def summary(self, keep: list[np.ndarray]) -> dict:
+        """Overall and per-demo figures for ``keep`` (JSON-ready)."""
+        per_demo = [
+            _figures(k, s, None if self.stability is None else self.stability[i])
+            for i, (k, s) in enumerate(zip(keep, self.supported, strict=True))
+        ]
+        overall = _figures(
+            np.concatenate(keep),
+            np.concatenate(self.supported),
+            None if self.stability is None else float(np.mean(self.stability)),
+        )
+        if self.stability is not None:
+            overall["stability_min"] = float(np.min(self.stability))
+        return {"overall": overall, "per_demo": per_demo}
+
+
+def _figures(keep: np.ndarray, supported: np.ndarray, stability) -> dict:
+    kept, support = int(keep.sum()), int(supported.sum())
+    out = {
+        "unsupported_kept_share": int((keep & ~supported).sum()) / kept if kept else 0.0,
+        "supported_kept": int((keep & supported).sum()) / support if support else 1.0,
+    }
+    if stability is not None:
+        out["stability"] = float(stability)
+    return out
+
+
+def frame_support(embeddings: list[np.ndarray], config: QualityConfig) -> list[np.ndarray]:
+    """Per demo (T_i,) bool: the frames that enough other demos hold a near match for
+    (every frame of a lone demo: there is nothing to compare it with)."""
+    rng = np.random.default_rng(config.seed)
+    k = len(embeddings)
+    if k < 2:
+        return [np.ones(len(e), bool) for e in embeddings]
+    nearest = []  # per demo (T_i, J): distance to the nearest frame of each compared demo
+    for i, e in enumerate(embeddings):
+        others = np.array([j for j in range(k) if j != i])
+        if len(others) > config.others:
+            others = np.sort(rng.choice(others, config.others, replace=False))
+        sq = (e**2).sum(1)
+        nearest.append(
+            np.stack(
+                [
+                    np.sqrt(
+                        np.maximum(
+                            sq[:, None] - 2 * e @ embeddings[j].T + (embeddings[j] ** 2).sum(1),
+                            0.0,
+                        )
+                    ).min(1)
+                    for j in others
+                ],
+                axis=1,
+            )
+        )
+    scale = float(np.median(np.concatenate([d.ravel() for d in nearest])))
+    return [(d <= config.ratio * scale).mean(1) >= config.quorum for d in nearest]
+
+
+def subset_stability(
+    embeddings: list[np.ndarray],
+    keep: list[np.ndarray],
+    uva: UVAConfig,
+    config: QualityConfig,
+) -> np.ndarray | None:
+    """Per demo the mean IoU of its kept frames over UVA reruns on random subsets with
+    ``keep`` (None: no reruns asked for, or too few demos for a subset to vote)."""
+    k = len(embeddings)
+    size = int(round(config.fraction * k))
+    if config.subsets == 0 or size < 2 or size >= k:
+        return None
+    rng = np.random.default_rng(config.seed)
+    scores: list[list[float]] = [[] for _ in range(k)]
+    for _ in range(config.subsets):
+        subset = np.sort(rng.choice(k, size, replace=False))
+        again = uva_alignment([embeddings[i] for i in subset], uva).keep
+        for i, a in zip(subset, again, strict=True):
+            union = int((a | keep[i]).sum())
+            scores[i].append(int((a & keep[i]).sum()) / union if union else 1.0)
+    # a demo no subset drew (rare with 8 subsets of 3/4) counts as stable: nothing says not
+    return np.array([np.mean(s) if s else 1.0 for s in scores])
+
+
+def selection_quality(
+    embeddings: list[np.ndarray],
+    keep: list[np.ndarray],
+    uva: UVAConfig | None = None,
+    config: QualityConfig | None = None,
+) -> Quality:
+    """Support of every frame, and with ``uva`` (the options ``keep`` came from) the
+    stability of each demo's selection."""
+    config = config or QualityConfig()
+    stability = None if uva is None else subset_stability(embeddings, keep, uva, config)
+    return Quality(frame_support(embeddings, config), stability)
+
+
+def quality_line(q: dict) -> str:
+    """One line of a selection's label-free quality (``Quality.summary``'s overall)."""
+    line = (
+        f"label-free: {100 * q['unsupported_kept_share']:.1f} % of kept frames lack support "
+        f"in other demos (est. extraneous left), {100 * q['supported_kept']:.1f} % of "
+        "supported frames kept (est. task kept)"
+    )
+    if "stability" in q:
+        line += f", stability {q['stability']:.2f} (worst demo {q['stability_min']:.2f})"
+    return line
