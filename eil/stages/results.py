@@ -86,18 +86,28 @@ def method_table(task: str, methods: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def alignment_table(task: str, overall: dict) -> str:
-    """The extraneous share before and after UVA, and the task frames UVA kept."""
+def alignment_table(task: str, overall: dict, quality: dict | None = None) -> str:
+    """The extraneous share before and after UVA and the task frames UVA kept, and beside
+    them their label-free estimates and UVA's stability (``eil/align/quality.py``; "-" for
+    a run made before eil computed them)."""
     before, after = PAPER_EXTRANEOUS.get(task, (None, None))
     paper = "-" if before is None else f"{before:.1f} % → {after:.1f} %"
     ours = (
         f"{100 * overall['extraneous_share_before']:.1f} % → "
         f"{100 * overall['extraneous_share_after']:.1f} %"
     )
+    estimates = ["-", "-", "-"]
+    if quality is not None:
+        estimates = [
+            f"{100 * quality['unsupported_kept_share']:.1f} %",
+            f"{100 * quality['supported_kept']:.1f} %",
+            f"{quality['stability']:.2f}" if "stability" in quality else "-",
+        ]
     return (
-        "| extraneous share, before → after UVA | paper (ψ_I,A) | task frames kept |\n"
-        "|---|---|---|\n"
-        f"| {ours} | {paper} | {100 * overall['task_kept']:.1f} % |"
+        "| extraneous share, before → after UVA | paper (ψ_I,A) | task frames kept "
+        "| label-free: est. extraneous after | est. task kept | stability |\n"
+        "|---|---|---|---|---|---|\n"
+        f"| {ours} | {paper} | {100 * overall['task_kept']:.1f} % | {' | '.join(estimates)} |"
     )
 
 
@@ -184,7 +194,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"{profile.collect.episodes} training demos, "
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
         f"{method_table(task, results['methods'])}\n\n"
-        f"{alignment_table(task, results['alignment'])}\n\n"
+        f"{alignment_table(task, results['alignment'], results.get('alignment_quality'))}\n\n"
         f"{_picture(folder, page_dir)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
     )
@@ -219,6 +229,8 @@ def evaluations_table(folders: list[Path]) -> str:
         train, data = training.get("train_config") or {}, training.get("data") or {}
         frames = training.get("train_frames")
         on = "-" if not data else f"`{Path(data['path']).name}`, {frames} frames"
+        if data and training.get("selection"):
+            on += f" kept by `{Path(training['selection']).name}`"
         row = [
             f"`{Path(folder).name}`",
             report["task"],

@@ -401,6 +401,7 @@ class Pipeline:
                 for k, v in reports.items()
             },
             "alignment": overall,
+            "alignment_quality": align["quality"]["overall"],
             "stage_seconds": self.timings,
         }
         self.folder.write_json("results.json", summary)
