@@ -57,15 +57,15 @@ def plot_alignment(
             ax.plot([s0, s1], [f0, f1], style, color="tab:blue", lw=1.2)
         for a, b in _runs(keep):  # the selection itself, frame by frame
             ax.axhspan(a - 0.5, b - 0.5, xmin=0.97, xmax=1.0, color="tab:green", lw=0)
-        title = f"demo {i}: kept {keep.sum()}/{len(keep)}"
+        heading = f"demo {i}: kept {keep.sum()}/{len(keep)}"
         if quality is not None:
             for a, b in _runs(keep & ~quality.supported[i]):
                 ax.axhspan(a - 0.5, b - 0.5, xmin=0.97, xmax=1.0, color="tab:orange", lw=0)
             if quality.stability is not None:
-                title += f", stability {quality.stability[i]:.2f}"
+                heading += f", stability {quality.stability[i]:.2f}"
         ax.set_ylim(-0.5, len(keep) - 0.5)
         ax.set_xlim(-0.5, 1.06 * max(int(steps.max()), 1) + 0.5)  # clear of the strip
-        ax.set_title(title, fontsize=9)
+        ax.set_title(heading, fontsize=9)
         ax.set_xlabel("reference progress", fontsize=8)
         ax.set_ylabel("frame", fontsize=8)
         ax.tick_params(labelsize=7)
