@@ -24,6 +24,7 @@ AuxTarget = Literal["none", AuxName]  # an encoder's auxiliary; a temporal head 
 AuxReadout = Literal["linear", "embedding"]
 TemporalInputs = Literal["embedding", "embedding-state", "state"]
 PolicyLoss = Literal["l2", "huber"]
+PolicyOptimizer = Literal["adamw-cosine", "adam"]
 
 AlignMethod = Literal["uva", "nn", "dtw"]
 UVAReference = Literal["mean", "median"]

@@ -10,11 +10,13 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from eil import EilError  # noqa: E402
+from eil.align.uva import PAPER_UVA  # noqa: E402
 from eil.policy.agent import PolicyAgent, RandomAgent, check_fits  # noqa: E402
 from eil.policy.model import PolicyConfig, PolicyNet  # noqa: E402
-from eil.policy.train import BCTrainConfig, train_policy  # noqa: E402
+from eil.policy.train import BCTrainConfig, _optimizer, train_policy  # noqa: E402
 from eil.robots.actions import ActionSpace  # noqa: E402
 from eil.stages.collect import collect, make_config  # noqa: E402
+from eil.stages.run import load_profile  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +63,7 @@ def test_huber_loss_matches_l2_on_small_errors_and_caps_large_ones():
 
 
 def test_profile_task_overrides():
-    from eil.stages.run import Profile, load_profile
+    from eil.stages.run import Profile
 
     p = Profile(
         name="x",
@@ -116,6 +118,43 @@ def test_profile_task_overrides():
             prof = load_profile(name).for_task(task)
             if prof.temporal is not None:  # its temporal stage's settings are valid
                 TemporalConfig(**prof.temporal.model_dump(), encoder=".", data=".")
+
+
+def test_the_paper_profile_is_the_papers_uva_and_bc():
+    """Where the paper (UVA, section 3.2.3) and its released code (BC) are explicit, the
+    paper profile is literal, on every task and in both action spaces."""
+    for kind in ("continuous", "discrete"):
+        for task in ("reach", "push", "stir"):
+            prof = load_profile("paper").with_action_space(kind).for_task(task)
+            assert prof.align == PAPER_UVA, (task, prof.align)
+            assert (prof.embed.aux, prof.temporal) == ("none", None), task
+            p = prof.policy
+            assert (p.optimizer, p.lr, p.batch_size, p.epochs, p.steps) == (
+                "adam",
+                3e-4,
+                10,
+                200,
+                None,
+            ), (task, p)
+
+
+@pytest.mark.parametrize("kind", ["adam", "adamw-cosine"])
+def test_policy_optimizers(kind):
+    """adam: plain Adam at a constant rate (the paper's released code); adamw-cosine: AdamW
+    with weight decay, the rate decayed to 0 over all updates."""
+    model = torch.nn.Linear(2, 2)
+    opt, sched = _optimizer(model, BCTrainConfig(data="d.h5", optimizer=kind, lr=1e-3), 10)
+    rates = []
+    for _ in range(10):
+        opt.step()
+        sched.step()
+        rates.append(opt.param_groups[0]["lr"])
+    if kind == "adam":
+        assert type(opt) is torch.optim.Adam and rates == [1e-3] * 10
+        assert opt.param_groups[0]["weight_decay"] == 0
+    else:
+        assert type(opt) is torch.optim.AdamW and opt.param_groups[0]["weight_decay"] > 0
+        assert rates[4] == pytest.approx(0.5e-3) and rates[-1] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_resnet18_policy_forward():

@@ -12,11 +12,22 @@ embed:
   inputs: image-action
   steps: 10000
   batch_videos: 8
-align: {}
+# UVA as the paper words it (eil.align.uva.PAPER_UVA): every demo moves every round, no
+# gap or stop rule, no look-ahead bound, every demo votes
+align:
+  wait: false
+  gap_ratio: 0.0
+  stop_ratio: null
+  lookahead: null
+  max_voters: null
+# BC as the paper's released code trains it: Adam at a constant 3e-4, batches of 10, 200
+# epochs
 policy:
   backbone: resnet18
-  epochs: 100
-  batch_size: 64
+  optimizer: adam
+  lr: 3.0e-4
+  epochs: 200
+  batch_size: 10
 eval:
   episodes: 50
   seeds: 3

@@ -120,6 +120,13 @@ class UVAConfig(Strict):
     seed: int = 0  # which demos vote, when not all do
 
 
+# UVA as the paper words it (section 3.2.3): every demo moves to a later frame every round
+# ("a causal restriction to select only in frames after the current voting frame"), nothing
+# is said of keeping skipped frames, ending a walk early or bounding the look-ahead, and
+# each video proposes among all K - 1 others
+PAPER_UVA = UVAConfig(wait=False, gap_ratio=0.0, stop_ratio=None, lookahead=None, max_voters=None)
+
+
 @dataclass
 class _Walk:
     """The lockstep walk's state: padded embeddings, each demo's current frame, the voters'

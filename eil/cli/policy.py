@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 
 from eil import EilError
-from eil.choices import ActionKind, Backbone, Device, PolicyLoss, Runtime
+from eil.choices import ActionKind, Backbone, Device, PolicyLoss, PolicyOptimizer, Runtime
 from eil.cli import LazyBar, app, given_options, refuse_unused
 from eil.config import validate_options
 
@@ -28,6 +28,9 @@ def train(
     steps: int = typer.Option(None, help="total optimizer steps (overrides --epochs)"),
     batch_size: int = typer.Option(32),
     lr: float = typer.Option(3e-4),
+    optimizer: PolicyOptimizer = typer.Option(
+        "adamw-cosine", help="adam: constant rate, as the paper's released code"
+    ),
     loss: PolicyLoss = typer.Option("l2", help="continuous actions; l2: the paper's"),
     val_demos: int = typer.Option(4, help="demos held out for validation"),
     augment: bool = typer.Option(True, "--augment/--no-augment", help="crop + colour jitter"),

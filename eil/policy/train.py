@@ -17,7 +17,7 @@ from eil import EilError
 from eil import checkpoint as files
 from eil import distributed as dist
 from eil.align.files import load_selection
-from eil.choices import Backbone, Device, PolicyLoss
+from eil.choices import Backbone, Device, PolicyLoss, PolicyOptimizer
 from eil.config import Strict
 from eil.data.dataset import Dataset
 from eil.files import checksum
@@ -45,6 +45,10 @@ class BCTrainConfig(Strict):
     steps: int | None = Field(None, ge=1)
     batch_size: int = Field(32, ge=1)
     lr: float = Field(3e-4, gt=0)
+    # adamw-cosine: AdamW (weight decay WEIGHT_DECAY) with the learning rate decayed to 0 on
+    # a cosine over all updates; adam: plain Adam at a constant rate, as the paper's
+    # released code trains its policies
+    optimizer: PolicyOptimizer = "adamw-cosine"
     # continuous actions: l2 (the paper) or huber (robust to the few frames far from the
     # rest, e.g. extraneous ones a selection left in)
     loss: PolicyLoss = "l2"
@@ -62,6 +66,18 @@ class BCTrainConfig(Strict):
     # options that are fixed now, with the value each is fixed at: an earlier run's
     # config.json may still name them (a resume drops them: eil.training.without_retired)
     retired: ClassVar[dict] = {"weight_decay": WEIGHT_DECAY}
+
+
+def _optimizer(model: torch.nn.Module, cfg: BCTrainConfig, total_steps: int):
+    """The optimizer and its learning-rate schedule (stepped after every update)."""
+    if cfg.optimizer == "adam":
+        opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+        return opt, torch.optim.lr_scheduler.LambdaLR(opt, lambda i: 1.0)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=WEIGHT_DECAY)
+    cosine = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda i: 0.5 * (1 + math.cos(math.pi * min(i / total_steps, 1.0)))
+    )
+    return opt, cosine
 
 
 def save_policy(path: Path, *, model: PolicyNet, blob: dict) -> Path:
@@ -101,15 +117,10 @@ class BCTrainer:
         self.model = PolicyNet(self.config, cfg.backbone_weights)
         self.model.set_action_stats(self.train.actions.float())
         self.model = self.model.to(self.device)
-        self.opt = torch.optim.AdamW(self.model.parameters(), lr=cfg.lr, weight_decay=WEIGHT_DECAY)
         self.per_epoch = -(-len(self.train) // (cfg.batch_size * world.size))
         # --steps is the exact number of updates: the last epoch may stop short
         self.total_steps = cfg.epochs * self.per_epoch if cfg.steps is None else cfg.steps
-        # cosine decay of the learning rate over all batches of all epochs
-        total = self.total_steps
-        self.sched = torch.optim.lr_scheduler.LambdaLR(
-            self.opt, lambda i: 0.5 * (1 + math.cos(math.pi * min(i / total, 1.0)))
-        )
+        self.opt, self.sched = _optimizer(self.model, cfg, self.total_steps)
         self.gen = torch.Generator().manual_seed(cfg.seed)  # same on every rank: same shuffles
         self.aug_gen = torch.Generator().manual_seed(cfg.seed * 1000 + world.rank)
         self.mean = self.train.states.mean(0)

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from eil import EilError
+from eil.align.uva import PAPER_UVA
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.run import Profile, stored_profile
@@ -141,11 +142,24 @@ def differences(profile: Profile) -> list[str]:
             f"a GRU temporal head ({profile.temporal.inputs}, target "
             f"{profile.temporal.target}) over the frame embeddings, which the paper does not have"
         )
-    if profile.align.lookahead is not None or profile.align.normalize != "none":
+    uva = {
+        k: v
+        for k, v in profile.align.model_dump().items()
+        if k != "seed" and v != getattr(PAPER_UVA, k)
+    }
+    if uva:
         out.append(
-            f"UVA options not in the paper: lookahead {profile.align.lookahead}, normalize "
-            f"{profile.align.normalize}, stop_ratio {profile.align.stop_ratio}, gap_ratio "
-            f"{profile.align.gap_ratio}"
+            "UVA options not in the paper: "
+            + ", ".join(f"{k} {v}" for k, v in uva.items())
+            + " (the paper's: every demo moves every round, no gap or stop rule, no "
+            "look-ahead bound, every demo votes)"
+        )
+    paper_bc = (p.optimizer, p.lr, p.batch_size, p.steps, p.epochs) == ("adam", 3e-4, 10, None, 200)
+    if not paper_bc:
+        length = f"{p.steps} updates" if p.steps is not None else f"{p.epochs} epoch(s)"
+        out.append(
+            f"policy training: {p.optimizer}, lr {p.lr:g}, batches of {p.batch_size}, {length} "
+            "(the paper's released code: adam at a constant 3e-4, batches of 10, 200 epochs)"
         )
     if p.use_state and not p.state_velocity:
         out.append(
