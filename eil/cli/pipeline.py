@@ -72,3 +72,23 @@ def results(
     if readme is not None:
         write_text(readme, text)
         print(f"updated {readme}")
+
+
+@app.command("tables")
+def tables(
+    runs: list[Path] = typer.Argument(..., help="eil run folders (one per task, say)"),
+    out: Path = typer.Option(..., "--out", help="folder for tables.md and tables.json"),
+) -> None:
+    """The paper's Tables 5 and 6 (extraneous content after filtering, by encoder inputs
+    and by method) for run folders, the paper's numbers beside ours. Trains the encoders of
+    the input sets a run has not (in RUN/tables/), as the run's profile trains its own."""
+    from eil.stages.tables import run_tables, tables_markdown, write_tables
+
+    def say(line: str) -> None:
+        interrupts.raise_if_interrupted()
+        print(line)
+
+    results = [run_tables(run, say) for run in runs]
+    md, js = write_tables(results, out)
+    print(tables_markdown(results))
+    print(f"wrote {md}, {js}")

@@ -1,0 +1,183 @@
+"""The paper's Tables 5 and 6 for ``eil run`` folders, the paper's numbers beside ours.
+
+- Table 5: the extraneous content of what UVA keeps, on the embeddings of each encoder
+  input set (psi_I, psi_I,A, psi_I,A,S).
+- Table 6: the extraneous content of what UVA, DTW and NN keep, on the psi_I,A embeddings;
+  DTW and NN align against a perfect reference demo.
+
+Each input set's encoder is trained as the run's profile trains its own (and its temporal
+head, where the profile has one), only the inputs changed, in ``RUN/tables/<inputs>/``; the
+run's own encoder serves its own inputs. The reference is the first of the run's perfect
+demos, embedded by the same encoder. UVA runs with the run's options.
+
+Counting as the paper counts: UVA's total is the frames it keeps; NN and DTW match one demo
+frame per reference frame in every demo, and a frame matched twice counts twice (the paper's
+totals are K x the reference's length: 40 x 51 = 2040 for Reach).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from eil import EilError
+from eil.align.reference import dtw_alignment, nn_alignment
+from eil.align.uva import Alignment, uva_alignment
+from eil.config import validate
+from eil.data.dataset import Dataset
+from eil.embed.encode import encode
+from eil.embed.temporal import TemporalConfig, train_temporal
+from eil.embed.train import EmbedTrainConfig
+from eil.embed.train import train as train_encoder
+from eil.files import atomic_output
+from eil.runs import is_complete, read_json, require_complete
+from eil.stages.run import Profile, stored_profile
+
+INPUTS = ("image", "image-action", "image-action-state")
+SYMBOLS = {"image": "ψ_I", "image-action": "ψ_I,A", "image-action-state": "ψ_I,A,S"}
+METHODS = ("uva", "dtw", "nn")
+
+# (extraneous frames, total frames) of the paper's Table 5 (UVA by encoder inputs; "original":
+# before filtering) and Table 6 (psi_I,A by method)
+PAPER_TABLE5 = {
+    "reach": {
+        "original": (624, 2200),
+        "image": (108, 1650),
+        "image-action": (137, 2001),
+        "image-action-state": (91, 1299),
+    },
+    "push": {
+        "original": (624, 2489),
+        "image": (58, 2245),
+        "image-action": (63, 2245),
+        "image-action-state": (144, 2323),
+    },
+    "stir": {
+        "original": (624, 2040),
+        "image": (34, 1221),
+        "image-action": (48, 1338),
+        "image-action-state": (17, 987),
+    },
+}
+PAPER_TABLE6 = {
+    "reach": {"original": (624, 2200), "uva": (137, 2001), "dtw": (237, 2040), "nn": (152, 2040)},
+    "push": {"original": (624, 2489), "uva": (63, 2245), "dtw": (180, 2440), "nn": (98, 2440)},
+    "stir": {"original": (624, 2040), "uva": (48, 1338), "dtw": (357, 2040), "nn": (195, 2040)},
+}
+
+
+def paper_count(alignment: Alignment, labels: list[np.ndarray], method: str) -> tuple[int, int]:
+    """(extraneous, total) of a selection as the paper counts it (module docstring)."""
+    if method == "uva":
+        kept = [lab[k] for k, lab in zip(alignment.keep, labels, strict=True)]
+    else:
+        kept = [lab[f] for f, lab in zip(alignment.frames, labels, strict=True)]
+    return int(sum(k.sum() for k in kept)), int(sum(len(k) for k in kept))
+
+
+def _encoder(run: Path, profile: Profile, inputs: str, say: Callable[[str], None]) -> Path:
+    """The final encoder (temporal head, where the profile has one) for ``inputs``."""
+    if inputs == profile.embed.inputs:
+        return run / ("temporal" if profile.temporal is not None else "embed")
+    folder = run / "tables" / inputs
+    data, heldout = run / "data" / "extraneous.h5", run / "data" / "heldout.h5"
+    embed = {**profile.embed.model_dump(), "inputs": inputs, "data": data, "val_data": heldout}
+    if not is_complete(folder / "embed"):
+        say(f"[tables {inputs}] training its encoder ...")
+        cfg = validate(EmbedTrainConfig, embed, "profile embed")
+        train_encoder(cfg, folder / "embed", force=True)
+    if profile.temporal is None:
+        return folder / "embed"
+    if not is_complete(folder / "temporal"):
+        say(f"[tables {inputs}] training its temporal head ...")
+        head = {
+            **profile.temporal.model_dump(),
+            "encoder": folder / "embed",
+            "data": data,
+            "val_data": heldout,
+        }
+        cfg = validate(TemporalConfig, head, "profile temporal")
+        train_temporal(cfg, folder / "temporal", force=True)
+    return folder / "temporal"
+
+
+def run_tables(run: Path, say: Callable[[str], None] = print) -> dict:
+    """Both tables' counts for one run folder: {"task", "table5": {inputs: (extraneous,
+    total)}, "table6": {method: (extraneous, total)}} with "original" in each."""
+    run = Path(run)
+    require_complete(run / "align", "eil tables: the run's alignment")
+    info = read_json(run / "pipeline.json")
+    profile = stored_profile(info.get("profile") or {}, str(run / "pipeline.json"))
+    task = info["task"]
+    data, perfect = run / "data" / "extraneous.h5", run / "data" / "perfect.h5"
+    with Dataset(data) as ds:
+        labels = [ep.extraneous for ep in ds]
+    if any(lab is None for lab in labels):
+        raise EilError(f"{data}: has no extraneous labels to count the tables by")
+    original = (int(sum(lab.sum() for lab in labels)), int(sum(len(lab) for lab in labels)))
+    table5, table6 = {"original": original}, {"original": original}
+    for inputs in INPUTS:
+        encoder = _encoder(run, profile, inputs, say)
+        say(f"[tables {inputs}] aligning ...")
+        embeddings = encode(encoder, data)
+        table5[inputs] = paper_count(uva_alignment(embeddings, profile.align), labels, "uva")
+        if inputs == "image-action":
+            reference = encode(encoder, perfect)[0]
+            table6["uva"] = table5[inputs]
+            table6["dtw"] = paper_count(dtw_alignment(embeddings, reference), labels, "dtw")
+            table6["nn"] = paper_count(nn_alignment(embeddings, reference), labels, "nn")
+    return {"task": task, "run": str(run), "table5": table5, "table6": table6}
+
+
+def _cells(ours: dict, paper: dict | None, keys) -> list[list[str]]:
+    """The rows extraneous / total / extraneous % over ``keys``, ours with the paper's."""
+
+    def share(pair):
+        return f"{100 * pair[0] / pair[1]:.1f} %" if pair[1] else "-"
+
+    rows = []
+    for label, fmt in (("extraneous", lambda p: str(p[0])), ("total", lambda p: str(p[1]))):
+        rows.append([label] + [_beside(fmt(ours[k]), paper, k, fmt) for k in keys])
+    rows.append(["extraneous %"] + [_beside(share(ours[k]), paper, k, share) for k in keys])
+    return rows
+
+
+def _beside(value: str, paper: dict | None, key: str, fmt) -> str:
+    return value if paper is None or key not in paper else f"{value} ({fmt(paper[key])})"
+
+
+def write_tables(results: list[dict], out: Path) -> tuple[Path, Path]:
+    """``out``/tables.md and tables.json (each written atomically)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with atomic_output(out / "tables.md", replace=True) as f:
+        f.write(tables_markdown(results).encode())
+    paper = {"table5": PAPER_TABLE5, "table6": PAPER_TABLE6}
+    with atomic_output(out / "tables.json", replace=True) as f:
+        f.write(json.dumps({"runs": results, "paper": paper}, indent=2).encode())
+    return out / "tables.md", out / "tables.json"
+
+
+def tables_markdown(results: list[dict]) -> str:
+    """Tables 5 and 6 of every run, ours with the paper's in brackets."""
+    parts = []
+    for number, name, keys, heads in (
+        (5, "table5", ("original", *INPUTS), ["original", *(SYMBOLS[i] for i in INPUTS)]),
+        (6, "table6", ("original", *METHODS), ["original", "UVA", "DTW", "NN"]),
+    ):
+        paper_of = PAPER_TABLE5 if number == 5 else PAPER_TABLE6
+        what = "by encoder inputs (UVA)" if number == 5 else "by method (ψ_I,A embeddings)"
+        lines = [
+            f"### Table {number}: extraneous content after filtering, {what}; paper in brackets",
+            "",
+            "| task | quantity | " + " | ".join(heads) + " |",
+            "|---|---|" + "---|" * len(heads),
+        ]
+        for r in results:
+            for row in _cells(r[name], paper_of.get(r["task"]), keys):
+                lines.append(f"| {r['task']} | " + " | ".join(row) + " |")
+        parts.append("\n".join(lines))
+    return "\n\n".join(parts) + "\n"

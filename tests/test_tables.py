@@ -1,0 +1,49 @@
+"""`eil tables`: the paper's Tables 5 and 6 for run folders."""
+
+import json
+
+import numpy as np
+
+from eil.align.uva import Alignment
+from eil.data.dataset import Dataset
+from eil.stages.tables import paper_count
+
+
+def test_paper_count_counts_every_reference_frames_match():
+    """NN and DTW count one match per reference frame, a frame matched twice twice; UVA
+    counts the frames it keeps."""
+    labels = [np.array([False, True, True, False]), np.array([False, False, True])]
+    alignment = Alignment(
+        keep=[np.array([True, True, False, True]), np.array([True, False, True])],
+        steps=[np.arange(3), np.arange(3)],
+        frames=[np.array([0, 1, 1]), np.array([0, 2, 2])],
+        distances=[np.zeros(3), np.zeros(3)],
+    )
+    assert paper_count(alignment, labels, "nn") == (4, 6)
+    assert paper_count(alignment, labels, "dtw") == (4, 6)
+    assert paper_count(alignment, labels, "uva") == (2, 5)
+
+
+def test_tables_of_a_tiny_run(tmp_path, eil_cli):
+    run = tmp_path / "run"
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--until", "align", "--out", run)
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = eil_cli("tables", run, "--out", tmp_path / "tables")
+    assert r.returncode == 0, r.stderr[-2000:]
+    # the run's own encoder serves its inputs; the other two are trained beside it
+    assert sorted(p.name for p in (run / "tables").iterdir()) == ["image", "image-action-state"]
+    result = json.loads((tmp_path / "tables" / "tables.json").read_text())
+    counts = result["runs"][0]
+    overall = json.loads((run / "align" / "report.json").read_text())["metrics"]["overall"]
+    assert counts["table5"]["original"] == [overall["extraneous"], overall["frames"]]
+    assert counts["table5"]["image-action"] == counts["table6"]["uva"]
+    with Dataset(run / "data" / "perfect.h5") as ds:
+        reference_length = len(ds[0])
+    # NN and DTW: one match per reference frame in each of the 4 demos
+    assert counts["table6"]["nn"][1] == counts["table6"]["dtw"][1] == 4 * reference_length
+    md = (tmp_path / "tables" / "tables.md").read_text()
+    assert "### Table 5" in md and "### Table 6" in md and "| reach | extraneous % |" in md
+    assert "(28.4 %)" in md and "(6.8 %)" in md and "(11.6 %)" in md  # the paper's, beside
+    # a second call reuses the encoders it trained
+    r = eil_cli("tables", run, "--out", tmp_path / "tables")
+    assert r.returncode == 0 and "training" not in r.stdout, r.stdout
