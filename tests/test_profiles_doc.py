@@ -1,0 +1,40 @@
+"""docs/profiles.md lists every setting in which the quick and paper profiles differ."""
+
+import re
+from pathlib import Path
+
+from eil.stages.run import load_profile
+
+DOC = Path(__file__).resolve().parent.parent / "docs" / "profiles.md"
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in d.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _differing() -> set[str]:
+    keys = set()
+    for kind in ("continuous", "discrete"):
+        for task in ("reach", "push", "stir"):
+            quick, paper = (
+                _flat(load_profile(n).with_action_space(kind).for_task(task).model_dump())
+                for n in ("quick", "paper")
+            )
+            for key in set(quick) | set(paper):
+                if key != "name" and quick.get(key) != paper.get(key):
+                    keys.add("temporal" if key.startswith("temporal") else key)
+    return keys
+
+
+def test_profiles_doc_lists_every_difference():
+    rows = [line for line in DOC.read_text().splitlines() if line.startswith("| `")]
+    listed = {key for row in rows for key in re.findall(r"`([a-z_.]+)`", row.split("|")[1])}
+    differing = _differing()
+    assert not differing - listed, f"not in docs/profiles.md: {sorted(differing - listed)}"
+    assert not listed - differing, f"no longer differ: {sorted(listed - differing)}"
