@@ -479,6 +479,19 @@ def test_pipeline_end_to_end_tiny(tmp_path, eil_cli):
     assert r.returncode == 0 and r.stdout.count("reusing") >= 10
     r = eil_cli("run", "--task", "push", "--profile", "tiny", "--out", out)
     assert r.returncode == 2 and "another task or profile" in r.stderr
+    # a rerun that adds the TCN row trains its encoder, selection and policy, reusing the rest
+    methods = "random,bc,eil,oracle,tcn"
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", methods, "--out", out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "[embed-tcn train] done" in r.stdout and "[train eil] reusing" in r.stdout
+    assert json.loads((out / "embed-tcn" / "config.json").read_text())["loss"] == "tcn"
+    tcn = json.loads((out / "policies/tcn/config.json").read_text())
+    assert tcn["selection"].endswith("align-tcn/selection.npz"), tcn
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["methods"]) == {"Random", "BC", "EIL", "Oracle", "TCN"}
+    assert "| TCN |" in (out / "results.md").read_text()
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", "bc,rl", "--out", out)
+    assert r.returncode == 2 and "--methods: unknown 'rl'" in r.stderr, r.stderr
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs torchrun")

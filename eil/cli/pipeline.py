@@ -23,11 +23,14 @@ def run_pipeline(
         0, min=0, help="collection seeds S*3000 + 0/1000/2000 (extraneous/perfect/heldout)"
     ),
     until: Until = typer.Option(None, help="stop after this stage (the run stays incomplete)"),
+    methods: str = typer.Option(
+        "random,bc,eil,oracle", help="the table's rows, comma-separated: also tcn (a rerun may add)"
+    ),
     device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force", help="start over"),
 ) -> None:
     """The whole pipeline: collect, embed, align (UVA), train EIL/BC/Oracle, evaluate."""
-    from eil.stages.run import Pipeline, load_profile
+    from eil.stages.run import Pipeline, check_methods, load_profile
 
     def say(line: str) -> None:
         interrupts.raise_if_interrupted()  # between stages: a swallowed Ctrl-C stops here
@@ -37,8 +40,17 @@ def run_pipeline(
     if action_space is not None:
         prof = prof.with_action_space(action_space)
     inputs = (Path(profile),) if Path(profile).suffix else ()  # a YAML of the user's
+    chosen = check_methods(tuple(m.strip() for m in methods.split(",") if m.strip()))
     pipeline = Pipeline(
-        task, prof, out, force=force, device=device, log=say, inputs=inputs, seed=seed
+        task,
+        prof,
+        out,
+        force=force,
+        device=device,
+        log=say,
+        inputs=inputs,
+        seed=seed,
+        methods=chosen,
     )
     result = pipeline.run(until)
     if until is not None:

@@ -7,7 +7,9 @@
     temporal/            temporal head over the encoder (profiles with a ``temporal`` stage;
                          embeddings.npz is then the head's outputs)
     align/               UVA selection, report, alignment.png
-    policies/{eil,bc,oracle}/   policy runs           eval/{eil,bc,oracle,random}/  reports
+    embed-tcn/, temporal-tcn/, embeddings-tcn.npz, align-tcn/
+                         the same with a TCN encoder (method ``tcn``, paper 4.1)
+    policies/{eil,bc,oracle,tcn}/   policy runs       eval/{...,random}/  reports
     results.md, results.json    the table in the paper's format
 
 A stage whose outputs exist is reused on a rerun (so an interrupted run continues where it
@@ -146,7 +148,21 @@ def load_profile(name_or_path: str) -> Profile:
     return validate(Profile, read_yaml(path), str(path))
 
 
-METHODS = {"random": "Random", "bc": "BC", "eil": "EIL", "oracle": "Oracle"}
+# the methods eil run can compare (paper Table 1), by name, with their table labels; the
+# default is all but tcn (which trains a second encoder)
+METHODS = {"random": "Random", "bc": "BC", "eil": "EIL", "oracle": "Oracle", "tcn": "TCN"}
+DEFAULT_METHODS = ("random", "bc", "eil", "oracle")
+
+
+def check_methods(methods: tuple[str, ...]) -> tuple[str, ...]:
+    """``methods`` in table order, refused in one line when one is unknown or none given."""
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        raise EilError(
+            f"--methods: unknown {', '.join(map(repr, unknown)) or 'none given'} "
+            f"(known: {', '.join(METHODS)})"
+        )
+    return tuple(m for m in METHODS if m in methods)
 
 
 def _done(output: Path) -> bool:
@@ -192,11 +208,15 @@ class Pipeline:
         log: Callable[[str], None] = print,
         inputs: tuple[Path, ...] = (),
         seed: int = 0,
+        methods: tuple[str, ...] = DEFAULT_METHODS,
     ):
         """``inputs``: files the run reads besides its own (a profile YAML), which
-        ``force`` never deletes; ``seed``: every collection seed derives from it."""
+        ``force`` never deletes; ``seed``: every collection seed derives from it;
+        ``methods``: the rows of the table (``METHODS``; a rerun may add some)."""
         profile = profile.for_task(task)
         self.task, self.profile, self.out = task, profile, Path(out)
+        self.methods = check_methods(tuple(methods))
+        self.policies_run = tuple(m for m in self.methods if m != "random")
         self.device, self.say = device, log
         self.seeds = collection_seeds(seed, profile.eval.seeds)
         self._check_settings()  # a bad key fails now, not after the stages before it ran
@@ -204,6 +224,7 @@ class Pipeline:
             "task": task,
             "seed": seed,
             "collection_seeds": self.seeds,
+            "methods": list(self.methods),
             "profile": profile.model_dump(mode="json"),
         }
         marker = self.out / "pipeline.json"
@@ -223,22 +244,28 @@ class Pipeline:
         return self.out.joinpath(*parts)
 
     # ---- each stage's settings, built (and so checked) in one place -----------------------
-    POLICIES = ("eil", "bc", "oracle")
+    def _encoders(self) -> list[str]:
+        """The suffix of each encoder's folders: "" (TCC, embed/ ...) and, with the tcn
+        method, "-tcn" (embed-tcn/ ...)."""
+        return ["", "-tcn"] if "tcn" in self.methods else [""]
 
     def _check_settings(self) -> None:
-        self._embed_config()
-        if self.profile.temporal is not None:
-            self._temporal_config()
-        for name in self.POLICIES:
+        for suffix in self._encoders():
+            self._embed_config(suffix)
+            if self.profile.temporal is not None:
+                self._temporal_config(suffix)
+        for name in self.policies_run:
             self._policy_config(name)
-        for name in (*self.POLICIES, "random"):
+        for name in self.methods:
             self._eval_config(name)
 
-    def _embed_config(self):
+    def _embed_config(self, suffix: str = ""):
+        loss = {"loss": "tcn"} if suffix == "-tcn" else {}
         return validate(
             EmbedTrainConfig,
             {
                 **self.profile.embed.model_dump(),
+                **loss,
                 "data": self.path("data", "extraneous.h5"),
                 "val_data": self.path("data", "heldout.h5"),
                 "device": self.device,
@@ -246,12 +273,12 @@ class Pipeline:
             "profile embed",
         )
 
-    def _temporal_config(self):
+    def _temporal_config(self, suffix: str = ""):
         return validate(
             TemporalConfig,
             {
                 **self.profile.temporal.model_dump(),
-                "encoder": self.path("embed"),
+                "encoder": self.path(f"embed{suffix}"),
                 "data": self.path("data", "extraneous.h5"),
                 "val_data": self.path("data", "heldout.h5"),
             },
@@ -260,7 +287,8 @@ class Pipeline:
 
     def _policy_config(self, name: str):
         data = self.path("data", "perfect.h5" if name == "oracle" else "extraneous.h5")
-        selection = self.path("align", "selection.npz") if name == "eil" else None
+        aligned = {"eil": "align", "tcn": "align-tcn"}
+        selection = self.path(aligned[name], "selection.npz") if name in aligned else None
         return validate(
             BCTrainConfig,
             {
@@ -321,43 +349,43 @@ class Pipeline:
             )
 
     def embed(self) -> None:
-        cfg = self._embed_config()
-        self._stage(
-            "embed train",
-            self.path("embed"),
-            lambda: train_encoder(cfg, self.path("embed"), force=True),
-        )
+        for suffix in self._encoders():
+            self._embed(suffix)
+
+    def _embed(self, suffix: str) -> None:
+        cfg, embed = self._embed_config(suffix), self.path(f"embed{suffix}")
+        self._stage(f"embed{suffix} train", embed, lambda: train_encoder(cfg, embed, force=True))
         data = self.path("data", "extraneous.h5")
-        encoder = "embed"
+        encoder = embed
         if self.profile.temporal is not None:
-            tcfg = self._temporal_config()
+            tcfg, encoder = self._temporal_config(suffix), self.path(f"temporal{suffix}")
             self._stage(
-                "embed temporal",
-                self.path("temporal"),
-                lambda: train_temporal(tcfg, self.path("temporal"), force=True),
+                f"embed{suffix} temporal",
+                encoder,
+                lambda: train_temporal(tcfg, encoder, force=True),
             )
-            encoder = "temporal"
+        out = self.path(f"embeddings{suffix}.npz")
         self._stage(
-            "embed encode",
-            self.path("embeddings.npz"),
-            lambda: save_embeddings(
-                self.path("embeddings.npz"), encode(self.path(encoder), data), data, encoder
-            ),
+            f"embed{suffix} encode",
+            out,
+            lambda: save_embeddings(out, encode(encoder, data), data, encoder.name),
         )
 
     def align(self) -> None:
-        self._stage(
-            "align",
-            self.path("align"),
-            lambda: align_stage(
-                self.path("data", "extraneous.h5"),
-                self.path("align"),
-                "uva",
-                embeddings=self.path("embeddings.npz"),
-                force=True,
-                uva=self.profile.align,
-            ),
-        )
+        for suffix in self._encoders():
+            out = self.path(f"align{suffix}")
+            self._stage(
+                f"align{suffix}",
+                out,
+                lambda out=out, suffix=suffix: align_stage(
+                    self.path("data", "extraneous.h5"),
+                    out,
+                    "uva",
+                    embeddings=self.path(f"embeddings{suffix}.npz"),
+                    force=True,
+                    uva=self.profile.align,
+                ),
+            )
 
     def _each(self, label: str, folder: str, names, config, run) -> None:
         """One stage per name: ``run(config(name), folder/name, force=True)``."""
@@ -366,22 +394,26 @@ class Pipeline:
             self._stage(f"{label} {name}", out, lambda c=cfg, o=out: run(c, o, force=True))
 
     def policies(self) -> None:
-        self._each("train", "policies", self.POLICIES, self._policy_config, train_policy)
+        self._each("train", "policies", self.policies_run, self._policy_config, train_policy)
 
     def evaluate(self) -> None:
-        names = (*self.POLICIES, "random")
-        self._each("eval", "eval", names, self._eval_config, evaluate_policy)
+        self._each("eval", "eval", self.methods, self._eval_config, evaluate_policy)
 
     def results(self) -> dict:
         reports = {
-            label: read_json(self.path("eval", name, "report.json"))
-            for name, label in METHODS.items()
+            METHODS[name]: read_json(self.path("eval", name, "report.json"))
+            for name in self.methods
         }
         align = read_json(self.path("align", "report.json"))
         overall = align["metrics"]["overall"]
         before = f"{100 * overall['extraneous_share_before']:.1f} %"
         after = f"{100 * overall['extraneous_share_after']:.1f} %"
         shares = {"BC": before, "EIL": after, "Oracle": "0.0 %"}
+        alignments = {"alignment": overall}
+        if "tcn" in self.methods:
+            tcn = read_json(self.path("align-tcn", "report.json"))["metrics"]["overall"]
+            shares["TCN"] = f"{100 * tcn['extraneous_share_after']:.1f} %"
+            alignments["alignment_tcn"] = tcn
         table = format_results(reports, shares)
         kept = 100 * overall["task_kept"]
         head = f"{self.task} ({self.profile.name} profile); UVA kept {kept:.1f} % of task frames"
@@ -400,7 +432,7 @@ class Pipeline:
                 }
                 for k, v in reports.items()
             },
-            "alignment": overall,
+            **alignments,
             "alignment_quality": align["quality"]["overall"],
             "stage_seconds": self.timings,
         }
