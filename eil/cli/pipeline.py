@@ -26,6 +26,9 @@ def run_pipeline(
     methods: str = typer.Option(
         "random,bc,eil,oracle", help="the table's rows, comma-separated: also tcn (a rerun may add)"
     ),
+    train_seeds: int = typer.Option(
+        1, min=1, help="policies per method, from successive seeds: mean +- std over them"
+    ),
     device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force", help="start over"),
 ) -> None:
@@ -51,6 +54,7 @@ def run_pipeline(
         inputs=inputs,
         seed=seed,
         methods=chosen,
+        train_seeds=train_seeds,
     )
     result = pipeline.run(until)
     if until is not None:

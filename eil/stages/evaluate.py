@@ -124,6 +124,26 @@ def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) 
     return report
 
 
+SUMMARIES = ("success_rate", "final_success_rate", "min_distance", "deviation")
+
+
+def over_training_seeds(reports: list[dict]) -> dict:
+    """One method's figures from the reports of its policies trained from different seeds:
+    per figure the mean and std over the policies of each one's mean over its evaluation
+    seeds (``per_seed``: one value per policy), and ``eval_std``, the mean of their spreads
+    over evaluation seeds. One report is returned as it is."""
+    if len(reports) == 1:
+        return reports[0]
+    out = {"training_seeds": len(reports)}
+    for key in SUMMARIES:
+        if all(key in r for r in reports):
+            out[key] = {
+                **_summary([r[key]["mean"] for r in reports]),
+                "eval_std": float(np.mean([r[key]["std"] for r in reports])),
+            }
+    return out
+
+
 def _pm(s: dict, scale: float = 1.0, digits: int = 1) -> str:
     return f"{scale * s['mean']:.{digits}f} +- {scale * s['std']:.{digits}f}"
 

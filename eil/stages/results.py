@@ -112,8 +112,9 @@ def alignment_table(task: str, overall: dict, quality: dict | None = None) -> st
     )
 
 
-def differences(profile: Profile) -> list[str]:
-    """Where this run's setting differs from the paper's, and why, read from its settings."""
+def differences(profile: Profile, train_seeds: int = 1) -> list[str]:
+    """Where this run's setting differs from the paper's, and why, read from its settings
+    (and the number of policies it trained per method)."""
     out = []
     e, p, c = profile.embed, profile.policy, profile.collect
     for what, backbone, weights in (
@@ -168,10 +169,17 @@ def differences(profile: Profile) -> list[str]:
         )
     if c.action_space != "continuous":
         out.append(f"action space: {c.action_space} (the paper's sim tasks are continuous)")
-    out.append(
-        f"±: the spread over {profile.eval.seeds} evaluation seeds ({profile.eval.episodes} "
-        "scenes each) of one trained policy; the paper's is over 3 training seeds"
-    )
+    scenes = f"{profile.eval.seeds} evaluation seeds ({profile.eval.episodes} scenes each)"
+    if train_seeds == 1:
+        out.append(
+            f"±: the spread over {scenes} of one trained policy; the paper's is over 3 "
+            "training seeds"
+        )
+    else:
+        out.append(
+            f"±: the spread over {train_seeds} training seeds of each policy's mean over "
+            f"{scenes} (Random: over the evaluation seeds); the paper's is over 3 training seeds"
+        )
     return out
 
 
@@ -200,7 +208,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     info, profile = _run_info(folder)
     task = results["task"]
     made = (read_marker(folder) or {}).get("created", "?")
-    bullets = "\n".join(f"- {d}" for d in differences(profile))
+    bullets = "\n".join(f"- {d}" for d in differences(profile, results.get("train_seeds", 1)))
     return (
         f"## {task.capitalize()} ({profile.name} profile, {profile.collect.action_space} "
         "actions)\n\n"

@@ -39,7 +39,13 @@ from eil.runs import RunDir, is_complete, read_json
 from eil.stages.align import align as align_stage
 from eil.stages.collect import collect as collect_dataset
 from eil.stages.collect import make_config
-from eil.stages.evaluate import EVAL_SEED_BASE, EvalConfig, format_results
+from eil.stages.evaluate import (
+    EVAL_SEED_BASE,
+    SUMMARIES,
+    EvalConfig,
+    format_results,
+    over_training_seeds,
+)
 from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.training import without_retired
 
@@ -154,6 +160,12 @@ METHODS = {"random": "Random", "bc": "BC", "eil": "EIL", "oracle": "Oracle", "tc
 DEFAULT_METHODS = ("random", "bc", "eil", "oracle")
 
 
+def policy_name(method: str, k: int) -> str:
+    """The folder name of ``method``'s policy from its k-th training seed (k = 0: the
+    method's own name, as a run of one seed has it)."""
+    return method if k == 0 else f"{method}-s{k}"
+
+
 def check_methods(methods: tuple[str, ...]) -> tuple[str, ...]:
     """``methods`` in table order, refused in one line when one is unknown or none given."""
     unknown = [m for m in methods if m not in METHODS]
@@ -209,14 +221,22 @@ class Pipeline:
         inputs: tuple[Path, ...] = (),
         seed: int = 0,
         methods: tuple[str, ...] = DEFAULT_METHODS,
+        train_seeds: int = 1,
     ):
         """``inputs``: files the run reads besides its own (a profile YAML), which
         ``force`` never deletes; ``seed``: every collection seed derives from it;
-        ``methods``: the rows of the table (``METHODS``; a rerun may add some)."""
+        ``methods``: the rows of the table (``METHODS``; a rerun may add some);
+        ``train_seeds``: policies per method, from policy seeds s, s + 1, ... (s: the
+        profile's), in policies/NAME, policies/NAME-s1, ... (a rerun may add some)."""
         profile = profile.for_task(task)
         self.task, self.profile, self.out = task, profile, Path(out)
         self.methods = check_methods(tuple(methods))
-        self.policies_run = tuple(m for m in self.methods if m != "random")
+        if train_seeds < 1:
+            raise EilError(f"--train-seeds must be at least 1, got {train_seeds}")
+        self.train_seeds = train_seeds
+        self.policies_run = tuple(
+            policy_name(m, k) for m in self.methods if m != "random" for k in range(train_seeds)
+        )
         self.device, self.say = device, log
         self.seeds = collection_seeds(seed, profile.eval.seeds)
         self._check_settings()  # a bad key fails now, not after the stages before it ran
@@ -225,6 +245,7 @@ class Pipeline:
             "seed": seed,
             "collection_seeds": self.seeds,
             "methods": list(self.methods),
+            "train_seeds": train_seeds,
             "profile": profile.model_dump(mode="json"),
         }
         marker = self.out / "pipeline.json"
@@ -256,8 +277,11 @@ class Pipeline:
                 self._temporal_config(suffix)
         for name in self.policies_run:
             self._policy_config(name)
-        for name in self.methods:
+        for name in self._evaluated():
             self._eval_config(name)
+
+    def _evaluated(self) -> tuple[str, ...]:
+        return ("random", *self.policies_run) if "random" in self.methods else self.policies_run
 
     def _embed_config(self, suffix: str = ""):
         loss = {"loss": "tcn"} if suffix == "-tcn" else {}
@@ -286,13 +310,15 @@ class Pipeline:
         )
 
     def _policy_config(self, name: str):
-        data = self.path("data", "perfect.h5" if name == "oracle" else "extraneous.h5")
+        method, k = name.partition("-s")[0], int(name.partition("-s")[2] or 0)
+        data = self.path("data", "perfect.h5" if method == "oracle" else "extraneous.h5")
         aligned = {"eil": "align", "tcn": "align-tcn"}
-        selection = self.path(aligned[name], "selection.npz") if name in aligned else None
+        selection = self.path(aligned[method], "selection.npz") if method in aligned else None
         return validate(
             BCTrainConfig,
             {
                 **self.profile.policy.model_dump(),
+                "seed": self.profile.policy.seed + k,
                 "data": data,
                 "selection": selection,
                 "device": self.device,
@@ -397,12 +423,15 @@ class Pipeline:
         self._each("train", "policies", self.policies_run, self._policy_config, train_policy)
 
     def evaluate(self) -> None:
-        self._each("eval", "eval", self.methods, self._eval_config, evaluate_policy)
+        self._each("eval", "eval", self._evaluated(), self._eval_config, evaluate_policy)
 
     def results(self) -> dict:
+        seeds = {m: 1 if m == "random" else self.train_seeds for m in self.methods}
         reports = {
-            METHODS[name]: read_json(self.path("eval", name, "report.json"))
-            for name in self.methods
+            METHODS[m]: over_training_seeds(
+                [read_json(self.path("eval", policy_name(m, k), "report.json")) for k in range(n)]
+            )
+            for m, n in seeds.items()
         }
         align = read_json(self.path("align", "report.json"))
         overall = align["metrics"]["overall"]
@@ -424,12 +453,9 @@ class Pipeline:
             "task": self.task,
             "profile": self.profile.name,
             "collection_seeds": self.seeds,
+            "train_seeds": self.train_seeds,
             "methods": {
-                k: {
-                    key: v[key]
-                    for key in ("success_rate", "final_success_rate", "min_distance", "deviation")
-                    if key in v
-                }
+                k: {key: v[key] for key in (*SUMMARIES, "training_seeds") if key in v}
                 for k, v in reports.items()
             },
             **alignments,
