@@ -235,6 +235,9 @@ def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path, eil_cli):
     assert report["quality"]["overall"]["supported_kept"] >= 0.8, report["quality"]
     r = eil_cli("info", dataset, "--selection", tmp_path / "run" / "selection.npz")
     assert r.returncode == 0 and "task frames kept" in r.stdout and "label-free:" in r.stdout
+    sheet = tmp_path / "sheet.png"
+    r = eil_cli("video", dataset, "--selection", tmp_path / "run" / "selection.npz", "--out", sheet)
+    assert r.returncode == 0 and sheet.stat().st_size > 0, r.stderr
     # nn with a reference given as embeddings
     r = eil_cli(
         "align",
@@ -353,3 +356,15 @@ def test_a_selection_of_unlabelled_demos_is_judged_by_its_label_free_quality(
     r = eil_cli("info", bare, "--selection", old)
     assert r.returncode != 0 and "records no label-free quality" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_video_washes_out_the_frames_a_selection_dropped():
+    from eil.data.video import RED, mark_frames
+
+    rgb = np.zeros((3, 4, 4, 3), np.uint8)
+    out = mark_frames(rgb, np.array([False, True, True]), scale=2, border=1,
+                      dropped=np.array([True, False, True]))  # fmt: skip
+    centre = out[:, 4, 4]  # inside the border
+    assert (centre[1] == 0).all() and (centre[0] > 150).all() and (centre[2] > 150).all()
+    assert (out[1, 0, 4] == RED).all() and (out[2, 0, 4] == RED).all()  # labels framed
+    assert (out[0, 0, 4] == 255).all()  # no label: the white margin

@@ -41,8 +41,10 @@ def test_run_with_two_training_seeds(tmp_path, eil_cli):
         out,
     )
     assert r.returncode == 0, r.stderr[-2000:]
-    seeds = [json.loads((out / "policies" / p / "config.json").read_text())["seed"] for p in ("bc", "bc-s1")]
-    assert seeds == [0, 1]  # policies/bc, policies/bc-s1 ...
+    configs = [
+        json.loads((out / "policies" / p / "config.json").read_text()) for p in ("bc", "bc-s1")
+    ]
+    assert [c["seed"] for c in configs] == [0, 1]  # policies/bc, policies/bc-s1 ...
     evals = [json.loads((out / "eval" / p / "report.json").read_text()) for p in ("bc", "bc-s1")]
     results = json.loads((out / "results.json").read_text())
     bc = results["methods"]["BC"]

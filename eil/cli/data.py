@@ -144,10 +144,12 @@ def video(
     out: Path = typer.Option(..., "--out", help=".mp4/.gif video or .png contact sheet"),
     episode: int = typer.Option(0, help="episode index"),
     fps: int = typer.Option(10),
+    selection: Path = typer.Option(None, help="a selection.npz of it: wash out what it dropped"),
     force: bool = typer.Option(False, "--force"),
 ) -> None:
-    """Write an episode's frames, extraneous ones framed in red."""
+    """Write an episode's frames, extraneous ones framed in red (and with --selection the
+    dropped ones washed out)."""
     from eil.stages.info import video as write_video
 
-    write_video(path, episode, out, fps=fps, force=force)
+    write_video(path, episode, out, fps=fps, force=force, selection=selection)
     print(f"wrote {out}")

@@ -1,5 +1,7 @@
 """Episode pictures: an MP4 of the frames and a PNG contact sheet, extraneous frames
-framed in red (the ground-truth label)."""
+framed in red (the ground-truth label) and, given a selection, the frames it dropped washed
+out towards white (so a red frame left bright is an extraneous frame the selection kept, a
+washed-out one without red a task frame it dropped)."""
 
 from __future__ import annotations
 
@@ -16,16 +18,28 @@ from eil.files import atomic_output
 RED = np.array([220, 30, 30], dtype=np.uint8)
 
 
+WASH = 0.65  # how far a dropped frame is blended towards white
+
+
 def mark_frames(
-    rgb: np.ndarray, extraneous: np.ndarray, scale: int = 4, border: int = 3
+    rgb: np.ndarray,
+    extraneous: np.ndarray | None,
+    scale: int = 4,
+    border: int = 3,
+    dropped: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(T, H, W, 3) frames upscaled by ``scale`` with a red border on extraneous ones."""
+    """(T, H, W, 3) frames upscaled by ``scale`` with a red border on extraneous ones and
+    the ``dropped`` ones washed out."""
     frames = rgb.repeat(scale, axis=1).repeat(scale, axis=2)
+    if dropped is not None:
+        out = np.asarray(dropped, dtype=bool)
+        frames[out] = (frames[out] * (1 - WASH) + 255 * WASH).astype(np.uint8)
     frames = np.pad(
         frames, ((0, 0), (border, border), (border, border), (0, 0)), constant_values=255
     )
     b = border
-    for i in np.flatnonzero(np.asarray(extraneous, dtype=bool)):
+    labels = np.zeros(len(rgb), bool) if extraneous is None else np.asarray(extraneous, bool)
+    for i in np.flatnonzero(labels):
         f = frames[i]  # a view: the edits land in ``frames``
         f[:b], f[-b:], f[:, :b], f[:, -b:] = RED, RED, RED, RED
     return frames
@@ -43,7 +57,12 @@ def contact_sheet(frames: np.ndarray, columns: int = 10) -> np.ndarray:
 
 
 def write_episode_video(
-    rgb: np.ndarray, extraneous: np.ndarray, out: Path, fps: int = 10, scale: int = 4
+    rgb: np.ndarray,
+    extraneous: np.ndarray | None,
+    out: Path,
+    fps: int = 10,
+    scale: int = 4,
+    dropped: np.ndarray | None = None,
 ) -> Path:
     """MP4 (or GIF) when ``out`` ends in .mp4/.gif, a contact sheet when it ends in .png;
     written atomically (``eil.files.atomic_output``: all of it or nothing, even on a kill)."""
@@ -52,9 +71,11 @@ def write_episode_video(
     if suffix not in (".mp4", ".gif", ".png"):
         raise EilError(f"{out}: output must end in .mp4, .gif or .png")
     if suffix == ".png":
-        frames = contact_sheet(mark_frames(rgb, extraneous, scale=max(1, scale // 2)))
+        frames = contact_sheet(
+            mark_frames(rgb, extraneous, scale=max(1, scale // 2), dropped=dropped)
+        )
     else:
-        frames = mark_frames(rgb, extraneous, scale=scale)
+        frames = mark_frames(rgb, extraneous, scale=scale, dropped=dropped)
     with atomic_output(out, replace=True) as f:
         if suffix == ".png":
             f.write(iio.imwrite("<bytes>", frames, extension=".png"))

@@ -49,14 +49,25 @@ def selection_table(name: str, summary: dict) -> str:
     return "\n".join(parts)
 
 
-def video(path: Path, episode: int, out: Path, fps: int = 10, force: bool = False) -> None:
+def video(
+    path: Path,
+    episode: int,
+    out: Path,
+    fps: int = 10,
+    force: bool = False,
+    selection: Path | None = None,
+) -> None:
     """Episode ``episode``'s frames as an .mp4 / .gif video or a .png contact sheet,
-    extraneous ones framed in red."""
+    extraneous ones framed in red; with ``selection`` (a selection.npz of this dataset) the
+    frames it dropped washed out."""
     check_writable(out, force)
     if out.suffix.lower() not in (".mp4", ".gif", ".png"):
         raise EilError(f"{out}: output must end in .mp4, .gif or .png")
+    keep = None if selection is None else load_selection(selection, path)
     with Dataset(path) as ds:
         if not 0 <= episode < len(ds):
             raise EilError(f"--episode {episode}: {path} has episodes 0..{len(ds) - 1}")
         ep = ds[episode]
-        write_episode_video(ep.rgb[()], ep.extraneous, out, fps=fps)
+        frames, labels = ep.rgb[()], ep.extraneous
+    dropped = None if keep is None else ~keep[episode]
+    write_episode_video(frames, labels, out, fps=fps, dropped=dropped)
