@@ -44,6 +44,8 @@ def test_tables_of_a_tiny_run(tmp_path, eil_cli):
     md = (tmp_path / "tables" / "tables.md").read_text()
     assert "### Table 5" in md and "### Table 6" in md and "| reach | extraneous % |" in md
     assert "(28.4 %)" in md and "(6.8 %)" in md and "(11.6 %)" in md  # the paper's, beside
+    r = eil_cli("results", tmp_path / "tables")  # the results page renders them
+    assert r.returncode == 0 and "## Tables 5 and 6" in r.stdout and "(6.8 %)" in r.stdout
     # a second call reuses the encoders it trained
     r = eil_cli("tables", run, "--out", tmp_path / "tables")
     assert r.returncode == 0 and "training" not in r.stdout, r.stdout

@@ -18,6 +18,7 @@ from eil.align.uva import PAPER_UVA
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.run import Profile, stored_profile
+from eil.stages.tables import tables_markdown
 
 # paper Table 1: success rate (%), mean and std over its 3 training seeds
 PAPER_SUCCESS = {
@@ -272,8 +273,25 @@ def evaluations_table(folders: list[Path]) -> str:
 
 
 def is_run_folder(folder: Path) -> bool:
-    """An ``eil run`` folder (else an ``eil eval`` one)."""
+    """An ``eil run`` folder (else an ``eil eval`` or ``eil tables`` one)."""
     return (Path(folder) / "pipeline.json").is_file()
+
+
+def is_tables_folder(folder: Path) -> bool:
+    """An ``eil tables`` output folder."""
+    return (Path(folder) / "tables.json").is_file()
+
+
+def tables_section(folders: list[Path]) -> str:
+    """The paper's Tables 5 and 6 from ``eil tables`` folders (their tables.json)."""
+    runs = [r for f in folders for r in read_json(Path(f) / "tables.json")["runs"]]
+    names = ", ".join(f"`{Path(f).name}`" for f in folders)
+    return (
+        "## Tables 5 and 6: extraneous content after filtering\n\n"
+        f"By `eil tables` ({names}), counted as the paper counts (NN and DTW: one match per "
+        "reference frame, repeats included); each encoder trained as its run's profile "
+        "trains its own.\n\n" + tables_markdown(runs)
+    )
 
 
 def results_page(folders: list[Path], command: str, page_dir: Path | None = None) -> str:
@@ -282,8 +300,11 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
     if not folders:
         raise EilError("eil results: give at least one eil run or eil eval folder")
     runs = [f for f in folders if is_run_folder(f)]
-    evals = [f for f in folders if not is_run_folder(f)]
+    tables = [f for f in folders if not is_run_folder(f) and is_tables_folder(f)]
+    evals = [f for f in folders if not is_run_folder(f) and not is_tables_folder(f)]
     sections = [run_section(f, page_dir) for f in runs]
+    if tables:
+        sections.append(tables_section(tables))
     if evals:
         sections.append(
             "## Policy evaluations\n\n"
