@@ -6,7 +6,7 @@ import numpy as np
 
 from eil.align.uva import Alignment
 from eil.data.dataset import Dataset
-from eil.stages.tables import paper_count
+from eil.stages.tables import INPUTS, paper_count
 
 
 def test_paper_count_counts_every_reference_frames_match():
@@ -49,3 +49,16 @@ def test_tables_of_a_tiny_run(tmp_path, eil_cli):
     # a second call reuses the encoders it trained
     r = eil_cli("tables", run, "--out", tmp_path / "tables")
     assert r.returncode == 0 and "training" not in r.stdout, r.stdout
+
+    # Table 3: BC, EIL on each input set's selection and the Oracle, with and without state
+    r = eil_cli("tables", run, "--with-policies", "--out", tmp_path / "tables3")
+    assert r.returncode == 0, r.stderr[-2000:]
+    counts = json.loads((tmp_path / "tables3" / "tables.json").read_text())["runs"][0]
+    assert set(counts["table3"]) == {"state", "image"}
+    assert set(counts["table3"]["image"]) == {"BC", "Oracle", *INPUTS}
+    with_state = json.loads((run / "tables/policies/eil-image-state/config.json").read_text())
+    assert with_state["use_state"] and with_state["selection"].endswith("image/selection.npz")
+    oracle = json.loads((run / "tables/policies/oracle-image/config.json").read_text())
+    assert not oracle["use_state"] and oracle["data"].endswith("perfect.h5")
+    md = (tmp_path / "tables3" / "tables.md").read_text()
+    assert "### Table 3" in md and "| reach | w/o state |" in md and "(78)" in md

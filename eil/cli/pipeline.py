@@ -94,17 +94,21 @@ def results(
 def tables(
     runs: list[Path] = typer.Argument(..., help="eil run folders (one per task, say)"),
     out: Path = typer.Option(..., "--out", help="folder for tables.md and tables.json"),
+    with_policies: bool = typer.Option(
+        False, "--with-policies", help="also Table 3: 10 policies a run, trained and evaluated"
+    ),
 ) -> None:
     """The paper's Tables 5 and 6 (extraneous content after filtering, by encoder inputs
-    and by method) for run folders, the paper's numbers beside ours. Trains the encoders of
-    the input sets a run has not (in RUN/tables/), as the run's profile trains its own."""
+    and by method) for run folders, the paper's numbers beside ours; with --with-policies
+    Table 3 too (success by encoder inputs, policies with and without the gripper state).
+    Trains what a run lacks in RUN/tables/, as the run's profile trains its own."""
     from eil.stages.tables import run_tables, tables_markdown, write_tables
 
     def say(line: str) -> None:
         interrupts.raise_if_interrupted()
         print(line)
 
-    results = [run_tables(run, say) for run in runs]
+    results = [run_tables(run, say, with_policies) for run in runs]
     md, js = write_tables(results, out)
     print(tables_markdown(results))
     print(f"wrote {md}, {js}")

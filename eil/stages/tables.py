@@ -1,9 +1,13 @@
-"""The paper's Tables 5 and 6 for ``eil run`` folders, the paper's numbers beside ours.
+"""The paper's Tables 3, 5 and 6 for ``eil run`` folders, the paper's numbers beside ours.
 
 - Table 5: the extraneous content of what UVA keeps, on the embeddings of each encoder
   input set (psi_I, psi_I,A, psi_I,A,S).
 - Table 6: the extraneous content of what UVA, DTW and NN keep, on the psi_I,A embeddings;
   DTW and NN align against a perfect reference demo.
+- Table 3 (``with_policies``): success of BC, of EIL on each input set's UVA selection and
+  of the Oracle, each policy trained with the gripper state and without (the profile's
+  policy settings otherwise; "with" gives what the profile's ``state_velocity`` says),
+  evaluated as the run evaluates, in ``RUN/tables/policies/`` and ``RUN/tables/eval/``.
 
 Each input set's encoder is trained as the run's profile trains its own (and its temporal
 head, where the profile has one), only the inputs changed, in ``RUN/tables/<inputs>/``; the
@@ -24,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from eil import EilError
+from eil.align.files import save_selection
 from eil.align.reference import dtw_alignment, nn_alignment
 from eil.align.uva import Alignment, uva_alignment
 from eil.config import validate
@@ -33,7 +38,9 @@ from eil.embed.temporal import TemporalConfig, train_temporal
 from eil.embed.train import EmbedTrainConfig
 from eil.embed.train import train as train_encoder
 from eil.files import atomic_output
+from eil.policy.train import BCTrainConfig, train_policy
 from eil.runs import is_complete, read_json, require_complete
+from eil.stages.evaluate import EvalConfig, evaluate
 from eil.stages.run import Profile, stored_profile
 
 INPUTS = ("image", "image-action", "image-action-state")
@@ -61,6 +68,17 @@ PAPER_TABLE5 = {
         "image-action": (48, 1338),
         "image-action-state": (17, 987),
     },
+}
+# success (%) of the paper's Table 3, by task and policy input ("state": with the gripper
+# state, "image": without), in the columns BC, EIL(psi_I), EIL(psi_I,A), EIL(psi_I,A,S), Oracle
+TABLE3_COLUMNS = ("BC", *INPUTS, "Oracle")
+PAPER_TABLE3 = {
+    task: {variant: dict(zip(TABLE3_COLUMNS, row, strict=True)) for variant, row in rows.items()}
+    for task, rows in {
+        "reach": {"state": (77, 85, 85, 80, 99), "image": (74, 70, 78, 88, 100)},
+        "push": {"state": (66, 67, 77, 74, 97), "image": (57, 76, 79, 73, 100)},
+        "stir": {"state": (55, 47, 74, 75, 100), "image": (54, 38, 83, 72, 100)},
+    }.items()
 }
 PAPER_TABLE6 = {
     "reach": {"original": (624, 2200), "uva": (137, 2001), "dtw": (237, 2040), "nn": (152, 2040)},
@@ -104,9 +122,10 @@ def _encoder(run: Path, profile: Profile, inputs: str, say: Callable[[str], None
     return folder / "temporal"
 
 
-def run_tables(run: Path, say: Callable[[str], None] = print) -> dict:
-    """Both tables' counts for one run folder: {"task", "table5": {inputs: (extraneous,
-    total)}, "table6": {method: (extraneous, total)}} with "original" in each."""
+def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: bool = False) -> dict:
+    """The tables of one run folder: {"task", "table5": {inputs: (extraneous, total)},
+    "table6": {method: (extraneous, total)}} with "original" in each, and with
+    ``with_policies`` "table3": {"state" | "image": {"BC" | inputs | "Oracle": success}}."""
     run = Path(run)
     require_complete(run / "align", "eil tables: the run's alignment")
     info = read_json(run / "pipeline.json")
@@ -119,17 +138,62 @@ def run_tables(run: Path, say: Callable[[str], None] = print) -> dict:
         raise EilError(f"{data}: has no extraneous labels to count the tables by")
     original = (int(sum(lab.sum() for lab in labels)), int(sum(len(lab) for lab in labels)))
     table5, table6 = {"original": original}, {"original": original}
+    selections = {}
     for inputs in INPUTS:
         encoder = _encoder(run, profile, inputs, say)
         say(f"[tables {inputs}] aligning ...")
         embeddings = encode(encoder, data)
-        table5[inputs] = paper_count(uva_alignment(embeddings, profile.align), labels, "uva")
+        alignment = uva_alignment(embeddings, profile.align)
+        table5[inputs] = paper_count(alignment, labels, "uva")
         if inputs == "image-action":
             reference = encode(encoder, perfect)[0]
             table6["uva"] = table5[inputs]
             table6["dtw"] = paper_count(dtw_alignment(embeddings, reference), labels, "dtw")
             table6["nn"] = paper_count(nn_alignment(embeddings, reference), labels, "nn")
-    return {"task": task, "run": str(run), "table5": table5, "table6": table6}
+        if with_policies:
+            selections[inputs] = run / "tables" / inputs / "selection.npz"
+            selections[inputs].parent.mkdir(parents=True, exist_ok=True)
+            save_selection(selections[inputs], alignment.keep, data, "uva")
+    out = {"task": task, "run": str(run), "table5": table5, "table6": table6}
+    if with_policies:
+        out["table3"] = _table3(run, profile, task, selections, say)
+    return out
+
+
+def _table3(run: Path, profile: Profile, task: str, selections: dict, say) -> dict:
+    """Table 3's success rates: BC, EIL on each selection, the Oracle, each trained with the
+    gripper state and without, trained and evaluated in RUN/tables/ (reused when done)."""
+    extraneous, perfect = run / "data" / "extraneous.h5", run / "data" / "perfect.h5"
+    trained_on = {"BC": (extraneous, None), "Oracle": (perfect, None)}
+    trained_on |= {inputs: (extraneous, sel) for inputs, sel in selections.items()}
+    table: dict[str, dict] = {}
+    for variant in ("state", "image"):
+        table[variant] = {}
+        for column, (data, selection) in trained_on.items():
+            method = column.lower() if column in ("BC", "Oracle") else f"eil-{column}"
+            name = f"{method}-{variant}"
+            policy, evaluation = run / "tables" / "policies" / name, run / "tables" / "eval" / name
+            if not is_complete(policy):
+                say(f"[tables policy {name}] training ...")
+                settings = {
+                    **profile.policy.model_dump(),
+                    "use_state": variant == "state",
+                    "data": data,
+                    "selection": selection,
+                }
+                cfg = validate(BCTrainConfig, settings, "profile policy")
+                train_policy(cfg, policy, force=True)
+            if not is_complete(evaluation):
+                say(f"[tables policy {name}] evaluating ...")
+                settings = {
+                    **profile.eval.model_dump(),
+                    "task": task,
+                    "policy": str(policy),
+                    "image_size": profile.collect.image_size,
+                }
+                evaluate(validate(EvalConfig, settings, "profile eval"), evaluation, force=True)
+            table[variant][column] = read_json(evaluation / "report.json")["success_rate"]
+    return table
 
 
 def _cells(ours: dict, paper: dict | None, keys) -> list[list[str]]:
@@ -155,15 +219,41 @@ def write_tables(results: list[dict], out: Path) -> tuple[Path, Path]:
     out.mkdir(parents=True, exist_ok=True)
     with atomic_output(out / "tables.md", replace=True) as f:
         f.write(tables_markdown(results).encode())
-    paper = {"table5": PAPER_TABLE5, "table6": PAPER_TABLE6}
+    paper = {"table3": PAPER_TABLE3, "table5": PAPER_TABLE5, "table6": PAPER_TABLE6}
     with atomic_output(out / "tables.json", replace=True) as f:
         f.write(json.dumps({"runs": results, "paper": paper}, indent=2).encode())
     return out / "tables.md", out / "tables.json"
 
 
+def table3_markdown(results: list[dict]) -> str:
+    """Table 3 of the runs that have one: success (%) mean +- std over evaluation seeds,
+    the paper's in brackets."""
+    heads = ["BC", *(f"EIL({SYMBOLS[i]})" for i in INPUTS), "Oracle"]
+    lines = [
+        "### Table 3: success (%) by encoder inputs, policies with and without the gripper "
+        "state; paper in brackets",
+        "",
+        "| task | IL trained | " + " | ".join(heads) + " |",
+        "|---|---|" + "---|" * len(heads),
+    ]
+    for r in results:
+        if "table3" not in r:
+            continue
+        for variant, label in (("state", "w/ state"), ("image", "w/o state")):
+            paper = PAPER_TABLE3.get(r["task"], {}).get(variant, {})
+            cells = []
+            for c in TABLE3_COLUMNS:
+                s = r["table3"][variant][c]
+                ours = f"{100 * s['mean']:.1f} ± {100 * s['std']:.1f}"
+                cells.append(f"{ours} ({paper[c]})" if c in paper else ours)
+            lines.append(f"| {r['task']} | {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def tables_markdown(results: list[dict]) -> str:
-    """Tables 5 and 6 of every run, ours with the paper's in brackets."""
-    parts = []
+    """Tables 5 and 6 (and 3, where measured) of every run, ours with the paper's in
+    brackets."""
+    parts = [table3_markdown(results)] if any("table3" in r for r in results) else []
     for number, name, keys, heads in (
         (5, "table5", ("original", *INPUTS), ["original", *(SYMBOLS[i] for i in INPUTS)]),
         (6, "table6", ("original", *METHODS), ["original", "UVA", "DTW", "NN"]),
