@@ -459,7 +459,7 @@ class Pipeline:
                 for k, v in reports.items()
             },
             **alignments,
-            "alignment_quality": align["quality"]["overall"],
+            "alignment_quality": (align.get("quality") or {}).get("overall"),  # older runs: none
             "stage_seconds": self.timings,
         }
         self.folder.write_json("results.json", summary)
