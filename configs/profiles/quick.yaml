@@ -90,3 +90,7 @@ tasks:
       # 87.3 %, 1 (colour jitter only) 56.7 %. Mirrored frames too (--mirror): 80.7 % with
       # crop 0.8, 86.0 % with 0.95, no gain (docs/results.md)
       crop_scale: 0.95
+      # a higher learning rate: the same Oracle with 3e-4 succeeds in 87.3 % after 4500
+      # updates (84.0 % after 9000: it plateaus), with 1e-3 in 91.3 % (2000 updates: 55.3 %
+      # with 3e-4, 76.7 % with 1e-3)
+      lr: 1.0e-3
