@@ -241,7 +241,7 @@ def evaluations_table(folders: list[Path]) -> str:
     """One row per ``eil eval`` folder: what its policy was trained with and on (the
     training record of its report) and what it measured, the paper's Oracle beside."""
     head = ["evaluation", "task", "actions", "scenes", "trained on", "gripper state"]
-    head += ["augmentation", "updates"]
+    head += ["augmentation", "updates", "lr"]
     head += ["success (%)"]
     head += ["paper Oracle", "success at the end (%)", "min distance (cm)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -263,6 +263,7 @@ def evaluations_table(folders: list[Path]) -> str:
             _gripper_state(train) if train else "-",
             _augmentation(train) if train else "-",
             str(train.get("steps") or "-"),
+            f"{train['lr']:g}" if "lr" in train else "-",
             _pm(report.get("success_rate"), 100, 1),
             _paper(PAPER_SUCCESS.get(report["task"], {}).get("Oracle"), 1, 0),
             _pm(report.get("final_success_rate"), 100, 1),
