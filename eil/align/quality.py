@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydantic import ConfigDict, Field
+from scipy.spatial.distance import cdist
 
 from eil.align.uva import UVAConfig, uva_alignment
 from eil.config import Strict
@@ -91,21 +92,7 @@ def frame_support(embeddings: list[np.ndarray], config: QualityConfig) -> list[n
         others = np.array([j for j in range(k) if j != i])
         if len(others) > config.others:
             others = np.sort(rng.choice(others, config.others, replace=False))
-        sq = (e**2).sum(1)
-        nearest.append(
-            np.stack(
-                [
-                    np.sqrt(
-                        np.maximum(
-                            sq[:, None] - 2 * e @ embeddings[j].T + (embeddings[j] ** 2).sum(1),
-                            0.0,
-                        )
-                    ).min(1)
-                    for j in others
-                ],
-                axis=1,
-            )
-        )
+        nearest.append(np.stack([cdist(e, embeddings[j]).min(1) for j in others], axis=1))
     scale = float(np.median(np.concatenate([d.ravel() for d in nearest])))
     return [(d <= config.ratio * scale).mean(1) >= config.quorum for d in nearest]
 
