@@ -30,9 +30,11 @@ def synthetic_demos(
     seed: int = 0,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """``k`` demos of about ``length`` task frames (+- ``length_jitter``) and, if
-    ``excursion`` > 0, one excursion of that many frames at the start, middle, end or a
-    random place (``where``): the embedding leaves the curve along a random direction and
-    comes back. Returns (embeddings, extraneous labels)."""
+    ``excursion`` > 0, one extraneous stretch of that many frames at the start, middle, end or
+    a random place (``where``): the embedding leaves the curve along a random direction and
+    comes back. With ``where="goback"`` (in the middle) it instead retraces the curve to an
+    earlier task state and forward again, every frame of it a repeat of some task frame's
+    progress. Returns (embeddings, extraneous labels)."""
     rng = np.random.default_rng(seed + 1)
     curve = progress_curve(dim, seed)
     embs, labels = [], []
@@ -41,14 +43,21 @@ def synthetic_demos(
         task = curve(np.linspace(0, 1, n))
         label = np.zeros(n, bool)
         if excursion > 0:
-            at = {"start": 0, "end": n, "middle": n // 2}.get(where)
+            at = {"start": 0, "end": n, "middle": n // 2, "goback": n // 2}.get(where)
             if at is None:
                 at = int(rng.integers(1, n))
-            direction = rng.normal(size=dim)
-            direction /= np.linalg.norm(direction)
-            bump = np.sin(np.linspace(0, np.pi, excursion + 2)[1:-1])[:, None]
-            base = task[min(at, n - 1)]
-            away = base + 0.8 * bump * direction  # ~0.8 off the curve at its farthest
+            if where == "goback":
+                # the task frames at-u..at-1 are done, undone on the way back, and redone
+                undone = excursion // 2 + 1
+                at -= undone
+                first = np.arange(at, at + undone)
+                away = task[np.concatenate([first, first[-2::-1]])[:excursion]]
+            else:
+                direction = rng.normal(size=dim)
+                direction /= np.linalg.norm(direction)
+                bump = np.sin(np.linspace(0, np.pi, excursion + 2)[1:-1])[:, None]
+                base = task[min(at, n - 1)]
+                away = base + 0.8 * bump * direction  # ~0.8 off the curve at its farthest
             task = np.concatenate([task[:at], away, task[at:]])
             label = np.concatenate([label[:at], np.ones(excursion, bool), label[at:]])
         embs.append((task + noise * rng.normal(size=task.shape)).astype(np.float32))

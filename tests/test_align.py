@@ -7,6 +7,7 @@ from eil import EilError
 from eil.align import dtw, nn, uva, uva_alignment
 from eil.align.metrics import selection_metrics
 from eil.align.reference import dtw_path
+from eil.align.uva import FEW_DEMOS, few_demos_warning
 
 
 def _scores(keep, labels):
@@ -15,7 +16,7 @@ def _scores(keep, labels):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-@pytest.mark.parametrize("where", ["middle", "random"])
+@pytest.mark.parametrize("where", ["middle", "random", "goback"])
 def test_uva_drops_excursions_and_keeps_the_task(seed, where):
     embs, labels = synthetic_demos(20, where=where, seed=seed)
     recall, kept = _scores(uva(embs), labels)
@@ -45,11 +46,11 @@ def test_uva_excursions_at_the_edges(where):
 
 
 @pytest.mark.parametrize("k", [3, 10])
-@pytest.mark.parametrize("where", ["start", "end", "random"])
+@pytest.mark.parametrize("where", ["start", "end", "random", "goback"])
 def test_uva_on_small_demo_sets(where, k):
     """A handful of demos, the stretch where real demos have it (fumbling before starting,
-    after finishing, or anywhere): at most 5 % extraneous left, at least 85 % of the task
-    kept (70 % with 3 demos), over five datasets."""
+    after finishing, anywhere, or going back to redo a stretch): at most 5 % extraneous
+    left, at least 85 % of the task kept (70 % with 3 demos), over five datasets."""
     for seed in range(5):
         embs, labels = synthetic_demos(k, where=where, seed=seed)
         m = selection_metrics(uva(embs), labels)["overall"]
@@ -57,10 +58,30 @@ def test_uva_on_small_demo_sets(where, k):
         assert m["task_kept"] >= (0.70 if k == 3 else 0.85), (seed, m)
 
 
+def test_uva_keeps_the_pass_a_demo_resumed_from():
+    """A demo that goes back to an earlier state and redoes the stretch holds each of those
+    states twice or three times. A causal walk can always move on to a later copy and never
+    back to an earlier one, so it keeps the last pass, the one the demo went on from: the
+    undone pass and the way back are dropped, as a person cutting the demo would."""
+    embs, labels = synthetic_demos(10, where="goback", seed=6)
+    undone, redone = [], []
+    for k, lab in zip(uva(embs), labels, strict=True):
+        extraneous = np.flatnonzero(lab)
+        undone.append(k[extraneous])
+        redone.append(k[extraneous[-1] + 1 : extraneous[-1] + 1 + len(extraneous) // 2])
+    undone, redone = np.concatenate(undone).mean(), np.concatenate(redone).mean()
+    assert undone <= 0.2 and redone >= 0.8, (undone, redone)
+
+
 def test_uva_with_two_demos():
     embs, labels = synthetic_demos(2, where="middle", seed=5)
     recall, kept = _scores(uva(embs), labels)
     assert recall >= 0.75 and kept >= 0.9, (recall, kept)
+
+
+def test_few_demos_get_a_warning():
+    assert "UVA on 2 demos" in few_demos_warning(2)
+    assert few_demos_warning(FEW_DEMOS) is None
 
 
 def test_uva_single_demo_is_a_clear_error():
@@ -368,3 +389,17 @@ def test_video_washes_out_the_frames_a_selection_dropped():
     assert (centre[1] == 0).all() and (centre[0] > 150).all() and (centre[2] > 150).all()
     assert (out[1, 0, 4] == RED).all() and (out[2, 0, 4] == RED).all()  # labels framed
     assert (out[0, 0, 4] == 255).all()  # no label: the white margin
+
+
+def test_align_warns_when_too_few_demos_vote(tmp_path, eil_cli):
+    from eil.stages.collect import collect, make_config
+
+    two = collect(make_config("reach", episodes=2, image_size=16), tmp_path / "two.h5")
+    emb = _embeddings_for(two, tmp_path / "e.npz")
+    r = eil_cli("align", "--data", two, "--embeddings", emb, "--out", tmp_path / "run")
+    assert r.returncode == 0, r.stderr
+    assert "warning: UVA on 2 demos" in r.stderr, r.stderr
+    import json
+
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    assert report["warnings"] == [few_demos_warning(2)]

@@ -127,6 +127,21 @@ class UVAConfig(Strict):
 PAPER_UVA = UVAConfig(wait=False, gap_ratio=0.0, stop_ratio=None, lookahead=None, max_voters=None)
 
 
+# Fewer demos than this, and a demo's vote is the single proposal of the one other demo: an
+# extraneous match is never outvoted. UVA still runs, with a warning.
+FEW_DEMOS = 3
+
+
+def few_demos_warning(k: int) -> str | None:
+    """What to warn a user aligning ``k`` demos with UVA, or None when ``k`` is enough."""
+    if k >= FEW_DEMOS:
+        return None
+    return (
+        f"UVA on {k} demos: each demo's vote is the other demo's single proposal, so an "
+        f"extraneous match is never outvoted; align {FEW_DEMOS} or more demos together"
+    )
+
+
 @dataclass
 class _Walk:
     """The lockstep walk's state: padded embeddings, each demo's current frame, the voters'

@@ -3,6 +3,7 @@ pictures, in a run folder. Used by ``eil align`` and ``eil run``."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import get_args
 
@@ -14,7 +15,7 @@ from eil.align.metrics import format_table, selection_metrics
 from eil.align.plot import plot_alignment
 from eil.align.quality import quality_line, selection_quality
 from eil.align.reference import dtw_alignment, nn_alignment
-from eil.align.uva import UVAConfig, uva_alignment
+from eil.align.uva import UVAConfig, few_demos_warning, uva_alignment
 from eil.choices import AlignMethod
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
@@ -81,8 +82,12 @@ def align(
         raise EilError("--method uva uses no reference; drop --reference")
     data = Path(data)
     embs = _embed(data, embeddings, encoder, reference)
+    warnings = []
     if method == "uva":
         uva = uva or UVAConfig()
+        warnings = [w for w in [few_demos_warning(len(embs))] if w]
+        for w in warnings:
+            print(f"warning: {w}", file=sys.stderr)
         alignment = uva_alignment(embs, uva)
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
@@ -101,6 +106,7 @@ def align(
         "demos": len(embs),
         "kept_frames": int(sum(k.sum() for k in alignment.keep)),
         "frames": int(sum(len(k) for k in alignment.keep)),
+        "warnings": warnings,
     }
     # label-free: what a user without labels judges the selection by (eil/align/quality.py)
     report["quality"] = quality.summary(alignment.keep)
