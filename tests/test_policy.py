@@ -470,6 +470,12 @@ def test_pipeline_end_to_end_tiny(tmp_path, eil_cli):
     assert set(results["methods"]) == {"Random", "BC", "EIL", "Oracle"}
     assert all("final_success_rate" in m for m in results["methods"].values())  # Reach
     assert "success at the end (%)" in table
+    # the tiny profile's two sets of UVA options, scored without labels, the best kept
+    report = json.loads((out / "align/report.json").read_text())
+    tried = report["candidates"]
+    assert [c["options"]["normalize"] for c in tried] == ["none", "demo"]
+    best = max(tried, key=lambda c: c["score"])
+    assert report["options"] == best["options"] and "metrics" in best, tried
     # EIL trained on what UVA kept, BC on everything
     eil = json.loads((out / "policies/eil/metrics.json").read_text())["train_frames"]
     bc = json.loads((out / "policies/bc/metrics.json").read_text())["train_frames"]

@@ -19,6 +19,8 @@ temporal:
   steps: 5
   hidden: 8
 align: {}
+# two sets of UVA options, chosen between by the label-free score (eil/align/choose.py)
+align_candidates: [{}, {normalize: demo}]
 policy:
   backbone: conv
   epochs: 1

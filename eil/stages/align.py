@@ -10,12 +10,13 @@ from typing import get_args
 import numpy as np
 
 from eil import EilError
+from eil.align.choose import choose
 from eil.align.files import load_embeddings, save_selection
 from eil.align.metrics import format_table, selection_metrics
 from eil.align.plot import plot_alignment
 from eil.align.quality import quality_line, selection_quality
 from eil.align.reference import dtw_alignment, nn_alignment
-from eil.align.uva import UVAConfig, few_demos_warning, uva_alignment
+from eil.align.uva import UVAConfig, few_demos_warning
 from eil.choices import AlignMethod
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
@@ -60,6 +61,28 @@ def reference_embedding(reference: Path, episode: int, encoder: Path | None) -> 
     return demos[episode]
 
 
+def _uva(embs, uva: UVAConfig, candidates: list[UVAConfig] | None, labels) -> tuple:
+    """UVA with ``uva``, or with the best of ``candidates`` by the label-free score
+    (``eil/align/choose.py``): (options, alignment, quality, what each candidate scored;
+    labels, where every demo has them, score each candidate beside it)."""
+    best, tried = choose(embs, candidates or [uva])
+    records = [
+        {
+            "options": c.options.model_dump(),
+            "score": c.score,
+            "quality": c.summary["overall"],
+            **(
+                {"metrics": selection_metrics(c.alignment.keep, labels)["overall"]}
+                if labels
+                else {}
+            ),
+        }
+        for c in tried
+    ]
+    chosen = tried[best]
+    return chosen.options, chosen.alignment, chosen.quality, records if candidates else []
+
+
 def align(
     data: Path,
     out: Path,
@@ -71,9 +94,11 @@ def align(
     reference_episode: int = 0,
     force: bool = False,
     uva: UVAConfig | None = None,
+    candidates: list[UVAConfig] | None = None,
 ) -> dict:
     """Align ``data`` and write selection.npz, report.json, alignment.png into ``out``;
-    ``uva``: UVA's options (default ones if None)."""
+    ``uva``: UVA's options (default ones if None), or ``candidates``: sets of them to choose
+    between without labels."""
     if method not in METHODS:
         raise EilError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     if method != "uva" and reference is None:
@@ -82,19 +107,19 @@ def align(
         raise EilError("--method uva uses no reference; drop --reference")
     data = Path(data)
     embs = _embed(data, embeddings, encoder, reference)
-    warnings = []
+    with Dataset(data) as ds:
+        labels = [ep.extraneous for ep in ds]
+    labels = labels if all(lab is not None for lab in labels) else None
+    tried, warnings = [], []
     if method == "uva":
-        uva = uva or UVAConfig()
         warnings = [w for w in [few_demos_warning(len(embs))] if w]
         for w in warnings:
             print(f"warning: {w}", file=sys.stderr)
-        alignment = uva_alignment(embs, uva)
+        uva, alignment, quality, tried = _uva(embs, uva or UVAConfig(), candidates, labels)
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
         alignment = (nn_alignment if method == "nn" else dtw_alignment)(embs, ref)
-    with Dataset(data) as ds:
-        labels = [ep.extraneous for ep in ds]
-    quality = selection_quality(embs, alignment.keep, uva if method == "uva" else None)
+        quality = selection_quality(embs, alignment.keep)
     report = {
         "method": method,
         "options": uva.model_dump() if method == "uva" else {},
@@ -107,10 +132,12 @@ def align(
         "kept_frames": int(sum(k.sum() for k in alignment.keep)),
         "frames": int(sum(len(k) for k in alignment.keep)),
         "warnings": warnings,
+        # label-free: what a user without labels judges the selection by (eil/align/quality.py)
+        "quality": quality.summary(alignment.keep),
     }
-    # label-free: what a user without labels judges the selection by (eil/align/quality.py)
-    report["quality"] = quality.summary(alignment.keep)
-    if all(lab is not None for lab in labels):
+    if tried:
+        report["candidates"] = tried
+    if labels:
         report["metrics"] = selection_metrics(alignment.keep, labels)
     with RunDir(out, force=force, inputs=(data, embeddings, encoder, reference)) as run:
         save_selection(
@@ -120,7 +147,7 @@ def align(
         plot_alignment(
             alignment,
             run.file("alignment.png"),
-            labels if "metrics" in report else None,
+            labels,
             title=f"{method.upper()} on {data.name}",
             quality=quality,
         )

@@ -26,6 +26,7 @@ from typing import Any, Literal
 from pydantic import Field, model_validator
 
 from eil import EilError
+from eil.align.choose import candidate_options
 from eil.align.uva import UVAConfig
 from eil.choices import ActionKind, Until
 from eil.config import CONFIG_DIR, TASK_CONFIGS, Strict, read_yaml, settings_of, validate
@@ -88,6 +89,9 @@ class Profile(Strict):
     embed: EmbedSettings = EmbedSettings()
     temporal: TemporalSettings | None = None  # None: no temporal head (UVA aligns frames)
     align: UVAConfig = UVAConfig()
+    # sets of UVA options, each over ``align``, to choose between by the label-free score
+    # (eil/align/choose.py); empty: ``align`` alone
+    align_candidates: list[dict[str, Any]] = []
     policy: PolicySettings = PolicySettings()
     eval: EvalSettings = EvalSettings()
     # per action space, per stage: settings for runs that collect in that space (applied
@@ -101,6 +105,7 @@ class Profile(Strict):
         unknown = sorted(set(self.tasks) - set(TASK_CONFIGS))
         if unknown:
             raise ValueError(f"tasks: unknown task(s) {unknown} (known: {sorted(TASK_CONFIGS)})")
+        candidate_options(self.align, self.align_candidates)  # refused now, not at align
         # each task's and space's settings checked now, not when they run (a resolved
         # profile has neither, and is not resolved again)
         if self.tasks or self.spaces:
@@ -410,6 +415,9 @@ class Pipeline:
                     embeddings=self.path(f"embeddings{suffix}.npz"),
                     force=True,
                     uva=self.profile.align,
+                    candidates=candidate_options(self.profile.align, self.profile.align_candidates)
+                    if self.profile.align_candidates
+                    else None,
                 ),
             )
 

@@ -1,0 +1,74 @@
+"""Choosing between sets of UVA options without labels.
+
+A profile (or a user) may offer several sets of UVA options for the same embeddings, say
+with and without per-demo normalisation. Each is run, and the one with the best label-free
+score (``eil/align/quality.py``) is kept:
+
+    score = supported_kept - unsupported_kept_share - (1 - stability)
+
+the estimated share of task frames kept, less the estimated share of extraneous frames
+left, less the instability of the selection over subsets of the demos. Each term is a share
+in [0, 1] and counts alike: a set of options that drops a tenth more of the task, leaves a
+tenth more unsupported frames, or keeps a tenth different frames when a quarter of the
+demos is left out, loses as much. Ties go to the earlier set. The same rule serves a user's
+unlabelled real-robot demos; where labels exist they score every candidate in the report,
+never choose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from eil import EilError
+from eil.align.quality import Quality, QualityConfig, selection_quality
+from eil.align.uva import Alignment, UVAConfig, uva_alignment
+from eil.config import validate
+
+
+@dataclass
+class Candidate:
+    """One set of options, what it selected, and how that selection scores without labels."""
+
+    options: UVAConfig
+    alignment: Alignment
+    quality: Quality
+    summary: dict  # Quality.summary of the selection
+    score: float
+
+
+def label_free_score(overall: dict) -> float:
+    """The module docstring's score of a selection's overall label-free figures."""
+    stability = overall.get("stability", 1.0)
+    return overall["supported_kept"] - overall["unsupported_kept_share"] - (1.0 - stability)
+
+
+def candidate_options(base: UVAConfig, candidates: list[dict]) -> list[UVAConfig]:
+    """Each candidate's options over ``base`` (the base alone when there are none)."""
+    merged = [
+        validate(UVAConfig, {**base.model_dump(), **c}, f"align candidate {i}")
+        for i, c in enumerate(candidates)
+    ]
+    if len({m for m in merged}) < len(merged):
+        raise EilError("align candidates: two of them are the same set of UVA options")
+    return merged or [base]
+
+
+def choose(
+    embeddings: list[np.ndarray],
+    options: list[UVAConfig],
+    quality: QualityConfig | None = None,
+) -> tuple[int, list[Candidate]]:
+    """UVA with each set of ``options``: (the index of the best-scoring one, every
+    candidate)."""
+    if not options:
+        raise EilError("no UVA options to choose between")
+    out = []
+    for o in options:
+        alignment = uva_alignment(embeddings, o)
+        q = selection_quality(embeddings, alignment.keep, o, quality)
+        summary = q.summary(alignment.keep)
+        out.append(Candidate(o, alignment, q, summary, label_free_score(summary["overall"])))
+    best = int(np.argmax([c.score for c in out]))  # the first of equal scores
+    return best, out
