@@ -419,6 +419,8 @@ def _check_results_page(run, tmp_path, eil_cli, results):
     assert "](run/align/alignment.png)" in text  # the figure, linked from the page's folder
     quality = results["alignment_quality"]
     assert f"| {100 * quality['supported_kept']:.1f} % | {quality['stability']:.2f} |" in text
+    assert "UVA options chosen between without labels" in text and "(chosen) |" in text
+    assert "| normalize demo" in text or "| **normalize demo** (chosen)" in text, text
     summary = readme.read_text()
     assert "old" not in summary and "intro" in summary and "rest" in summary
     assert "| reach (tiny) | " in summary and "(85)" in summary

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from eil import EilError
-from eil.align.uva import PAPER_UVA
+from eil.align.uva import PAPER_UVA, UVAConfig
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.run import Profile, stored_profile
@@ -113,6 +113,43 @@ def alignment_table(task: str, overall: dict, quality: dict | None = None) -> st
     )
 
 
+def candidates_table(report: dict) -> str:
+    """The sets of UVA options an align stage chose between (``eil/align/choose.py``): each
+    one's label-free score and figures, and beside them what the labels say of it ("" when
+    it had none to choose between)."""
+    tried = report.get("candidates") or []
+    if not tried:
+        return ""
+    base = tried[0]["options"]
+    lines = [
+        "UVA options chosen between without labels (the label metrics only score):\n",
+        "| options | label-free score | est. extraneous after | est. task kept | stability "
+        "| extraneous after (labels) | task kept (labels) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for c in tried:
+        diff = {k: v for k, v in c["options"].items() if v != base[k]}
+        name = ", ".join(f"{k} {v}" for k, v in diff.items()) or "the first"
+        if c["options"] == report["options"]:
+            name = f"**{name}** (chosen)"
+        q, m = c["quality"], c.get("metrics")
+        labelled = (
+            [f"{100 * m['extraneous_share_after']:.1f} %", f"{100 * m['task_kept']:.1f} %"]
+            if m
+            else ["-", "-"]
+        )
+        row = [
+            name,
+            f"{c['score']:.3f}",
+            f"{100 * q['unsupported_kept_share']:.1f} %",
+            f"{100 * q['supported_kept']:.1f} %",
+            f"{q['stability']:.2f}" if "stability" in q else "-",
+            *labelled,
+        ]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n\n"
+
+
 def differences(profile: Profile, train_seeds: int = 1) -> list[str]:
     """Where this run's setting differs from the paper's, and why, read from its settings
     (and the number of policies it trained per method)."""
@@ -193,6 +230,12 @@ def _picture(folder: Path, page_dir: Path | None) -> str:
     return f"![UVA alignment, extraneous frames shaded]({rel})\n\n"
 
 
+def _align_report(folder: Path) -> dict:
+    """The run's align/report.json ({} where there is none)."""
+    path = Path(folder) / "align" / "report.json"
+    return read_json(path) if path.is_file() else {}
+
+
 def _run_info(folder: Path) -> tuple[dict, Profile]:
     """A run folder's pipeline.json, and the profile it records."""
     path = Path(folder) / "pipeline.json"
@@ -209,6 +252,9 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     info, profile = _run_info(folder)
     task = results["task"]
     made = (read_marker(folder) or {}).get("created", "?")
+    align = _align_report(folder)
+    if align.get("candidates"):  # the options UVA ran with are the chosen candidate's
+        profile = profile.model_copy(update={"align": UVAConfig(**align["options"])})
     bullets = "\n".join(f"- {d}" for d in differences(profile, results.get("train_seeds", 1)))
     return (
         f"## {task.capitalize()} ({profile.name} profile, {profile.collect.action_space} "
@@ -218,6 +264,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
         f"{method_table(task, results['methods'])}\n\n"
         f"{alignment_table(task, results['alignment'], results.get('alignment_quality'))}\n\n"
+        f"{candidates_table(align)}"
         f"{_picture(folder, page_dir)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
     )
