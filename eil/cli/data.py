@@ -1,4 +1,4 @@
-"""`eil collect`, `eil info`, `eil video`: datasets."""
+"""`eil collect`, `eil info`, `eil video`, `eil export`: datasets."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from eil import EilError
-from eil.choices import ActionKind, CameraName, Render, TaskName, TeleopName
+from eil.choices import ActionKind, CameraName, ExportFormat, Render, TaskName, TeleopName
 from eil.cli import LazyBar, app
 
 
@@ -153,3 +153,24 @@ def video(
 
     write_video(path, episode, out, fps=fps, force=force, selection=selection)
     print(f"wrote {out}")
+
+
+@app.command()
+def export(
+    data: Path = typer.Option(..., "--data", help="eil dataset (.h5)"),
+    out: Path = typer.Option(..., "--out", help="file to write (.hdf5)"),
+    fmt: ExportFormat = typer.Option("robomimic", "--format", help="the layout to write"),
+    selection: Path = typer.Option(None, help="selection.npz of --data: its kept frames only"),
+    all_frames: bool = typer.Option(
+        False, "--all-frames", help="with --selection: every frame, and its extraneous_pred"
+    ),
+    force: bool = typer.Option(False, "--force", help="replace an earlier export at --out"),
+) -> None:
+    """Export a dataset (cleaned by a selection, or whole) in robomimic's HDF5 layout:
+    data/demo_i/{obs/*, actions, rewards, dones}, units in the attributes."""
+    from eil.stages.export import export as run_export
+
+    written = run_export(data, out, selection, all_frames=all_frames, force=force)
+    skipped = written["demos_left_out"]
+    note = f"; demos with no kept frame left out: {skipped}" if skipped else ""
+    print(f"{out}: {fmt}, {written['demos']} demos, {written['frames']} frames{note}")
