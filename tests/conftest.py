@@ -22,3 +22,15 @@ def eil_cli(monkeypatch, capsys):
     from cli_runner import run_in_process
 
     return lambda *args, cwd=None: run_in_process(monkeypatch, capsys, *args, cwd=cwd)
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tmp_path_factory):
+    """One ``eil run --task reach --profile tiny`` folder for the tests that read a whole
+    run (run in a subprocess, as a user runs it); a test that adds to it keeps it whole."""
+    from cli_runner import run_eil
+
+    out = tmp_path_factory.mktemp("tiny") / "run"
+    r = run_eil("run", "--task", "reach", "--profile", "tiny", "--out", out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return out

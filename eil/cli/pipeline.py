@@ -112,3 +112,17 @@ def tables(
     md, js = write_tables(results, out)
     print(tables_markdown(results))
     print(f"wrote {md}, {js}")
+
+
+@app.command("report")
+def report(
+    folder: Path = typer.Argument(..., help="an eil run or eil align folder"),
+    out: Path = typer.Option(None, "--out", help="HTML file (default FOLDER/report.html)"),
+    force: bool = typer.Option(False, "--force", help="replace an earlier report at --out"),
+) -> None:
+    """One self-contained HTML page of a run or an alignment: results beside the paper's,
+    the alignment figure, each demo's frames with the dropped ones marked, rollouts and
+    training curves."""
+    from eil.stages.report import report as write_report
+
+    print(f"wrote {write_report(folder, out, force)}")

@@ -129,7 +129,7 @@ def candidates_table(report: dict) -> str:
     ]
     for c in tried:
         diff = {k: v for k, v in c["options"].items() if v != base[k]}
-        name = ", ".join(f"{k} {v}" for k, v in diff.items()) or "the first"
+        name = ", ".join(f"{k} {v}" for k, v in diff.items()) or "the first candidate"
         if c["options"] == report["options"]:
             name = f"**{name}** (chosen)"
         q, m = c["quality"], c.get("metrics")
