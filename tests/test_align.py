@@ -4,7 +4,7 @@ from synthetic_demos import synthetic_demos
 from uva_naive import uva_loop
 
 from eil import EilError
-from eil.align import dtw, nn, uva, uva_alignment
+from eil.align import UVAConfig, dtw, nn, uva, uva_alignment
 from eil.align.metrics import selection_metrics
 from eil.align.reference import dtw_path
 from eil.align.uva import FEW_DEMOS, few_demos_warning
@@ -403,3 +403,30 @@ def test_align_warns_when_too_few_demos_vote(tmp_path, eil_cli):
 
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["warnings"] == [few_demos_warning(2)]
+
+
+@pytest.mark.parametrize("where", ["middle", "random", "end", "goback"])
+def test_new_demos_placed_against_an_alignment_come_close_to_aligning_all(where):
+    """20 new demos walked through the path of 40 aligned ones: no more extraneous frames
+    left than aligning all 60 together (+1 point), and at least 92 % of their task kept
+    (together: 98-99.7 %)."""
+    from eil.align.uva import uva_against
+
+    embs, labels = synthetic_demos(60, where=where, seed=1)
+    old = uva_alignment(embs[:40])
+    placed = selection_metrics(
+        uva_against(embs[40:], old.references, old.scale, UVAConfig()).keep, labels[40:]
+    )["overall"]
+    together = selection_metrics(uva_alignment(embs).keep[40:], labels[40:])["overall"]
+    assert placed["extraneous_share_after"] <= together["extraneous_share_after"] + 0.01
+    assert placed["task_kept"] >= 0.92, (placed, together)
+
+
+def test_against_refuses_references_of_another_width():
+    from eil.align.uva import refine, uva_against
+
+    embs, _ = synthetic_demos(3)
+    with pytest.raises(EilError, match="another encoder"):
+        uva_against(embs, np.zeros((5, 7), np.float32), 1.0, UVAConfig())
+    r = refine(np.array([[0.0], [1.0], [3.0]], np.float32), 2)
+    np.testing.assert_allclose(r[:, 0], [0, 0.5, 1, 2, 3])

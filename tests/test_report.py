@@ -70,3 +70,28 @@ def test_report_in_a_real_browser(tiny_run, tmp_path, eil_cli):
     pixels = iio.imread(shot)[..., :3].astype(float)
     assert pixels.shape[:2] == (1600, 1200)
     assert pixels.std() > 20 and (pixels.mean(-1) < 128).mean() > 0.01  # text, tables, frames
+
+
+def test_filter_places_new_demos_against_a_runs_alignment(tiny_run, tmp_path, eil_cli):
+    """eil filter: new demos embedded with the run's encoder, walked through its UVA path,
+    written as eil align writes (a page of it too); refused against an alignment of given
+    embeddings, which has no encoder for the new demos."""
+    import json
+
+    from eil.stages.collect import collect, make_config
+
+    new = collect(make_config("reach", episodes=3, image_size=32, seed=77), tmp_path / "n.h5")
+    r = eil_cli("filter", "--aligned", tiny_run, "--data", new, "--out", tmp_path / "f")
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "f" / "report.json").read_text())
+    assert report["demos"] == 3 and report["placed_against"].endswith("align")
+    assert report["options"] == json.loads((tiny_run / "align/report.json").read_text())["options"]
+    assert "metrics" in report and (tmp_path / "f" / "alignment.png").is_file()
+    r = eil_cli("report", tmp_path / "f")  # an align folder's page
+    assert r.returncode == 0, r.stderr
+    data, embeddings = tiny_run / "data/extraneous.h5", tiny_run / "embeddings.npz"
+    r = eil_cli("align", "--data", data, "--embeddings", embeddings, "--out", tmp_path / "a")
+    assert r.returncode == 0, r.stderr
+    r = eil_cli("filter", "--aligned", tmp_path / "a", "--data", new, "--out", tmp_path / "g")
+    assert r.returncode == 2 and "no encoder to embed new demos" in r.stderr, r.stderr
+    assert not (tmp_path / "g").exists()

@@ -1,4 +1,4 @@
-"""`eil align`: keep masks from embeddings."""
+"""`eil align`, `eil filter`: keep masks from embeddings."""
 
 from __future__ import annotations
 
@@ -66,5 +66,22 @@ def align(
         force=force,
         uva=uva,
     )
+    print(report_table(report))
+    print(f"wrote {out}/selection.npz, report.json, alignment.png")
+
+
+@app.command("filter")
+def filter_new(
+    aligned: Path = typer.Option(..., "--aligned", help="an eil run or eil align folder (UVA)"),
+    data: Path = typer.Option(..., "--data", help="new demos (.h5) of the same task"),
+    out: Path = typer.Option(..., "--out", help="run folder for their selection"),
+    force: bool = typer.Option(False, "--force"),
+) -> None:
+    """Select the frames of new demos against an existing UVA alignment (its encoder, its
+    path of references, its options) without aligning the old demos again."""
+    from eil.stages.align import report_table
+    from eil.stages.filter import filter_demos
+
+    report = filter_demos(aligned, data, out, force)
     print(report_table(report))
     print(f"wrote {out}/selection.npz, report.json, alignment.png")

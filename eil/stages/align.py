@@ -20,6 +20,7 @@ from eil.align.uva import UVAConfig, few_demos_warning
 from eil.choices import AlignMethod
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
+from eil.files import atomic_output
 from eil.runs import RunDir
 
 METHODS = get_args(AlignMethod)
@@ -128,27 +129,43 @@ def align(
         "encoder": str(encoder) if encoder else None,
         "reference": str(reference) if reference else None,
         "reference_episode": reference_episode if reference else None,
-        "demos": len(embs),
-        "kept_frames": int(sum(k.sum() for k in alignment.keep)),
-        "frames": int(sum(len(k) for k in alignment.keep)),
         "warnings": warnings,
-        # label-free: what a user without labels judges the selection by (eil/align/quality.py)
-        "quality": quality.summary(alignment.keep),
     }
     if tried:
         report["candidates"] = tried
+    inputs = (data, embeddings, encoder, reference)
+    return write_alignment(out, data, alignment, quality, labels, report, inputs, force)
+
+
+def write_alignment(out, data, alignment, quality, labels, report, inputs, force) -> dict:
+    """An alignment's folder: selection.npz, report.json (``report`` completed with the
+    counts, the label-free quality and, where there are labels, their metrics),
+    alignment.png and, for UVA, its path of references (references.npz, what ``eil
+    filter`` places new demos against)."""
+    method = report["method"]
+    report = {
+        **report,
+        "demos": len(alignment.keep),
+        "kept_frames": int(sum(k.sum() for k in alignment.keep)),
+        "frames": int(sum(len(k) for k in alignment.keep)),
+        # label-free: what a user without labels judges the selection by (eil/align/quality.py)
+        "quality": quality.summary(alignment.keep),
+    }
     if labels:
         report["metrics"] = selection_metrics(alignment.keep, labels)
-    with RunDir(out, force=force, inputs=(data, embeddings, encoder, reference)) as run:
+    with RunDir(out, force=force, inputs=inputs) as run:
         save_selection(
             run.file("selection.npz"), alignment.keep, data, method, report["quality"]["overall"]
         )
+        if alignment.references is not None:
+            with atomic_output(run.file("references.npz"), replace=True) as f:
+                np.savez(f, references=alignment.references, scale=alignment.scale)
         run.write_json("report.json", report)
         plot_alignment(
             alignment,
             run.file("alignment.png"),
             labels,
-            title=f"{method.upper()} on {data.name}",
+            title=f"{method.upper()} on {Path(data).name}",
             quality=quality,
         )
         run.log(f"aligned {data} with {method}: kept {report['kept_frames']}/{report['frames']}")
