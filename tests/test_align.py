@@ -405,28 +405,28 @@ def test_align_warns_when_too_few_demos_vote(tmp_path, eil_cli):
     assert report["warnings"] == [few_demos_warning(2)]
 
 
-@pytest.mark.parametrize("where", ["middle", "random", "end", "goback"])
-def test_new_demos_placed_against_an_alignment_come_close_to_aligning_all(where):
-    """20 new demos walked through the path of 40 aligned ones: no more extraneous frames
-    left than aligning all 60 together (+1 point), and at least 92 % of their task kept
-    (together: 98-99.7 %)."""
-    from eil.align.uva import uva_against
+@pytest.mark.parametrize("where", ["middle", "random", "start", "end", "goback"])
+def test_new_demos_joined_to_an_alignment_come_close_to_aligning_all_together(where):
+    """20 new demos joined to the walk of 40 aligned ones (which replay theirs): as few
+    extraneous frames left as aligning all 60 together (+0.5 point), and at least 92 % of
+    their task frames kept (together 98-99 %: on these noisy synthetic paths the new demos
+    skip a frame now and then; Reach's 20 new demos joined to a quick run: 93.4 % against
+    93.5 %)."""
+    from eil.align.uva import uva_join
 
     embs, labels = synthetic_demos(60, where=where, seed=1)
     old = uva_alignment(embs[:40])
-    placed = selection_metrics(
-        uva_against(embs[40:], old.references, old.scale, UVAConfig()).keep, labels[40:]
-    )["overall"]
+    paths = list(zip(old.steps, old.frames, old.distances, strict=True))
+    joined = uva_join(embs[:40], paths, embs[40:], UVAConfig())
+    joined = selection_metrics(joined.keep, labels[40:])["overall"]
     together = selection_metrics(uva_alignment(embs).keep[40:], labels[40:])["overall"]
-    assert placed["extraneous_share_after"] <= together["extraneous_share_after"] + 0.01
-    assert placed["task_kept"] >= 0.92, (placed, together)
+    assert joined["extraneous_share_after"] <= together["extraneous_share_after"] + 0.005
+    assert joined["task_kept"] >= 0.92, (joined, together)
 
 
-def test_against_refuses_references_of_another_width():
-    from eil.align.uva import refine, uva_against
+def test_join_refuses_paths_that_do_not_fit():
+    from eil.align.uva import uva_join
 
-    embs, _ = synthetic_demos(3)
-    with pytest.raises(EilError, match="another encoder"):
-        uva_against(embs, np.zeros((5, 7), np.float32), 1.0, UVAConfig())
-    r = refine(np.array([[0.0], [1.0], [3.0]], np.float32), 2)
-    np.testing.assert_allclose(r[:, 0], [0, 0.5, 1, 2, 3])
+    embs, _ = synthetic_demos(4)
+    with pytest.raises(EilError, match="3 recorded paths for 2 old demos"):
+        uva_join(embs[:2], [(np.zeros(1), np.zeros(1), np.zeros(1))] * 3, embs[2:], UVAConfig())

@@ -52,7 +52,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydantic import ConfigDict, Field
-from scipy.spatial.distance import cdist
 
 from eil import EilError
 from eil.choices import UVANormalize, UVAReference
@@ -63,16 +62,12 @@ from eil.config import Strict, validate
 class Alignment:
     """Result of an alignment: per demo the keep mask, and the matched path: ``steps[i]``
     (reference progress: UVA round or reference frame) against ``frames[i]`` (frame index),
-    with the embedding distance of each match. UVA also gives its path of virtual
-    references, one a round (the first at round 1), and the distance scale of its rules:
-    what new demos are walked against (``uva_against``)."""
+    with the embedding distance of each match."""
 
     keep: list[np.ndarray]  # (T_i,) bool
     steps: list[np.ndarray]  # (P_i,) int
     frames: list[np.ndarray]  # (P_i,) int
     distances: list[np.ndarray]  # (P_i,) float
-    references: np.ndarray | None = None  # (S, D), in the space UVA walked in
-    scale: float | None = None
 
 
 def check_embeddings(embeddings: list[np.ndarray], what: str = "embeddings") -> list[np.ndarray]:
@@ -164,7 +159,6 @@ class _Walk:
     active: np.ndarray  # (K,) still walking
     paths: list[list[tuple[int, int, float]]]  # per demo: (round, frame, distance)
     accepted: list[np.ndarray]  # per round: distances of the accepted selections
-    references: list[np.ndarray]  # per round: the virtual reference
 
 
 def _start(embeddings: list[np.ndarray], config: UVAConfig) -> _Walk:
@@ -187,7 +181,6 @@ def _start(embeddings: list[np.ndarray], config: UVAConfig) -> _Walk:
         active=lengths > 1,
         paths=[[(0, 0, 0.0)] for _ in range(k)],
         accepted=[],
-        references=[],
     )
 
 
@@ -257,8 +250,7 @@ def _result(w: _Walk, embeddings: list[np.ndarray], config: UVAConfig, floor: fl
         steps.append(p[:, 0].astype(np.int64))
         frames.append(f)
         dists.append(p[:, 2])
-    references = np.stack(w.references) if w.references else np.zeros((0, w.e.shape[2]))
-    return Alignment(keep, steps, frames, dists, references.astype(np.float32), scale)
+    return Alignment(keep, steps, frames, dists)
 
 
 def uva_alignment(embeddings: list[np.ndarray], config: UVAConfig | None = None) -> Alignment:
@@ -279,80 +271,66 @@ def uva_alignment(embeddings: list[np.ndarray], config: UVAConfig | None = None)
         ref = _reference(w, config.reference)
         if ref is None:
             break
-        w.references.append(ref)
         nxt, moving, best = _select(w, ref, config)
         _advance(w, step, nxt, moving, best, config, floor)
     return _result(w, embeddings, config, floor)
 
 
-def uva_against(
-    embeddings: list[np.ndarray], references: np.ndarray, scale: float, config: UVAConfig
+def uva_join(
+    old: list[np.ndarray],
+    paths: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    new: list[np.ndarray],
+    config: UVAConfig,
 ) -> Alignment:
-    """New demos placed against a finished UVA (its ``Alignment.references`` and ``scale``,
-    the options it ran with) without aligning the old demos again: each new demo walks
-    through the old walk's virtual references, one a round, with UVA's selection, stop and
-    gap rules at the old distance scale, as if its votes had not moved the reference (the
-    path refined ``REFINE`` times; ``steps`` count those sub-steps). A demo left behind when
-    the references end loses the rest of its frames, as in UVA."""
-    embeddings = check_embeddings(embeddings, "new demos")
-    if references.ndim != 2 or references.shape[1] != embeddings[0].shape[1]:
-        raise EilError(
-            f"references of shape {references.shape} do not fit embeddings of width "
-            f"{embeddings[0].shape[1]}: another encoder?"
-        )
+    """New demos joined to a finished UVA without moving the old demos: the walk is run again
+    over old and new together, every old demo's voting frame at each round taken from its
+    recorded path (``paths``: per old demo its (steps, frames, distances), as
+    ``Alignment`` holds them) instead of chosen anew, so the old selections stay as they
+    were while the new demos propose, vote and walk as in UVA (the old demos voting for
+    them as before). Returns the new demos' alignment. Costs one UVA walk over all the
+    embeddings, which the old run already holds: nothing old is embedded again."""
+    if len(paths) != len(old):
+        raise EilError(f"{len(paths)} recorded paths for {len(old)} old demos")
+    embeddings = check_embeddings([*old, *new])
     if config.normalize == "demo":
         embeddings = [normalize_demo(x) for x in embeddings]
-    fine = refine(references, REFINE)
-    keep, steps, frames, dists = [], [], [], []
-    for e in embeddings:
-        path = _walk_one(e, fine, scale, config)
-        f = np.array([p[1] for p in path], dtype=np.int64)
-        mask = np.zeros(len(e), bool)
-        mask[f] = True
-        if config.gap_ratio > 0:
-            _keep_on_the_way(e, f, config.gap_ratio * scale, mask)
-        keep.append(mask)
-        steps.append(np.array([p[0] for p in path], dtype=np.int64))
-        frames.append(f)
-        dists.append(np.array([p[2] for p in path]))
-    return Alignment(keep, steps, frames, dists, references, scale)
-
-
-# sub-steps of the old path per round that a new demo walks through: the old reference
-# advances at the old demos' pace, up to two of a new demo's frames a round, and a new demo
-# that must jump a frame drops it; between rounds it moves one frame at a time. On synthetic
-# demos (40 old, 20 new) the new demos then keep 93-97 % of their task frames, 81-88 % with
-# one step a round, 98-99.7 % aligned with the old ones together.
-REFINE = 8
-
-
-def refine(references: np.ndarray, k: int) -> np.ndarray:
-    """``references`` (S, D) with ``k - 1`` points linearly between each consecutive pair."""
-    if len(references) < 2 or k == 1:
-        return references
-    t = np.linspace(0, len(references) - 1, (len(references) - 1) * k + 1)
-    i = np.minimum(t.astype(int), len(references) - 2)
-    f = (t - i)[:, None]
-    return (references[i] * (1 - f) + references[i + 1] * f).astype(np.float32)
-
-
-def _walk_one(e: np.ndarray, references: np.ndarray, scale: float, config: UVAConfig) -> list:
-    """One demo's (round, frame, distance) path through fixed ``references``."""
-    d_all = cdist(references, e)  # (S, T)
-    cur, path = 0, [(0, 0, 0.0)]
-    for step, d in enumerate(d_all, start=1):
-        if cur == len(e) - 1:
+    k_old = len(old)
+    floor = step_scale(embeddings)
+    w = _start(embeddings, config)
+    position, last = _replay(paths)
+    moved = [{int(r): float(d) for r, d in zip(st[1:], di[1:], strict=True)} for st, _, di in paths]
+    step = 0
+    fresh = np.arange(len(embeddings)) >= k_old
+    while (w.active & fresh).any():
+        step += 1
+        w.cur[:k_old] = [p[min(step - 1, len(p) - 1)] for p in position]
+        w.active[:k_old] = last >= step
+        ref = _reference(w, config.reference)
+        if ref is None:
             break
-        first = cur if config.wait else cur + 1
-        last = len(e) if config.lookahead is None else min(len(e), cur + config.lookahead + 1)
-        nxt = first + int(np.argmin(d[first:last]))
-        if nxt == cur:
-            continue  # nearer the reference than any later frame: it waits
-        if config.stop_ratio is not None and d[nxt] > config.stop_ratio * scale:
-            break
-        path.append((step, nxt, float(d[nxt])))
-        cur = nxt
-    return path
+        nxt, moving, best = _select(w, ref, config)
+        w.accepted.append(np.array([m[step] for m in moved if step in m]))
+        _advance(w, step, nxt, moving & fresh, best, config, floor)
+    for i, (st, fr, di) in enumerate(paths):  # the old demos' result is their recorded one
+        w.paths[i] = list(zip(st.tolist(), fr.tolist(), di.tolist(), strict=True))
+    both = _result(w, embeddings, config, floor)
+    return Alignment(
+        both.keep[k_old:], both.steps[k_old:], both.frames[k_old:], both.distances[k_old:]
+    )
+
+
+def _replay(paths) -> tuple[list[np.ndarray], np.ndarray]:
+    """Per old demo its voting frame before each round (from round 1 on), and the last round
+    it moved in: from then on it stands finished."""
+    position, last = [], []
+    for steps, frames, _ in paths:
+        rounds = int(steps[-1]) if len(steps) else 0
+        at = np.zeros(rounds + 1, np.int64)
+        for r, f in zip(steps, frames, strict=True):
+            at[int(r) :] = f
+        position.append(at)
+        last.append(rounds)
+    return position, np.array(last)
 
 
 def normalize_demo(e: np.ndarray) -> np.ndarray:

@@ -140,8 +140,8 @@ def align(
 def write_alignment(out, data, alignment, quality, labels, report, inputs, force) -> dict:
     """An alignment's folder: selection.npz, report.json (``report`` completed with the
     counts, the label-free quality and, where there are labels, their metrics),
-    alignment.png and, for UVA, its path of references (references.npz, what ``eil
-    filter`` places new demos against)."""
+    alignment.png and, for UVA, each demo's walk (paths.npz, what ``eil filter`` joins
+    new demos to)."""
     method = report["method"]
     report = {
         **report,
@@ -157,9 +157,8 @@ def write_alignment(out, data, alignment, quality, labels, report, inputs, force
         save_selection(
             run.file("selection.npz"), alignment.keep, data, method, report["quality"]["overall"]
         )
-        if alignment.references is not None:
-            with atomic_output(run.file("references.npz"), replace=True) as f:
-                np.savez(f, references=alignment.references, scale=alignment.scale)
+        if method == "uva":
+            save_paths(run.file("paths.npz"), alignment)
         run.write_json("report.json", report)
         plot_alignment(
             alignment,
@@ -171,6 +170,31 @@ def write_alignment(out, data, alignment, quality, labels, report, inputs, force
         run.log(f"aligned {data} with {method}: kept {report['kept_frames']}/{report['frames']}")
         run.mark_complete()
     return report
+
+
+def save_paths(path: Path, alignment) -> None:
+    """Each demo's matched path (rounds, frames, distances) as ``steps_<i>``, ``frames_<i>``
+    and ``distances_<i>`` of one .npz, written atomically."""
+    arrays = {}
+    for i, (st, fr, di) in enumerate(
+        zip(alignment.steps, alignment.frames, alignment.distances, strict=True)
+    ):
+        arrays |= {f"steps_{i}": st, f"frames_{i}": fr, f"distances_{i}": di}
+    with atomic_output(path, replace=True) as f:
+        np.savez(f, **arrays)
+
+
+def load_paths(path: Path, demos: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """``save_paths``' file: per demo (steps, frames, distances); refused in one line when
+    it does not hold ``demos`` of them."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            paths = [
+                tuple(z[f"{k}_{i}"] for k in ("steps", "frames", "distances")) for i in range(demos)
+            ]
+    except (OSError, KeyError, ValueError) as err:
+        raise EilError(f"{path}: not the paths of {demos} demos ({err})") from None
+    return paths
 
 
 def report_table(report: dict) -> str:

@@ -1,65 +1,65 @@
-"""``eil filter``: new demos placed against an existing UVA alignment, without aligning (or
-embedding) the old demos again.
+"""``eil filter``: new demos joined to an existing UVA alignment, without embedding the old
+demos again or changing their selection.
 
 The new demos are embedded with the encoder the old ones were (a run's temporal head where
-it has one, else its encoder; an ``eil align --encoder`` folder's encoder) and walk through
-the old alignment's path of virtual references (``eil.align.uva.uva_against``) with the
-options it ran with. The output is what ``eil align`` writes for them: selection.npz,
-report.json, alignment.png.
+it has one, else its encoder; an ``eil align --encoder`` folder's encoder), and UVA's walk
+runs again over old and new with the old demos replaying their recorded walks
+(``eil.align.uva.uva_join``) and the options the old alignment ran with. The output is what
+``eil align`` writes for the new demos: selection.npz, report.json, alignment.png.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from eil import EilError
+from eil.align.files import load_embeddings
 from eil.align.quality import selection_quality
-from eil.align.uva import UVAConfig, uva_against
+from eil.align.uva import UVAConfig, uva_join
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
 from eil.runs import read_json, require_complete
-from eil.stages.align import write_alignment
+from eil.stages.align import load_paths, write_alignment
 
 
-def aligned_parts(aligned: Path) -> tuple[Path, Path, dict]:
-    """(its align folder, the encoder its embeddings came from, its report) of an ``eil
-    run`` folder or an ``eil align`` folder."""
+def aligned_parts(aligned: Path) -> tuple[Path, Path, dict, list]:
+    """(its align folder, the encoder its embeddings came from, its report, the old demos'
+    embeddings) of an ``eil run`` folder or an ``eil align`` folder."""
     aligned = Path(aligned)
-    if (aligned / "pipeline.json").is_file():
-        folder = aligned / "align"
-        encoder = aligned / "temporal" if (aligned / "temporal").is_dir() else aligned / "embed"
-    else:
-        folder, encoder = aligned, None
+    run = (aligned / "pipeline.json").is_file()
+    folder = aligned / "align" if run else aligned
     require_complete(folder, "eil filter: alignment")
     report = read_json(folder / "report.json")
-    if report.get("method") != "uva":
-        raise EilError(f"{folder}: aligned with {report.get('method')}, not uva: no UVA path")
-    if encoder is None:
-        if report.get("encoder") is None:
-            raise EilError(
-                f"{folder} was aligned from given embeddings (--embeddings): no encoder to "
-                "embed new demos with; align with --encoder"
-            )
-        encoder = Path(report["encoder"])
-    if not (folder / "references.npz").is_file():
+    if report.get("method") != "uva" or "placed_against" in report:
+        what = "new demos joined to another" if "placed_against" in report else report.get("method")
+        raise EilError(f"{folder}: not a UVA alignment of its own ({what}): join to that one")
+    if not (folder / "paths.npz").is_file():
+        raise EilError(f"{folder} has no paths.npz (made before eil kept UVA's walks): align again")
+    data = Path(report["data"])
+    if run:
+        encoder = aligned / "temporal" if (aligned / "temporal").is_dir() else aligned / "embed"
+        old = load_embeddings(aligned / "embeddings.npz", data)
+    elif report.get("encoder") is None:
         raise EilError(
-            f"{folder} has no references.npz (made before eil kept UVA's path): align again"
+            f"{folder} was aligned from given embeddings (--embeddings): no encoder to embed "
+            "new demos with; align with --encoder"
         )
-    return folder, encoder, report
+    else:
+        encoder = Path(report["encoder"])
+        embedded = report.get("embeddings")
+        old = load_embeddings(embedded, data) if embedded else encode(encoder, data)
+    return folder, encoder, report, old
 
 
 def filter_demos(aligned: Path, data: Path, out: Path, force: bool = False) -> dict:
-    """Place the demos of ``data`` against the UVA alignment of ``aligned`` and write their
+    """Join the demos of ``data`` to the UVA alignment of ``aligned`` and write their
     selection into ``out``; returns its report."""
-    folder, encoder, old = aligned_parts(aligned)
-    with np.load(folder / "references.npz") as z:
-        references, scale = z["references"], float(z["scale"])
-    uva = UVAConfig(**old["options"])
+    folder, encoder, old_report, old = aligned_parts(aligned)
+    paths = load_paths(folder / "paths.npz", len(old))
+    uva = UVAConfig(**old_report["options"])
     data = Path(data)
-    embs = encode(encoder, data)
-    alignment = uva_against(embs, references, scale, uva)
+    new = encode(encoder, data)
+    alignment = uva_join(old, paths, new, uva)
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
     labels = labels if all(lab is not None for lab in labels) else None
@@ -71,7 +71,7 @@ def filter_demos(aligned: Path, data: Path, out: Path, force: bool = False) -> d
         "placed_against": str(folder),
         "warnings": [],
     }
-    quality = selection_quality(embs, alignment.keep)
+    quality = selection_quality(new, alignment.keep)
     return write_alignment(
         out, data, alignment, quality, labels, report, (data, encoder, folder), force
     )
