@@ -28,6 +28,9 @@ policy:
   lr: 3.0e-4
   epochs: 200
   batch_size: 10
+rl:
+  # the paper gives no budget for its RL baseline; ten times quick's
+  steps: 200000
 eval:
   episodes: 50
   seeds: 3

@@ -30,6 +30,10 @@ policy:
   # 36 training demos)
   steps: 4500
   batch_size: 32
+rl:
+  # environment steps of the RL baseline (eil run --methods ...,rl; SB3's SAC, or PPO for
+  # the six moves), within the 15 minutes a seed issue 19 allows on this CPU
+  steps: 20000
 eval:
   episodes: 50
   seeds: 3

@@ -25,6 +25,8 @@ policy:
   backbone: conv
   epochs: 1
   val_demos: 1
+rl:
+  steps: 64  # environment steps (method rl)
 eval:
   episodes: 2
   seeds: 2

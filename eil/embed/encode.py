@@ -69,3 +69,24 @@ def save_embeddings(path: Path, embeddings: list[np.ndarray], dataset: Path, enc
     if path.suffix != ".npz":
         raise EilError(f"{path}: embeddings are written as .npz")
     return save_demo_arrays(path, embeddings, dataset, encoder=encoder)
+
+
+class FrameEncoder:
+    """The frame encoder of a run (of a temporal run: the one its head reads), one frame at
+    a time: what an embedding reward calls at every step of an episode."""
+
+    def __init__(self, run: Path, dataset: Path, device: str = "cpu"):
+        self.model, blob = load_checked(run, dataset, device)
+        self.mean, self.std, self.device = blob["state_mean"], blob["state_std"], device
+
+    @torch.no_grad()
+    def __call__(self, rgb: np.ndarray, action, ee_pos: np.ndarray, ee_vel: np.ndarray):
+        """(D,) float32 embedding of one (H, W, 3) uint8 frame and the action taken from it."""
+        cfg = self.model.config
+        image = torch.from_numpy(np.ascontiguousarray(rgb))[None].to(self.device)
+        actions = None
+        if cfg.uses_action:
+            actions = torch.as_tensor(np.asarray(action)[None]).to(self.device)
+        state = torch.from_numpy(np.concatenate([ee_pos, ee_vel]).astype(np.float32))[None]
+        state = ((state - self.mean) / self.std).to(self.device)
+        return self.model(image, actions, state)[0].cpu().numpy().astype(np.float32)

@@ -1,14 +1,17 @@
-"""Policies as the control loop sees them: observation -> (action, info). A trained policy
-(from a checkpoint) or the random baseline; both are checked against the robot before it
-connects (action space, image size), so a mismatch never reaches an arm."""
+"""Policies as the control loop sees them: observation -> (action, info). A trained image
+policy (from a checkpoint), a state-based one (RL, RIL-Co) or the random baseline; each is
+checked against the robot before it connects (action space, image size), so a mismatch
+never reaches an arm."""
 
 from __future__ import annotations
 
+import json
 import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
+from stable_baselines3 import PPO, SAC
 
 from eil import EilError
 from eil.config import load_task_config
@@ -16,6 +19,7 @@ from eil.policy.runtime import OnnxPolicyRunner, onnx_available
 from eil.policy.train import load_policy
 from eil.robots.actions import ActionSpace
 from eil.robots.base import Observation, Robot
+from eil.robots.task import low_level_state
 from eil.runs import require_complete
 
 RUNTIMES = ("auto", "onnx", "torch")
@@ -116,6 +120,52 @@ class RandomAgent:
         return self.action_space.sample(self.rng), {}
 
 
+STATE_POLICY = "state_policy.json"  # marks a state policy's run folder
+
+
+def is_state_policy(path: Path) -> bool:
+    return (Path(path) / STATE_POLICY).is_file()
+
+
+class StateAgent:
+    """A state-based policy (RL with the embedding reward, RIL-Co) run as the image policies
+    are: a Stable-Baselines3 model (``model.zip``) acting, deterministically, from the
+    low-level state (``eil.robots.task.low_level_state``), which it reads from the task of
+    the robot it is checked against; a robot without a task (the real arm) cannot run it."""
+
+    camera = None
+    runtime = "sb3"
+
+    def __init__(self, path: Path):
+        path = Path(path)
+        self.info = json.loads((path / STATE_POLICY).read_text())
+        algo = {"sac": SAC, "ppo": PPO}[self.info["algo"]]
+        self.model = algo.load(path / "model.zip", device="cpu")
+        self.name, self.task = str(path), self.info["task"]
+        self.image_size = int(self.info["image_size"])
+        self.action_space = ActionSpace(self.info["action_space"], float(self.info["step_m"]))
+        self.scene = None
+
+    @property
+    def training(self) -> dict:
+        return self.info
+
+    def check(self, robot: Robot) -> None:
+        check_fits(self, robot)
+        if robot.task is None:
+            raise EilError(f"policy {self.name} acts from the task's state: {robot.name} has none")
+        self.scene = robot.task
+
+    def __call__(self, obs: Observation):
+        if self.scene is None:
+            raise EilError(f"policy {self.name}: check(robot) first (it reads the task's state)")
+        state = low_level_state(obs.ee_pos, self.scene.state())
+        action, _ = self.model.predict(state, deterministic=True)
+        if self.action_space.kind == "discrete":
+            return np.int64(action), {}
+        return np.clip(action, -1.0, 1.0).astype(np.float32), {}
+
+
 def check_fits(agent, robot: Robot) -> None:
     """Refuse a policy whose action space, step, image size or (sim) camera differs from the
     robot's."""
@@ -157,6 +207,9 @@ def make_agent(
         if action_space is None:
             raise EilError("--policy random needs the action space")
         return RandomAgent(action_space, image_size, seed)
+    if is_state_policy(policy):
+        require_complete(Path(policy), "policy", allow_incomplete)
+        return StateAgent(Path(policy))
     agent = PolicyAgent.load(Path(policy), runtime=runtime)  # a corrupt file fails first
     require_complete(Path(policy), "policy", allow_incomplete)
     return agent

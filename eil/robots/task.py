@@ -42,3 +42,13 @@ class Task(ABC):
         """Episode metrics from the gripper trail ``ee_pos`` (T, 3) and the object trace
         ``object_pos`` (T, 3), None for a task without an object; both float64, one row an
         observation (the last row: after the last action)."""
+
+
+STATE_DIM = 9  # low_level_state's length
+
+
+def low_level_state(ee_pos: np.ndarray, state: TaskState) -> np.ndarray:
+    """(9,) float32: gripper position, goal, and the task's object (zeros without one), in
+    the base frame (m): what a state-based baseline (RL, RIL-Co) sees in place of images."""
+    obj = np.zeros(3) if state.object_pos is None else state.object_pos
+    return np.concatenate([ee_pos, state.goal, obj]).astype(np.float32)

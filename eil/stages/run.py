@@ -10,6 +10,7 @@
     embed-tcn/, temporal-tcn/, embeddings-tcn.npz, align-tcn/
                          the same with a TCN encoder (method ``tcn``, paper 4.1)
     policies/{eil,bc,oracle,tcn}/   policy runs       eval/{...,random}/  reports
+    policies/rl/         the RL baseline (method ``rl``: SB3 in the sim, embedding reward)
     results.md, results.json    the table in the paper's format
 
 A stage whose outputs exist is reused on a rerun (so an interrupted run continues where it
@@ -48,6 +49,7 @@ from eil.stages.evaluate import (
     over_training_seeds,
 )
 from eil.stages.evaluate import evaluate as evaluate_policy
+from eil.stages.rl import RLConfig, train_rl
 from eil.training import without_retired
 
 
@@ -65,6 +67,7 @@ EmbedSettings = settings_of(EmbedTrainConfig, "data", "val_data", "device")
 TemporalSettings = settings_of(TemporalConfig, "encoder", "data", "val_data")
 PolicySettings = settings_of(BCTrainConfig, "data", "selection", "device")
 EvalSettings = settings_of(EvalConfig, "task", "policy", "action_space", "image_size")
+RLSettings = settings_of(RLConfig, "task", "action_space", "image_size", "encoder", "data")
 Stage = Literal["collect", "embed", "temporal", "align", "policy", "eval"]
 SEED_STRIDE = 3000  # run seed S collects from S * 3000 + (0, 1000, 2000)
 
@@ -93,6 +96,7 @@ class Profile(Strict):
     # (eil/align/choose.py); empty: ``align`` alone
     align_candidates: list[dict[str, Any]] = []
     policy: PolicySettings = PolicySettings()
+    rl: RLSettings = RLSettings()  # the rl method's (eil/stages/rl.py)
     eval: EvalSettings = EvalSettings()
     # per action space, per stage: settings for runs that collect in that space (applied
     # before a task's)
@@ -160,8 +164,15 @@ def load_profile(name_or_path: str) -> Profile:
 
 
 # the methods eil run can compare (paper Table 1), by name, with their table labels; the
-# default is all but tcn (which trains a second encoder)
-METHODS = {"random": "Random", "bc": "BC", "eil": "EIL", "oracle": "Oracle", "tcn": "TCN"}
+# default is all but tcn (which trains a second encoder) and rl (which acts in the sim)
+METHODS = {
+    "random": "Random",
+    "bc": "BC",
+    "eil": "EIL",
+    "oracle": "Oracle",
+    "tcn": "TCN",
+    "rl": "RL",
+}
 DEFAULT_METHODS = ("random", "bc", "eil", "oracle")
 
 
@@ -211,6 +222,11 @@ def _check_same_run(previous: dict, task: str, profile: Profile, out: Path, seed
             f"{out} holds a {task} run of profile {name} with other settings (pipeline.json); "
             "use --force or another --out"
         )
+
+
+def _train(cfg, out: Path, force: bool):
+    """A policy of any method: the RL baseline acts in the sim, the others clone."""
+    return (train_rl if isinstance(cfg, RLConfig) else train_policy)(cfg, out, force=force)
 
 
 class Pipeline:
@@ -316,6 +332,8 @@ class Pipeline:
 
     def _policy_config(self, name: str):
         method, k = name.partition("-s")[0], int(name.partition("-s")[2] or 0)
+        if method == "rl":
+            return self._rl_config(k)
         data = self.path("data", "perfect.h5" if method == "oracle" else "extraneous.h5")
         aligned = {"eil": "align", "tcn": "align-tcn"}
         selection = self.path(aligned[method], "selection.npz") if method in aligned else None
@@ -329,6 +347,24 @@ class Pipeline:
                 "device": self.device,
             },
             "profile policy",
+        )
+
+    def _rl_config(self, k: int):
+        c = self.profile.collect
+        return validate(
+            RLConfig,
+            {
+                **self.profile.rl.model_dump(),
+                "task": self.task,
+                "action_space": c.action_space,
+                "image_size": c.image_size,
+                "encoder": self.path("embed"),
+                "data": self.path("data", "extraneous.h5"),
+                "seed": self.profile.rl.seed + k,
+                # scenes of their own for each run seed, none a collection or evaluation one
+                "scene_seed": self.profile.rl.scene_seed + self.seeds["extraneous"],
+            },
+            "profile rl",
         )
 
     def _eval_config(self, name: str):
@@ -428,7 +464,7 @@ class Pipeline:
             self._stage(f"{label} {name}", out, lambda c=cfg, o=out: run(c, o, force=True))
 
     def policies(self) -> None:
-        self._each("train", "policies", self.policies_run, self._policy_config, train_policy)
+        self._each("train", "policies", self.policies_run, self._policy_config, _train)
 
     def evaluate(self) -> None:
         self._each("eval", "eval", self._evaluated(), self._eval_config, evaluate_policy)

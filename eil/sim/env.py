@@ -1,0 +1,87 @@
+"""A Gymnasium environment over a sim task, for the baselines that learn by acting (RL with
+the embedding reward, RIL-Co): the seam through which Stable-Baselines3 drives the sim.
+
+Observations are the low-level state (``eil.robots.task.low_level_state``: gripper, goal,
+object), actions those of the robot's action space (a Box in [-1, 1]^3, or the six discrete
+moves). The reward is ``reward(observation, action)`` of the frame the action was taken from
+(the image is there for an embedding reward), by default the negative distance of the
+gripper (Reach, Stir) or the object (Push) to the goal, in metres. An episode is truncated
+after ``max_steps`` actions; it never terminates early (as the evaluation runs each episode
+for its whole length).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+
+from eil.config import load_task_config
+from eil.robots import Observation, make_robot
+from eil.robots.actions import ActionSpace
+from eil.robots.task import STATE_DIM, low_level_state
+from eil.seeding import episode_seeds
+
+Reward = Callable[[Observation, np.ndarray], float]
+
+
+class SimEnv(gym.Env):
+    """One sim task as a Gymnasium env (the module docstring says what it sees and earns).
+    ``seed`` of ``reset`` picks the scene (as a collection seed does); without one, scenes
+    follow from the env's own ``scene_seed`` and a count."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        task: str = "reach",
+        action_space: str = "continuous",
+        image_size: int = 84,
+        max_steps: int | None = None,
+        reward: Reward | None = None,
+        scene_seed: int = 0,
+    ):
+        space = ActionSpace(action_space, load_task_config(task).step_m[action_space])
+        self.robot = make_robot("sim", task=task, image_size=image_size, action_space=space)
+        self.robot.connect()
+        self.task = self.robot.task
+        self.max_steps = max_steps or self.robot.task_config.episode_steps
+        self.reward_fn = reward or self._distance_reward
+        self.scene_seed, self.episodes = scene_seed, 0
+        # positions in the base frame: the arm reaches under a metre, so 2 m bounds them all
+        self.observation_space = gym.spaces.Box(-2.0, 2.0, (STATE_DIM,), np.float32)
+        if self.robot.action_space.kind == "continuous":
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+        else:
+            self.action_space = gym.spaces.Discrete(6)
+        self.obs: Observation | None = None
+        self.steps = 0
+
+    def _state(self) -> np.ndarray:
+        return low_level_state(self.obs.ee_pos, self.task.state())
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is None:
+            seed, _ = episode_seeds(self.scene_seed, self.episodes)
+        self.episodes += 1
+        self.obs = self.robot.reset(seed=int(seed))
+        self.steps = 0
+        return self._state(), {}
+
+    def step(self, action):
+        action = np.asarray(action, np.float32) if self.action_space.shape else int(action)
+        reward = float(self.reward_fn(self.obs, action))
+        self.robot.act(action)
+        self.obs = self.robot.observe()
+        self.steps += 1
+        return self._state(), reward, False, self.steps >= self.max_steps, {}
+
+    def _distance_reward(self, obs: Observation, action) -> float:
+        state = self.task.state()
+        where = obs.ee_pos if state.object_pos is None else state.object_pos
+        return -float(np.linalg.norm(np.asarray(where) - state.goal))
+
+    def close(self) -> None:
+        self.robot.close()

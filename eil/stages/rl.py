@@ -1,0 +1,142 @@
+"""The paper's RL baseline: reinforcement learning in the sim with the embedding reward.
+
+The goal embedding is the mean of the demos' last-frame embeddings, and the reward of a step
+the negative L2 distance of the embedding of the frame the action was taken from, with that
+action, to it (paper section 4.2, "Reinforcement learning with embedding-based reward").
+The embeddings are the frame encoder's (the paper's state-action embedding; a run's
+temporal head, which needs a demo's past, is not used). Stable-Baselines3 learns: SAC for
+continuous actions, PPO for the six moves (SAC has no discrete form). The agent sees the
+low-level state (``eil.sim.env``: gripper, goal, object), as the paper's RIL-Co does; the
+paper does not say what its RL agent sees, and an image-based agent does not learn in this
+CPU budget. Training scenes come from ``scene_seed``, which no collection or evaluation
+seed produces.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from pydantic import ConfigDict, Field
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+
+from eil import interrupts
+from eil.choices import ActionKind, TaskName
+from eil.config import Strict, load_task_config
+from eil.embed.encode import FrameEncoder, encode
+from eil.policy.agent import STATE_POLICY
+from eil.robots import Observation
+from eil.runs import RunDir
+from eil.sim.env import SimEnv
+
+
+class RLConfig(Strict):
+    """What ``train_rl`` trains: the task, the encoder and demos of the reward, the budget."""
+
+    model_config = ConfigDict(frozen=True)
+
+    task: TaskName = "reach"
+    action_space: ActionKind = "continuous"
+    image_size: int = Field(84, ge=16)
+    encoder: Path  # the embed run whose frame encoder gives the reward
+    data: Path  # the demos whose last frames give the goal embedding
+    steps: int = Field(20_000, ge=1)  # environment steps
+    seed: int = 0
+    scene_seed: int = Field(500_000, ge=0)  # training scenes (episode i from (seed, i))
+    length_factor: float = Field(1.2, gt=0)  # episode length x the task's, as eil eval's
+
+
+def goal_embedding(embeddings: list[np.ndarray]) -> np.ndarray:
+    """The mean of each demo's last-frame embedding."""
+    return np.mean([e[-1] for e in embeddings], axis=0).astype(np.float32)
+
+
+def embedding_reward(embedding: np.ndarray, goal: np.ndarray) -> float:
+    """The negative L2 distance of ``embedding`` to ``goal``."""
+    return -float(np.linalg.norm(np.asarray(embedding, np.float64) - goal))
+
+
+class EmbeddingReward:
+    """``SimEnv``'s reward: each step's frame and action embedded, their distance to the
+    goal embedding negated."""
+
+    def __init__(self, encoder: FrameEncoder, goal: np.ndarray):
+        self.encoder, self.goal = encoder, goal
+
+    def __call__(self, obs: Observation, action) -> float:
+        return embedding_reward(self.encoder(obs.rgb, action, obs.ee_pos, obs.ee_vel), self.goal)
+
+
+class _Progress(BaseCallback):
+    """Environment steps to ``progress``; a Ctrl-C that Python swallowed stops here."""
+
+    def __init__(self, progress: Callable[[int], None] | None):
+        super().__init__()
+        self.progress = progress
+
+    def _on_step(self) -> bool:
+        interrupts.raise_if_interrupted()
+        if self.progress is not None:
+            self.progress(self.num_timesteps)
+        return True
+
+
+def train_rl(
+    cfg: RLConfig, out: Path, force: bool = False, progress: Callable[[int], None] | None = None
+) -> dict:
+    """Train the RL baseline into the run folder ``out``: model.zip, state_policy.json (what
+    ``eil eval`` runs it by), metrics.json with the episode returns, returns.png."""
+    task_cfg = load_task_config(cfg.task)
+    max_steps = math.ceil(cfg.length_factor * task_cfg.episode_steps)
+    with RunDir(out, force=force, inputs=(cfg.encoder, cfg.data)) as run:
+        goal = goal_embedding(encode(cfg.encoder, cfg.data))
+        reward = EmbeddingReward(FrameEncoder(cfg.encoder, cfg.data), goal)
+        env = Monitor(
+            SimEnv(cfg.task, cfg.action_space, cfg.image_size, max_steps, reward, cfg.scene_seed)
+        )
+        algo = SAC if cfg.action_space == "continuous" else PPO
+        model = algo("MlpPolicy", env, seed=cfg.seed, device="cpu", verbose=0)
+        t0 = time.perf_counter()
+        try:
+            model.learn(total_timesteps=cfg.steps, callback=_Progress(progress))
+        finally:
+            env.close()
+        seconds = time.perf_counter() - t0
+        model.save(run.file("model.zip"))
+        returns = [float(r) for r in env.get_episode_rewards()]
+        info = {
+            "algo": algo.__name__.lower(),
+            "task": cfg.task,
+            "action_space": cfg.action_space,
+            "step_m": task_cfg.step_m[cfg.action_space],
+            "image_size": cfg.image_size,
+            "reward": "embedding",
+            "encoder": str(cfg.encoder),
+            "goal_demos": str(cfg.data),
+        }
+        metrics = {"env_steps": cfg.steps, "seconds": seconds, "episode_returns": returns}
+        run.write_json("config.json", cfg.model_dump())
+        run.write_json("metrics.json", metrics)
+        run.write_json(STATE_POLICY, info)
+        _plot_returns(returns, max_steps, run.file("returns.png"))
+        run.mark_complete()
+    return metrics
+
+
+def _plot_returns(returns: list[float], length: int, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.plot(np.arange(1, len(returns) + 1) * length, returns, lw=0.8)
+    ax.set(xlabel="environment step", ylabel="episode return", title="RL: embedding reward")
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)

@@ -1,0 +1,52 @@
+import warnings
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from eil.robots.task import STATE_DIM, TaskState, low_level_state
+from eil.sim.env import SimEnv
+from eil.stages.rl import EmbeddingReward, embedding_reward, goal_embedding
+
+
+@pytest.mark.parametrize("task,space", [("reach", "continuous"), ("push", "discrete")])
+def test_the_env_passes_gymnasiums_checker(task, space):
+    env = SimEnv(task, space, image_size=16, max_steps=5)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # clean: no warning either
+            check_env(env, skip_render_check=True)
+        obs, _ = env.reset(seed=3)
+        again, _ = env.reset(seed=3)
+        np.testing.assert_array_equal(obs, again)  # the seed picks the scene
+        assert obs.shape == (STATE_DIM,)
+        for t in range(5):
+            _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+            assert reward <= 0 and not terminated and truncated == (t == 4)
+    finally:
+        env.close()
+
+
+def test_the_reward_is_the_negative_distance_to_the_mean_last_frame_embedding():
+    demos = [np.array([[9.0, 9.0], [1.0, 0.0]]), np.array([[5.0, 5.0], [3.0, 2.0], [3.0, 4.0]])]
+    goal = goal_embedding(demos)
+    np.testing.assert_allclose(goal, [2.0, 2.0])  # the last frames: (1, 0) and (3, 4)
+    assert embedding_reward(np.array([5.0, 6.0]), goal) == pytest.approx(-5.0)  # 3-4-5
+    frame = object()
+
+    class Encoder:  # embeds every frame at (2, 2) + the action
+        def __call__(self, rgb, action, ee_pos, ee_vel):
+            assert rgb is frame
+            return np.array([2.0, 2.0]) + action
+
+    obs = type("Obs", (), {"rgb": frame, "ee_pos": None, "ee_vel": None})()
+    reward = EmbeddingReward(Encoder(), goal)
+    assert reward(obs, np.array([0.0, 0.0])) == 0.0
+    assert reward(obs, np.array([0.6, 0.8])) == pytest.approx(-1.0)
+
+
+def test_low_level_state():
+    s = low_level_state(np.array([1, 2, 3.0]), TaskState(goal=np.array([4, 5, 6.0])))
+    np.testing.assert_array_equal(s, [1, 2, 3, 4, 5, 6, 0, 0, 0])
+    s = low_level_state(np.zeros(3), TaskState(np.ones(3), object_pos=np.full(3, 2.0)))
+    np.testing.assert_array_equal(s[6:], [2, 2, 2])
