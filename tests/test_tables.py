@@ -24,10 +24,8 @@ def test_paper_count_counts_every_reference_frames_match():
     assert paper_count(alignment, labels, "uva") == (2, 5)
 
 
-def test_tables_of_a_tiny_run(tmp_path, eil_cli):
-    run = tmp_path / "run"
-    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--until", "align", "--out", run)
-    assert r.returncode == 0, r.stderr[-2000:]
+def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
+    run = tiny_run
     r = eil_cli("tables", run, "--out", tmp_path / "tables")
     assert r.returncode == 0, r.stderr[-2000:]
     # the run's own encoder serves its inputs; the other two are trained beside it
