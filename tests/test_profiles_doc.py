@@ -38,3 +38,13 @@ def test_profiles_doc_lists_every_difference():
     differing = _differing()
     assert not differing - listed, f"not in docs/profiles.md: {sorted(differing - listed)}"
     assert not listed - differing, f"no longer differ: {sorted(listed - differing)}"
+
+
+def test_no_shipped_profile_picks_a_tasks_alignment():
+    """UVA's options are the same for every task (candidates chosen between without labels,
+    eil/align/choose.py): no task's or action space's section sets one. (Issue 17 asks the
+    same of the embedding and temporal sections; quick's still set them per task.)"""
+    for path in sorted((DOC.parent.parent / "configs" / "profiles").glob("*.yaml")):
+        profile = load_profile(str(path))
+        for name, sections in [*profile.tasks.items(), *profile.spaces.items()]:
+            assert "align" not in sections, f"{path.name}: {name} sets align"

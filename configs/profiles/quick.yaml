@@ -21,9 +21,18 @@ embed:
 align:
   # a bounded look-ahead, as long as the longest extraneous stretch of Reach and Stir (20
   # and 19 frames) and under a third of a demo: unbounded, a walk can jump far ahead on a
-  # near match and the stop rule then ends it early. Chosen by the label metrics of the
-  # datasets it is reported on (issue 17 replaces these per-task recipes).
+  # near match and the stop rule then ends it early
   lookahead: 20
+# the same sets of UVA options for every task, each over `align` above; eil keeps the one
+# with the best label-free score (eil/align/choose.py), so no task's section picks its own.
+# They are the per-task settings the quick profile had (picked by the label metrics of the
+# seed-0 datasets): Reach's per-demo normalisation, Push's unbounded walks without a stop
+# rule (its temporal head matches near-exactly), and the stop rule alone lifted
+align_candidates:
+  - {}
+  - {normalize: demo}
+  - {stop_ratio: null}
+  - {lookahead: null, stop_ratio: null}
 policy:
   backbone: conv
   # the same number of updates for BC, EIL and the Oracle (about 80 epochs of the Oracle's
@@ -58,10 +67,6 @@ tasks:
       aux: hindsight-next
       aux_weight: 100.0
       aux_readout: embedding
-    align:
-      # each demo's embeddings rescaled to their own range: the displacement still to go is
-      # as long as the demo's goal is far, which differs between demos
-      normalize: demo
   push:
     embed:
       # the gripper state as an input, and the fraction of its way still to go, read from
@@ -76,11 +81,6 @@ tasks:
       # approach to the cube is the demo's past, which no single frame shows
       target: contact
       inputs: embedding-state
-    align:
-      # without bound, and no stop rule: the head's outputs match near-exactly, so the
-      # median match distance is small and the stop rule (3 x it) would end walks early
-      lookahead: null
-      stop_ratio: null
     policy:
       # the gripper's position as an input (the paper's Table 3 has policies with and
       # without the gripper state): the Oracle from 40 perfect demos succeeds in 54 % with

@@ -321,8 +321,57 @@ def evaluations_table(folders: list[Path]) -> str:
 
 
 def is_run_folder(folder: Path) -> bool:
-    """An ``eil run`` folder (else an ``eil eval`` or ``eil tables`` one)."""
-    return (Path(folder) / "pipeline.json").is_file()
+    """An ``eil run`` folder that got to its table (else an alignment study, or an ``eil
+    eval`` or ``eil tables`` folder)."""
+    return (Path(folder) / "pipeline.json").is_file() and not is_alignment_study(folder)
+
+
+def is_alignment_study(folder: Path) -> bool:
+    """An ``eil run --until align`` folder: aligned, no table."""
+    folder = Path(folder)
+    return (
+        (folder / "pipeline.json").is_file()
+        and (folder / "align" / "report.json").is_file()
+        and not (folder / "results.json").is_file()
+    )
+
+
+def alignment_studies_table(folders: list[Path]) -> str:
+    """One row per aligned dataset (``eil run --until align``): the label metrics, the
+    label-free figures beside them, the UVA options it ran with where they differ from
+    ``UVAConfig``'s defaults (chosen without labels where its profile offered candidates),
+    and the paper's Table 5 share."""
+    lines = [
+        "| run | task | actions | seed | extraneous, before → after | task kept | ≤ 5 % and ≥ 85 % "
+        "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability | UVA options |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for f in folders:
+        info, profile = _run_info(f)
+        report = _align_report(f)
+        m, q = report["metrics"]["overall"], report["quality"]["overall"]
+        before, after = PAPER_EXTRANEOUS.get(info["task"], (None, None))
+        default = UVAConfig()
+        options = {k: v for k, v in report["options"].items() if v != getattr(default, k)}
+        good = m["extraneous_share_after"] <= 0.05 and m["task_kept"] >= 0.85
+        chosen = " (chosen)" if report.get("candidates") else ""
+        row = [
+            f"`{Path(f).name}`",
+            info["task"],
+            profile.collect.action_space,
+            str(info.get("seed", 0)),
+            f"{100 * m['extraneous_share_before']:.1f} % → "
+            f"{100 * m['extraneous_share_after']:.1f} %",
+            f"{100 * m['task_kept']:.1f} %",
+            "yes" if good else "no",
+            "-" if before is None else f"{before:.1f} % → {after:.1f} %",
+            f"{100 * q['unsupported_kept_share']:.1f} %",
+            f"{100 * q['supported_kept']:.1f} %",
+            f"{q['stability']:.2f}" if "stability" in q else "-",
+            (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
+        ]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
 
 
 def is_tables_folder(folder: Path) -> bool:
@@ -348,9 +397,18 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
     if not folders:
         raise EilError("eil results: give at least one eil run or eil eval folder")
     runs = [f for f in folders if is_run_folder(f)]
+    studies = [f for f in folders if is_alignment_study(f)]
     tables = [f for f in folders if not is_run_folder(f) and is_tables_folder(f)]
-    evals = [f for f in folders if not is_run_folder(f) and not is_tables_folder(f)]
+    evals = [f for f in folders if f not in runs + studies + tables]
     sections = [run_section(f, page_dir) for f in runs]
+    if studies:
+        sections.append(
+            "## Alignments (eil run --until align)\n\n"
+            "Each dataset of 40 demos aligned as its profile aligns, scored by its labels "
+            "beside the label-free figures a user without labels has (issue 17's bar: at "
+            "most 5 % extraneous frames left, at least 85 % of the task kept).\n\n"
+            f"{alignment_studies_table(studies)}\n"
+        )
     if tables:
         sections.append(tables_section(tables))
     if evals:
