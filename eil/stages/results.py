@@ -150,10 +150,17 @@ def candidates_table(report: dict) -> str:
     return "\n".join(lines) + "\n\n"
 
 
-def differences(profile: Profile, train_seeds: int = 1) -> list[str]:
+def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]:
     """Where this run's setting differs from the paper's, and why, read from its settings
-    (and the number of policies it trained per method)."""
+    (and the number of policies it trained per method, and which methods it ran)."""
     out = []
+    if "RL" in methods:
+        out.append(
+            f"RL: SB3 ({'SAC' if profile.collect.action_space == 'continuous' else 'PPO'}) "
+            f"for {profile.rl.steps} environment steps, acting from the low-level state "
+            "(gripper, goal, object) with the paper's embedding reward; the paper gives "
+            "neither its agent's inputs nor its budget"
+        )
     e, p, c = profile.embed, profile.policy, profile.collect
     for what, backbone, weights in (
         ("encoder", e.backbone, e.backbone_weights),
@@ -255,7 +262,8 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     align = _align_report(folder)
     if align.get("candidates"):  # the options UVA ran with are the chosen candidate's
         profile = profile.model_copy(update={"align": UVAConfig(**align["options"])})
-    bullets = "\n".join(f"- {d}" for d in differences(profile, results.get("train_seeds", 1)))
+    found = differences(profile, results.get("train_seeds", 1), results["methods"])
+    bullets = "\n".join(f"- {d}" for d in found)
     return (
         f"## {task.capitalize()} ({profile.name} profile, {profile.collect.action_space} "
         "actions)\n\n"
