@@ -496,15 +496,16 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
     results = json.loads((out / "results.json").read_text())
     assert set(results["methods"]) == {"Random", "BC", "EIL", "Oracle", "TCN"}
     assert "| TCN |" in (out / "results.md").read_text()
-    # and the RL row: SB3 in the sim with the embedding reward, evaluated as the others
-    r = eil_cli(
-        "run", "--task", "reach", "--profile", "tiny", "--methods", f"{methods},rl", "--out", out
-    )
+    # and the RL and RIL-Co rows: SB3 in the sim, evaluated as the others
+    more = f"{methods},rl,rilco"
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", more, "--out", out)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert "[train rl] done" in r.stdout and "[eval rl] done" in r.stdout, r.stdout
+    for name in ("rl", "rilco"):
+        assert f"[train {name}] done" in r.stdout and f"[eval {name}] done" in r.stdout, r.stdout
+        assert (out / f"policies/{name}/returns.png").is_file()
     results = json.loads((out / "results.json").read_text())
-    assert "RL" in results["methods"] and "| RL |" in (out / "results.md").read_text()
-    assert (out / "policies/rl/returns.png").is_file()
+    assert {"RL", "RIL-Co"} <= set(results["methods"])
+    assert "| RL |" in (out / "results.md").read_text()
     r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", "bc,sac", "--out", out)
     assert r.returncode == 2 and "--methods: unknown 'sac'" in r.stderr, r.stderr
 

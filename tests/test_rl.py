@@ -50,3 +50,33 @@ def test_low_level_state():
     np.testing.assert_array_equal(s, [1, 2, 3, 4, 5, 6, 0, 0, 0])
     s = low_level_state(np.zeros(3), TaskState(np.ones(3), object_pos=np.full(3, 2.0)))
     np.testing.assert_array_equal(s[6:], [2, 2, 2])
+
+
+def test_rilco_pseudo_labels_what_the_other_discriminator_calls_not_expert():
+    import torch
+
+    from eil.stages.rilco import pseudo_negatives, sigmoid_loss
+
+    pool = torch.tensor([[3.0], [-1.0], [-4.0], [2.0], [-2.0]])
+    other = torch.nn.Identity()  # scores a pair by its one feature
+    np.testing.assert_array_equal(pseudo_negatives(other, pool, 2)[:, 0], [-4.0, -2.0])
+    np.testing.assert_array_equal(pseudo_negatives(other, pool, 9)[:, 0], [-4.0, -2.0, -1.0])
+    z = torch.tensor([0.3, -1.2])
+    assert float(sigmoid_loss(z) + sigmoid_loss(-z)) == pytest.approx(1.0)  # symmetric
+
+
+def test_rilco_demo_pairs_are_the_recorded_states_and_actions(tmp_path):
+    from eil.data.dataset import Dataset
+    from eil.stages.collect import collect, make_config
+    from eil.stages.rilco import demo_pairs
+
+    data = collect(make_config("push", episodes=2, image_size=16), tmp_path / "p.h5")
+    pairs = demo_pairs(data, "continuous")
+    with Dataset(data) as ds:
+        ep = ds[0]
+        n = len(ep)
+        np.testing.assert_allclose(pairs[:n, :3], ep.obs("ee_pos"), atol=1e-6)
+        np.testing.assert_allclose(pairs[:n, 3:6], np.tile(ep.attrs["goal"], (n, 1)), atol=1e-6)
+        np.testing.assert_allclose(pairs[:n, 6:9], ep.privileged("object_pos"), atol=1e-6)
+        np.testing.assert_allclose(pairs[:n, 9:], ep.actions, atol=1e-6)
+        assert len(pairs) == n + len(ds[1])

@@ -31,6 +31,8 @@ policy:
 rl:
   # the paper gives no budget for its RL baseline; ten times quick's
   steps: 200000
+rilco:
+  steps: 200000  # as RL's
 eval:
   episodes: 50
   seeds: 3

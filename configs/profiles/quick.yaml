@@ -43,6 +43,10 @@ rl:
   # environment steps of the RL baseline (eil run --methods ...,rl; SB3's SAC, or PPO for
   # the six moves), within the 15 minutes a seed issue 19 allows on this CPU
   steps: 20000
+rilco:
+  # environment steps of RIL-Co (eil run --methods ...,rilco; SB3's PPO with the
+  # co-pseudo-labelled discriminators' reward), as many as RL's
+  steps: 20000
 eval:
   episodes: 50
   seeds: 3

@@ -27,6 +27,9 @@ policy:
   val_demos: 1
 rl:
   steps: 64  # environment steps (method rl)
+rilco:
+  steps: 64  # environment steps (method rilco)
+  rollout: 32
 eval:
   episodes: 2
   seeds: 2

@@ -3,11 +3,11 @@ the embedding reward, RIL-Co): the seam through which Stable-Baselines3 drives t
 
 Observations are the low-level state (``eil.robots.task.low_level_state``: gripper, goal,
 object), actions those of the robot's action space (a Box in [-1, 1]^3, or the six discrete
-moves). The reward is ``reward(observation, action)`` of the frame the action was taken from
-(the image is there for an embedding reward), by default the negative distance of the
-gripper (Reach, Stir) or the object (Push) to the goal, in metres. An episode is truncated
-after ``max_steps`` actions; it never terminates early (as the evaluation runs each episode
-for its whole length).
+moves). The reward is ``reward(observation, action, state)`` of the frame the action was
+taken from (the image there for an embedding reward, the state for a state-based one), by
+default the negative distance of the gripper (Reach, Stir) or the object (Push) to the
+goal, in metres. An episode is truncated after ``max_steps`` actions; it never terminates
+early (as the evaluation runs each episode for its whole length).
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ from eil.robots.actions import ActionSpace
 from eil.robots.task import STATE_DIM, low_level_state
 from eil.seeding import episode_seeds
 
-Reward = Callable[[Observation, np.ndarray], float]
+# (the observation an action was taken from, the action, the low-level state then) -> reward
+Reward = Callable[[Observation, np.ndarray, np.ndarray], float]
 
 
 class SimEnv(gym.Env):
@@ -72,13 +73,13 @@ class SimEnv(gym.Env):
 
     def step(self, action):
         action = np.asarray(action, np.float32) if self.action_space.shape else int(action)
-        reward = float(self.reward_fn(self.obs, action))
+        reward = float(self.reward_fn(self.obs, action, self._state()))
         self.robot.act(action)
         self.obs = self.robot.observe()
         self.steps += 1
         return self._state(), reward, False, self.steps >= self.max_steps, {}
 
-    def _distance_reward(self, obs: Observation, action) -> float:
+    def _distance_reward(self, obs: Observation, action, state) -> float:
         state = self.task.state()
         where = obs.ee_pos if state.object_pos is None else state.object_pos
         return -float(np.linalg.norm(np.asarray(where) - state.goal))

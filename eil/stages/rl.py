@@ -68,7 +68,7 @@ class EmbeddingReward:
     def __init__(self, encoder: FrameEncoder, goal: np.ndarray):
         self.encoder, self.goal = encoder, goal
 
-    def __call__(self, obs: Observation, action) -> float:
+    def __call__(self, obs: Observation, action, state=None) -> float:
         return embedding_reward(self.encoder(obs.rgb, action, obs.ee_pos, obs.ee_vel), self.goal)
 
 
@@ -123,12 +123,13 @@ def train_rl(
         run.write_json("config.json", cfg.model_dump())
         run.write_json("metrics.json", metrics)
         run.write_json(STATE_POLICY, info)
-        _plot_returns(returns, max_steps, run.file("returns.png"))
+        plot_returns(returns, max_steps, run.file("returns.png"), "RL: embedding reward")
         run.mark_complete()
     return metrics
 
 
-def _plot_returns(returns: list[float], length: int, out: Path) -> None:
+def plot_returns(returns: list[float], length: int, out: Path, title: str) -> None:
+    """Each episode's return against the environment steps taken by its end."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -136,7 +137,7 @@ def _plot_returns(returns: list[float], length: int, out: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
     ax.plot(np.arange(1, len(returns) + 1) * length, returns, lw=0.8)
-    ax.set(xlabel="environment step", ylabel="episode return", title="RL: embedding reward")
+    ax.set(xlabel="environment step", ylabel="episode return", title=title)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)

@@ -11,6 +11,7 @@
                          the same with a TCN encoder (method ``tcn``, paper 4.1)
     policies/{eil,bc,oracle,tcn}/   policy runs       eval/{...,random}/  reports
     policies/rl/         the RL baseline (method ``rl``: SB3 in the sim, embedding reward)
+    policies/rilco/      the RIL-Co baseline (method ``rilco``: low-level states, the sim)
     results.md, results.json    the table in the paper's format
 
 A stage whose outputs exist is reused on a rerun (so an interrupted run continues where it
@@ -49,6 +50,7 @@ from eil.stages.evaluate import (
     over_training_seeds,
 )
 from eil.stages.evaluate import evaluate as evaluate_policy
+from eil.stages.rilco import RILCoConfig, train_rilco
 from eil.stages.rl import RLConfig, train_rl
 from eil.training import without_retired
 
@@ -68,6 +70,7 @@ TemporalSettings = settings_of(TemporalConfig, "encoder", "data", "val_data")
 PolicySettings = settings_of(BCTrainConfig, "data", "selection", "device")
 EvalSettings = settings_of(EvalConfig, "task", "policy", "action_space", "image_size")
 RLSettings = settings_of(RLConfig, "task", "action_space", "image_size", "encoder", "data")
+RILCoSettings = settings_of(RILCoConfig, "task", "action_space", "image_size", "data")
 Stage = Literal["collect", "embed", "temporal", "align", "policy", "eval"]
 SEED_STRIDE = 3000  # run seed S collects from S * 3000 + (0, 1000, 2000)
 
@@ -97,6 +100,7 @@ class Profile(Strict):
     align_candidates: list[dict[str, Any]] = []
     policy: PolicySettings = PolicySettings()
     rl: RLSettings = RLSettings()  # the rl method's (eil/stages/rl.py)
+    rilco: RILCoSettings = RILCoSettings()  # the rilco method's (eil/stages/rilco.py)
     eval: EvalSettings = EvalSettings()
     # per action space, per stage: settings for runs that collect in that space (applied
     # before a task's)
@@ -164,7 +168,7 @@ def load_profile(name_or_path: str) -> Profile:
 
 
 # the methods eil run can compare (paper Table 1), by name, with their table labels; the
-# default is all but tcn (which trains a second encoder) and rl (which acts in the sim)
+# default is all but tcn (which trains a second encoder), rl and rilco (which act in the sim)
 METHODS = {
     "random": "Random",
     "bc": "BC",
@@ -172,6 +176,7 @@ METHODS = {
     "oracle": "Oracle",
     "tcn": "TCN",
     "rl": "RL",
+    "rilco": "RIL-Co",
 }
 DEFAULT_METHODS = ("random", "bc", "eil", "oracle")
 
@@ -225,8 +230,9 @@ def _check_same_run(previous: dict, task: str, profile: Profile, out: Path, seed
 
 
 def _train(cfg, out: Path, force: bool):
-    """A policy of any method: the RL baseline acts in the sim, the others clone."""
-    return (train_rl if isinstance(cfg, RLConfig) else train_policy)(cfg, out, force=force)
+    """A policy of any method: RL and RIL-Co act in the sim, the others clone."""
+    trainer = {RLConfig: train_rl, RILCoConfig: train_rilco}.get(type(cfg), train_policy)
+    return trainer(cfg, out, force=force)
 
 
 class Pipeline:
@@ -334,6 +340,8 @@ class Pipeline:
         method, k = name.partition("-s")[0], int(name.partition("-s")[2] or 0)
         if method == "rl":
             return self._rl_config(k)
+        if method == "rilco":
+            return self._rilco_config(k)
         data = self.path("data", "perfect.h5" if method == "oracle" else "extraneous.h5")
         aligned = {"eil": "align", "tcn": "align-tcn"}
         selection = self.path(aligned[method], "selection.npz") if method in aligned else None
@@ -365,6 +373,22 @@ class Pipeline:
                 "scene_seed": self.profile.rl.scene_seed + self.seeds["extraneous"],
             },
             "profile rl",
+        )
+
+    def _rilco_config(self, k: int):
+        c = self.profile.collect
+        return validate(
+            RILCoConfig,
+            {
+                **self.profile.rilco.model_dump(),
+                "task": self.task,
+                "action_space": c.action_space,
+                "image_size": c.image_size,
+                "data": self.path("data", "extraneous.h5"),
+                "seed": self.profile.rilco.seed + k,
+                "scene_seed": self.profile.rilco.scene_seed + self.seeds["extraneous"],
+            },
+            "profile rilco",
         )
 
     def _eval_config(self, name: str):
