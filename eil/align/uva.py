@@ -43,7 +43,11 @@ frames: with near-exact matches the selection median is ~0 and would otherwise s
 walk at the first bump and drop every frame of a curved path that a jump skips.
 
 Finished demos keep voting from their last frame (they stand for "task done") but no longer
-move or take part in the reference. A single demo cannot vote: UVA needs at least two.
+move or take part in the reference. A single demo cannot vote: UVA needs at least two, and
+with fewer than ``FEW_DEMOS`` a vote is one demo's proposal (the align stage warns).
+
+New demos join a finished alignment with ``uva_join``: the walk runs again over old and new,
+the old demos replaying their recorded walks, so their selections stay as they were.
 """
 
 from __future__ import annotations
