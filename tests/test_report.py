@@ -84,7 +84,7 @@ def test_filter_places_new_demos_against_a_runs_alignment(tiny_run, tmp_path, ei
     r = eil_cli("filter", "--aligned", tiny_run, "--data", new, "--out", tmp_path / "f")
     assert r.returncode == 0, r.stderr
     report = json.loads((tmp_path / "f" / "report.json").read_text())
-    assert report["demos"] == 3 and report["placed_against"].endswith("align")
+    assert report["demos"] == 3 and report["joined_to"].endswith("align")
     assert report["options"] == json.loads((tiny_run / "align/report.json").read_text())["options"]
     assert "metrics" in report and (tmp_path / "f" / "alignment.png").is_file()
     r = eil_cli("report", tmp_path / "f")  # an align folder's page

@@ -30,8 +30,8 @@ def aligned_parts(aligned: Path) -> tuple[Path, Path, dict, list]:
     folder = aligned / "align" if run else aligned
     require_complete(folder, "eil filter: alignment")
     report = read_json(folder / "report.json")
-    if report.get("method") != "uva" or "placed_against" in report:
-        what = "new demos joined to another" if "placed_against" in report else report.get("method")
+    if report.get("method") != "uva" or "joined_to" in report:
+        what = "new demos joined to another" if "joined_to" in report else report.get("method")
         raise EilError(f"{folder}: not a UVA alignment of its own ({what}): join to that one")
     if not (folder / "paths.npz").is_file():
         raise EilError(f"{folder} has no paths.npz (made before eil kept UVA's walks): align again")
@@ -68,7 +68,7 @@ def filter_demos(aligned: Path, data: Path, out: Path, force: bool = False) -> d
         "options": uva.model_dump(),
         "data": str(data),
         "encoder": str(encoder),
-        "placed_against": str(folder),
+        "joined_to": str(folder),
         "warnings": [],
     }
     quality = selection_quality(new, alignment.keep)
