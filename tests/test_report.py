@@ -73,7 +73,7 @@ def test_report_in_a_real_browser(tiny_run, tmp_path, eil_cli):
 
 
 def test_filter_places_new_demos_against_a_runs_alignment(tiny_run, tmp_path, eil_cli):
-    """eil filter: new demos embedded with the run's encoder, walked through its UVA path,
+    """eil filter: new demos embedded with the run's encoder, joined to its UVA walk,
     written as eil align writes (a page of it too); refused against an alignment of given
     embeddings, which has no encoder for the new demos."""
     import json
