@@ -427,6 +427,12 @@ def _check_results_page(run, tmp_path, eil_cli, results):
     readme.write_text("no block\n")
     r = eil_cli("results", run, "--readme", readme)
     assert r.returncode == 2 and "no block to update" in r.stderr
+    # two runs: every alignment in one table, label metrics beside the label-free figures
+    r = eil_cli("results", run, run)
+    assert r.returncode == 0 and "## Every alignment" in r.stdout, r.stderr[-2000:]
+    row = next(line for line in r.stdout.splitlines() if line.startswith("| `run` | reach |"))
+    overall = json.loads((run / "align/report.json").read_text())["metrics"]["overall"]
+    assert f"| {100 * overall['task_kept']:.1f} % |" in row and "(chosen)" in row, row
     # eil eval folders beside the run: one row each saying what its policy was trained on
     r = eil_cli("results", run, run / "eval" / "oracle", run / "eval" / "eil")
     assert r.returncode == 0, r.stderr[-2000:]

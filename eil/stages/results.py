@@ -98,13 +98,7 @@ def alignment_table(task: str, overall: dict, quality: dict | None = None) -> st
         f"{100 * overall['extraneous_share_before']:.1f} % → "
         f"{100 * overall['extraneous_share_after']:.1f} %"
     )
-    estimates = ["-", "-", "-"]
-    if quality is not None:
-        estimates = [
-            f"{100 * quality['unsupported_kept_share']:.1f} %",
-            f"{100 * quality['supported_kept']:.1f} %",
-            f"{quality['stability']:.2f}" if "stability" in quality else "-",
-        ]
+    estimates = _estimates(quality)
     return (
         "| extraneous share, before → after UVA | paper (ψ_I,A) | task frames kept "
         "| label-free: est. extraneous after | est. task kept | stability |\n"
@@ -329,23 +323,30 @@ def evaluations_table(folders: list[Path]) -> str:
 
 
 def is_run_folder(folder: Path) -> bool:
-    """An ``eil run`` folder that got to its table (else an alignment study, or an ``eil
-    eval`` or ``eil tables`` folder)."""
-    return (Path(folder) / "pipeline.json").is_file() and not is_alignment_study(folder)
+    """An ``eil run`` folder that got to its table (else one stopped after a stage, or an
+    ``eil eval`` or ``eil tables`` folder)."""
+    return (Path(folder) / "pipeline.json").is_file() and (Path(folder) / "results.json").is_file()
 
 
-def is_alignment_study(folder: Path) -> bool:
-    """An ``eil run --until align`` folder: aligned, no table."""
+def is_aligned_run(folder: Path) -> bool:
+    """An ``eil run`` folder that got as far as its alignment (``--until align`` or more)."""
     folder = Path(folder)
-    return (
-        (folder / "pipeline.json").is_file()
-        and (folder / "align" / "report.json").is_file()
-        and not (folder / "results.json").is_file()
-    )
+    return (folder / "pipeline.json").is_file() and (folder / "align" / "report.json").is_file()
+
+
+def _estimates(quality: dict | None) -> list[str]:
+    """The label-free figures' cells ("-" for a run made before eil computed them)."""
+    if quality is None:
+        return ["-", "-", "-"]
+    return [
+        f"{100 * quality['unsupported_kept_share']:.1f} %",
+        f"{100 * quality['supported_kept']:.1f} %",
+        f"{quality['stability']:.2f}" if "stability" in quality else "-",
+    ]
 
 
 def alignment_studies_table(folders: list[Path]) -> str:
-    """One row per aligned dataset (``eil run --until align``): the label metrics, the
+    """One row per run's aligned dataset: the label metrics, the
     label-free figures beside them, the UVA options it ran with where they differ from
     ``UVAConfig``'s defaults (chosen without labels where its profile offered candidates),
     and the paper's Table 5 share."""
@@ -357,7 +358,7 @@ def alignment_studies_table(folders: list[Path]) -> str:
     for f in folders:
         info, profile = _run_info(f)
         report = _align_report(f)
-        m, q = report["metrics"]["overall"], report["quality"]["overall"]
+        m, q = report["metrics"]["overall"], (report.get("quality") or {}).get("overall")
         before, after = PAPER_EXTRANEOUS.get(info["task"], (None, None))
         default = UVAConfig()
         options = {k: v for k, v in report["options"].items() if v != getattr(default, k)}
@@ -373,9 +374,7 @@ def alignment_studies_table(folders: list[Path]) -> str:
             f"{100 * m['task_kept']:.1f} %",
             "yes" if good else "no",
             "-" if before is None else f"{before:.1f} % → {after:.1f} %",
-            f"{100 * q['unsupported_kept_share']:.1f} %",
-            f"{100 * q['supported_kept']:.1f} %",
-            f"{q['stability']:.2f}" if "stability" in q else "-",
+            *_estimates(q),
             (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
         ]
         lines.append("| " + " | ".join(row) + " |")
@@ -405,17 +404,18 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
     if not folders:
         raise EilError("eil results: give at least one eil run or eil eval folder")
     runs = [f for f in folders if is_run_folder(f)]
-    studies = [f for f in folders if is_alignment_study(f)]
-    tables = [f for f in folders if not is_run_folder(f) and is_tables_folder(f)]
-    evals = [f for f in folders if f not in runs + studies + tables]
+    aligned = [f for f in folders if is_aligned_run(f)]
+    tables = [f for f in folders if is_tables_folder(f)]
+    evals = [f for f in folders if f not in runs + aligned + tables]
     sections = [run_section(f, page_dir) for f in runs]
-    if studies:
+    if len(aligned) > 1:
         sections.append(
-            "## Alignments (eil run --until align)\n\n"
-            "Each dataset of 40 demos aligned as its profile aligns, scored by its labels "
+            "## Every alignment\n\n"
+            "Each run's dataset of demos with extraneous segments, aligned as its profile "
+            "aligns (a run stopped with `--until align` included), scored by its labels "
             "beside the label-free figures a user without labels has (issue 17's bar: at "
             "most 5 % extraneous frames left, at least 85 % of the task kept).\n\n"
-            f"{alignment_studies_table(studies)}\n"
+            f"{alignment_studies_table(aligned)}\n"
         )
     if tables:
         sections.append(tables_section(tables))
