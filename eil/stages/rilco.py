@@ -39,11 +39,10 @@ from eil import EilError, interrupts
 from eil.choices import ActionKind, TaskName
 from eil.config import Strict, load_task_config
 from eil.data.dataset import Dataset
-from eil.policy.agent import STATE_POLICY
 from eil.robots.task import TaskState, low_level_state
 from eil.runs import RunDir
 from eil.sim.env import SimEnv
-from eil.stages.rl import plot_returns
+from eil.stages.rl import finish_state_policy
 
 
 class RILCoConfig(Strict):
@@ -215,26 +214,7 @@ def train_rilco(
             model.learn(cfg.steps, callback=_Adversarial(co, cfg.action_space, progress, losses))
         finally:
             env.close()
-        model.save(run.file("model.zip"))
-        returns = [float(r) for r in env.get_episode_rewards()]
-        metrics = {
-            "env_steps": cfg.steps,
-            "seconds": time.perf_counter() - t0,
-            "episode_returns": returns,
-            "discriminator_loss": losses,
-        }
-        info = {
-            "algo": "ppo",
-            "method": "rilco",
-            "task": cfg.task,
-            "action_space": cfg.action_space,
-            "step_m": task_cfg.step_m[cfg.action_space],
-            "image_size": cfg.image_size,
-            "demos": str(cfg.data),
-        }
-        run.write_json("config.json", cfg.model_dump())
-        run.write_json("metrics.json", metrics)
-        run.write_json(STATE_POLICY, info)
-        plot_returns(returns, max_steps, run.file("returns.png"), "RIL-Co: discriminator reward")
-        run.mark_complete()
-    return metrics
+        metrics = {"seconds": time.perf_counter() - t0, "discriminator_loss": losses}
+        info = {"algo": "ppo", "method": "rilco", "demos": str(cfg.data)}
+        title = "RIL-Co: discriminator reward"
+        return finish_state_policy(run, cfg, model, env, info, metrics, title)

@@ -107,24 +107,37 @@ def train_rl(
         finally:
             env.close()
         seconds = time.perf_counter() - t0
-        model.save(run.file("model.zip"))
-        returns = [float(r) for r in env.get_episode_rewards()]
         info = {
             "algo": algo.__name__.lower(),
-            "task": cfg.task,
-            "action_space": cfg.action_space,
-            "step_m": task_cfg.step_m[cfg.action_space],
-            "image_size": cfg.image_size,
             "reward": "embedding",
             "encoder": str(cfg.encoder),
             "goal_demos": str(cfg.data),
         }
-        metrics = {"env_steps": cfg.steps, "seconds": seconds, "episode_returns": returns}
-        run.write_json("config.json", cfg.model_dump())
-        run.write_json("metrics.json", metrics)
-        run.write_json(STATE_POLICY, info)
-        plot_returns(returns, max_steps, run.file("returns.png"), "RL: embedding reward")
-        run.mark_complete()
+        title = "RL: embedding reward"
+        return finish_state_policy(run, cfg, model, env, info, {"seconds": seconds}, title)
+
+
+def finish_state_policy(run: RunDir, cfg, model, env, info: dict, metrics: dict, title: str):
+    """A trained state policy's folder, complete: model.zip, state_policy.json (what eil
+    eval runs it by: ``info`` and the task's action space, step and image size),
+    config.json, metrics.json (``metrics`` and the episode returns), returns.png."""
+    task_cfg = load_task_config(cfg.task)
+    model.save(run.file("model.zip"))
+    returns = [float(r) for r in env.get_episode_rewards()]
+    info = {
+        "task": cfg.task,
+        "action_space": cfg.action_space,
+        "step_m": task_cfg.step_m[cfg.action_space],
+        "image_size": cfg.image_size,
+        **info,
+    }
+    metrics = {"env_steps": cfg.steps, **metrics, "episode_returns": returns}
+    run.write_json("config.json", cfg.model_dump())
+    run.write_json("metrics.json", metrics)
+    run.write_json(STATE_POLICY, info)
+    length = math.ceil(cfg.length_factor * task_cfg.episode_steps)
+    plot_returns(returns, length, run.file("returns.png"), title)
+    run.mark_complete()
     return metrics
 
 

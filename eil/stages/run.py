@@ -358,37 +358,29 @@ class Pipeline:
         )
 
     def _rl_config(self, k: int):
-        c = self.profile.collect
-        return validate(
-            RLConfig,
-            {
-                **self.profile.rl.model_dump(),
-                "task": self.task,
-                "action_space": c.action_space,
-                "image_size": c.image_size,
-                "encoder": self.path("embed"),
-                "data": self.path("data", "extraneous.h5"),
-                "seed": self.profile.rl.seed + k,
-                # scenes of their own for each run seed, none a collection or evaluation one
-                "scene_seed": self.profile.rl.scene_seed + self.seeds["extraneous"],
-            },
-            "profile rl",
-        )
+        return self._acting_config(RLConfig, "rl", k, encoder=self.path("embed"))
 
     def _rilco_config(self, k: int):
-        c = self.profile.collect
+        return self._acting_config(RILCoConfig, "rilco", k)
+
+    def _acting_config(self, model, section: str, k: int, **more):
+        """A baseline that acts in the sim (``section``: its profile section), from its
+        k-th training seed, on the run's demos with extraneous segments."""
+        c, settings = self.profile.collect, getattr(self.profile, section)
         return validate(
-            RILCoConfig,
+            model,
             {
-                **self.profile.rilco.model_dump(),
+                **settings.model_dump(),
                 "task": self.task,
                 "action_space": c.action_space,
                 "image_size": c.image_size,
                 "data": self.path("data", "extraneous.h5"),
-                "seed": self.profile.rilco.seed + k,
-                "scene_seed": self.profile.rilco.scene_seed + self.seeds["extraneous"],
+                "seed": settings.seed + k,
+                # scenes of their own for each run seed, none a collection or evaluation one
+                "scene_seed": settings.scene_seed + self.seeds["extraneous"],
+                **more,
             },
-            "profile rilco",
+            f"profile {section}",
         )
 
     def _eval_config(self, name: str):
