@@ -15,7 +15,7 @@ Render = Literal["fast", "visual"]
 CameraName = Literal["realsense", "sim"]
 TeleopName = Literal["keyboard", "replay"]
 Runtime = Literal["auto", "onnx", "torch"]  # policy inference
-ExportFormat = Literal["robomimic"]  # eil export
+ExportFormat = Literal["robomimic", "lerobot"]  # eil export
 Until = Literal["collect", "embed", "align", "policy"]  # where eil run may stop (embed: + temporal)
 
 EmbedLoss = Literal["tcc", "tcn"]

@@ -106,3 +106,35 @@ def test_export_never_replaces_what_it_did_not_write(datasets, tmp_path, eil_cli
     assert r.returncode == 0, r.stderr
     r = eil_cli("export", "--data", data, "--out", out, "--force", "--all-frames")
     assert r.returncode == 2 and "give --selection" in r.stderr
+
+
+def test_lerobot_export_loads_with_lerobots_own_class(datasets, tmp_path):
+    """The LeRobotDataset, read back by lerobot's LeRobotDataset: the kept frames' images
+    and actions, episode by episode (skipped without the lerobot extra)."""
+    pytest.importorskip(
+        "lerobot", reason="the lerobot extra is not installed (pip install -e '.[lerobot]')"
+    )
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    data, _ = datasets
+    keep = _selection(data, tmp_path / "s.npz", empty=1)
+    out = tmp_path / "lerobot"
+    written = export(data, out, tmp_path / "s.npz", fmt="lerobot")
+    assert written["demos"] == 2 and written["demos_left_out"] == [1]
+    back = LeRobotDataset("eil/reach", root=out)
+    assert back.num_episodes == 2 and back.num_frames == sum(int(k.sum()) for k in keep)
+    i = 0
+    with Dataset(data) as ds:
+        for source in (0, 2):  # demo 1 kept nothing
+            ep = ds[source]
+            for t in np.flatnonzero(keep[source]):
+                item = back[i]
+                image = (item["observation.image"].permute(1, 2, 0).numpy() * 255).round()
+                np.testing.assert_array_equal(image.astype(np.uint8), ep.rgb[t])
+                np.testing.assert_allclose(item["action"].numpy(), ep.actions[t], atol=1e-6)
+                np.testing.assert_allclose(
+                    item["observation.state"][:3].numpy(), ep.obs("ee_pos")[t], atol=1e-6
+                )
+                assert int(item["extraneous"]) == int(ep.extraneous[t])
+                i += 1
+    assert json.loads((out / "meta" / "eil.json").read_text())["frames"] == "kept only"

@@ -158,7 +158,7 @@ def video(
 @app.command()
 def export(
     data: Path = typer.Option(..., "--data", help="eil dataset (.h5)"),
-    out: Path = typer.Option(..., "--out", help="file to write (.hdf5)"),
+    out: Path = typer.Option(..., "--out", help="robomimic: a .hdf5 file; lerobot: a folder"),
     fmt: ExportFormat = typer.Option("robomimic", "--format", help="the layout to write"),
     selection: Path = typer.Option(None, help="selection.npz of --data: its kept frames only"),
     all_frames: bool = typer.Option(
@@ -166,11 +166,12 @@ def export(
     ),
     force: bool = typer.Option(False, "--force", help="replace an earlier export at --out"),
 ) -> None:
-    """Export a dataset (cleaned by a selection, or whole) in robomimic's HDF5 layout:
-    data/demo_i/{obs/*, actions, rewards, dones}, units in the attributes."""
+    """Export a dataset (cleaned by a selection, or whole) in robomimic's HDF5 layout
+    (data/demo_i/{obs/*, actions, rewards, dones}, units in the attributes) or as a
+    LeRobotDataset (with the lerobot extra)."""
     from eil.stages.export import export as run_export
 
-    written = run_export(data, out, selection, all_frames=all_frames, force=force)
+    written = run_export(data, out, selection, fmt=fmt, all_frames=all_frames, force=force)
     skipped = written["demos_left_out"]
     note = f"; demos with no kept frame left out: {skipped}" if skipped else ""
     print(f"{out}: {fmt}, {written['demos']} demos, {written['frames']} frames{note}")
