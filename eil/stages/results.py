@@ -155,6 +155,12 @@ def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]
             "(gripper, goal, object) with the paper's embedding reward; the paper gives "
             "neither its agent's inputs nor its budget"
         )
+    if "RIL-Co" in methods:
+        out.append(
+            f"RIL-Co: SB3's PPO for {profile.rilco.steps} environment steps, rewarded by "
+            "co-pseudo-labelled discriminators on low-level states and actions (RIL-Co's own "
+            "code trains ACKTR; the paper gives no budget)"
+        )
     e, p, c = profile.embed, profile.policy, profile.collect
     for what, backbone, weights in (
         ("encoder", e.backbone, e.backbone_weights),
