@@ -294,11 +294,12 @@ def _augmentation(train: dict) -> str:
 
 def evaluations_table(folders: list[Path]) -> str:
     """One row per ``eil eval`` folder: what its policy was trained with and on (the
-    training record of its report) and what it measured, the paper's Oracle beside."""
+    training record of its report) and what it measured, the paper's Oracle beside (for an
+    RL or RIL-Co policy, the paper's RL or RIL-Co)."""
     head = ["evaluation", "task", "actions", "scenes", "trained on", "gripper state"]
     head += ["augmentation", "updates", "lr"]
     head += ["success (%)"]
-    head += ["paper Oracle", "success at the end (%)", "min distance (cm)"]
+    head += ["paper Oracle (RL, RIL-Co)", "success at the end (%)", "min distance (cm)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for folder in folders:
         require_complete(Path(folder), "eil results: evaluation")
@@ -309,6 +310,12 @@ def evaluations_table(folders: list[Path]) -> str:
         on = "-" if not data else f"`{Path(data['path']).name}`, {frames} frames"
         if data and training.get("selection"):
             on += f" kept by `{Path(training['selection']).name}`"
+        state_policy = {"rilco": "RIL-Co", "embedding": "RL"}.get(
+            training.get("method") or training.get("reward")
+        )
+        if state_policy:  # acting in the sim (eil/stages/rl.py, rilco.py): its budget
+            demos = training.get("demos") or training.get("goal_demos")
+            on = f"{state_policy} ({training['algo'].upper()}), demos `{Path(demos).name}`"
         row = [
             f"`{Path(folder).name}`",
             report["task"],
@@ -320,7 +327,7 @@ def evaluations_table(folders: list[Path]) -> str:
             str(train.get("steps") or "-"),
             f"{train['lr']:g}" if "lr" in train else "-",
             _pm(report.get("success_rate"), 100, 1),
-            _paper(PAPER_SUCCESS.get(report["task"], {}).get("Oracle"), 1, 0),
+            _paper(PAPER_SUCCESS.get(report["task"], {}).get(state_policy or "Oracle"), 1, 0),
             _pm(report.get("final_success_rate"), 100, 1),
             _pm(report.get("min_distance"), 100, 2),
         ]
