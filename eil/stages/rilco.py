@@ -94,6 +94,7 @@ def demo_pairs(data: Path, kind: str) -> np.ndarray:
 
 
 def discriminator(width: int) -> nn.Module:
+    """An MLP scoring a (state, action) pair: positive for expert-like (RIL-Co's sizes)."""
     return nn.Sequential(nn.Linear(width, 100), nn.Tanh(), nn.Linear(100, 100), nn.Tanh(),
                          nn.Linear(100, 1))  # fmt: skip
 
@@ -179,7 +180,10 @@ class _Adversarial(BaseCallback):
     def _on_rollout_end(self) -> None:
         buf = self.model.rollout_buffer
         states = buf.observations.reshape(-1, buf.observations.shape[-1])
-        actions = encode_actions(buf.actions.reshape(len(states), -1), self.kind)
+        actions = buf.actions.reshape(len(states), -1)
+        if self.kind == "continuous":  # SB3 keeps the sampled actions; the env took them clipped
+            actions = np.clip(actions, -1.0, 1.0)
+        actions = encode_actions(actions, self.kind)
         self.losses.append(self.co.update(np.concatenate([states, actions], 1).astype(np.float32)))
 
 
