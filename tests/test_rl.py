@@ -80,3 +80,15 @@ def test_rilco_demo_pairs_are_the_recorded_states_and_actions(tmp_path):
         np.testing.assert_allclose(pairs[:n, 6:9], ep.privileged("object_pos"), atol=1e-6)
         np.testing.assert_allclose(pairs[:n, 9:], ep.actions, atol=1e-6)
         assert len(pairs) == n + len(ds[1])
+
+
+def test_a_broken_state_policy_record_is_one_line(tmp_path):
+    from eil import EilError
+    from eil.policy.agent import STATE_POLICY, StateAgent
+
+    (tmp_path / STATE_POLICY).write_text('{"algo": "sac"}')
+    with pytest.raises(EilError, match="not a state policy's record"):
+        StateAgent(tmp_path)
+    (tmp_path / STATE_POLICY).write_text("{")
+    with pytest.raises(EilError, match=STATE_POLICY):
+        StateAgent(tmp_path)

@@ -5,7 +5,6 @@ never reaches an arm."""
 
 from __future__ import annotations
 
-import json
 import warnings
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from eil.policy.train import load_policy
 from eil.robots.actions import ActionSpace
 from eil.robots.base import Observation, Robot
 from eil.robots.task import low_level_state
-from eil.runs import require_complete
+from eil.runs import read_json, require_complete
 
 RUNTIMES = ("auto", "onnx", "torch")
 
@@ -138,12 +137,18 @@ class StateAgent:
 
     def __init__(self, path: Path):
         path = Path(path)
-        self.info = json.loads((path / STATE_POLICY).read_text())
-        algo = {"sac": SAC, "ppo": PPO}[self.info["algo"]]
+        self.info = read_json(path / STATE_POLICY)  # one line when missing or corrupt
+        try:
+            algo = {"sac": SAC, "ppo": PPO}[self.info["algo"]]
+            self.task, self.image_size = self.info["task"], int(self.info["image_size"])
+            kind, step_m = self.info["action_space"], float(self.info["step_m"])
+        except (KeyError, TypeError, ValueError) as err:
+            raise EilError(
+                f"{path / STATE_POLICY}: not a state policy's record ({err!r})"
+            ) from None
         self.model = algo.load(path / "model.zip", device="cpu")
-        self.name, self.task = str(path), self.info["task"]
-        self.image_size = int(self.info["image_size"])
-        self.action_space = ActionSpace(self.info["action_space"], float(self.info["step_m"]))
+        self.name = str(path)
+        self.action_space = ActionSpace(kind, step_m)
         self.scene = None
 
     @property
