@@ -59,6 +59,20 @@ def float_actions(actions: np.ndarray, kind: str, step_m: float) -> np.ndarray:
     return np.stack([space.to_displacement(a) / step_m for a in actions]).astype(np.float32)
 
 
+def selected_demos(ds: Dataset, keep, kept_only: bool, left_out: list[int]):
+    """Per demo of ``ds`` with a frame to write: (index, episode, its keep mask, the frames
+    to write); the indices of demos left with none are appended to ``left_out``. A Ctrl-C
+    is taken between demos."""
+    for i, ep in enumerate(ds):
+        interrupts.raise_if_interrupted()
+        mask = np.ones(len(ep), bool) if keep is None else keep[i]
+        frames = np.flatnonzero(mask) if kept_only else np.arange(len(ep))
+        if len(frames) == 0:
+            left_out.append(i)
+            continue
+        yield i, ep, mask, frames
+
+
 def export_robomimic(
     data: Path,
     out: Path,
@@ -106,13 +120,7 @@ def _write(f: h5py.File, ds: Dataset, keep, kept_only: bool) -> dict:
     kind, step_m = attrs["action_space"], float(attrs["step_m"])
     root = f.create_group("data")
     left_out, total = [], 0
-    for i, ep in enumerate(ds):
-        interrupts.raise_if_interrupted()
-        mask = np.ones(len(ep), bool) if keep is None else keep[i]
-        frames = np.flatnonzero(mask) if kept_only else np.arange(len(ep))
-        if len(frames) == 0:
-            left_out.append(i)
-            continue
+    for i, ep, mask, frames in selected_demos(ds, keep, kept_only, left_out):
         with interrupts.deferred():
             g = root.create_group(f"demo_{i - len(left_out)}")
             _write_demo(g, ep, frames, None if keep is None else ~mask[frames], kind, step_m)

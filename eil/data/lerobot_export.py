@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from eil import EilError, interrupts
+from eil import EilError
 from eil.data.dataset import Dataset
-from eil.data.export import UNITS, float_actions
+from eil.data.export import UNITS, float_actions, selected_demos
 
 CONTROL_HZ = 25  # frames a second: the sim's control step is 0.04 s (eil/sim/robot.py)
 
@@ -113,13 +113,7 @@ def export_lerobot(
 def _episodes(dataset, ds, keep, kept_only, kind, step_m, labelled) -> tuple[int, list[int]]:
     written, left_out = 0, []
     task = f"{ds.attrs.get('task')} (eil)"
-    for i, ep in enumerate(ds):
-        interrupts.raise_if_interrupted()
-        mask = np.ones(len(ep), bool) if keep is None else keep[i]
-        frames = np.flatnonzero(mask) if kept_only else np.arange(len(ep))
-        if len(frames) == 0:
-            left_out.append(i)
-            continue
+    for _, ep, mask, frames in selected_demos(ds, keep, kept_only, left_out):
         rgb, actions = ep.rgb[frames], float_actions(ep.actions[frames], kind, step_m)
         state = np.concatenate([ep.obs("ee_pos"), ep.obs("ee_vel")], 1)[frames].astype(np.float32)
         joints = ep.obs("joint_pos")[frames].astype(np.float32)
