@@ -144,9 +144,8 @@ def candidates_table(report: dict) -> str:
     return "\n".join(lines) + "\n\n"
 
 
-def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]:
-    """Where this run's setting differs from the paper's, and why, read from its settings
-    (and the number of policies it trained per method, and which methods it ran)."""
+def _acting_differences(profile: Profile, methods) -> list[str]:
+    """How the baselines that act in the sim (RL, RIL-Co) were run, where the table has them."""
     out = []
     if "RL" in methods:
         out.append(
@@ -161,6 +160,13 @@ def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]
             "co-pseudo-labelled discriminators on low-level states and actions (RIL-Co's own "
             "code trains ACKTR; the paper gives no budget)"
         )
+    return out
+
+
+def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]:
+    """Where this run's setting differs from the paper's, and why, read from its settings
+    (and the number of policies it trained per method, and which methods it ran)."""
+    out = _acting_differences(profile, methods)
     e, p, c = profile.embed, profile.policy, profile.collect
     for what, backbone, weights in (
         ("encoder", e.backbone, e.backbone_weights),
