@@ -10,6 +10,7 @@ import multiprocessing as mp
 import os
 import signal
 import sys
+from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -140,8 +141,14 @@ def iter_episodes(config: CollectConfig, workers: int = 1) -> Iterator[EpisodeDa
         initargs=(config, os.getpid()),
     )
     try:
-        # map yields in index order, so the file is the same for any number of workers
-        yield from executor.map(_collect_in_worker, range(config.episodes))
+        # in index order, so the file is the same for any number of workers; not
+        # executor.map: its iterator cancels the futures from this thread when interrupted,
+        # and the pool's manager thread, finding the stopped workers, then fails to set an
+        # error on them (InvalidStateError, a traceback at exit); shutdown() below has the
+        # manager thread cancel them itself
+        pending = deque(executor.submit(_collect_in_worker, i) for i in range(config.episodes))
+        while pending:
+            yield pending.popleft().result()  # popped: an episode yielded is not held here
     except BrokenProcessPool:
         raise EilError("a collection worker died (out of memory or failed to start)") from None
     finally:

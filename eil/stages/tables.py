@@ -12,7 +12,9 @@
 Each input set's encoder is trained as the run's profile trains its own (and its temporal
 head, where the profile has one), only the inputs changed, in ``RUN/tables/<inputs>/``; the
 run's own encoder serves its own inputs. The reference is the first of the run's perfect
-demos, embedded by the same encoder. UVA runs with the run's options.
+demos, embedded by the same encoder. UVA runs as the run's alignment does: with the
+profile's options, or the candidate among its ``align_candidates`` that scores best
+without labels (``eil/align/choose.py``).
 
 Counting as the paper counts: UVA's total is the frames it keeps; NN and DTW match one demo
 frame per reference frame in every demo, and a frame matched twice counts twice (the paper's
@@ -28,9 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from eil import EilError
+from eil.align.choose import candidate_options, choose
 from eil.align.files import save_selection
 from eil.align.reference import dtw_alignment, nn_alignment
-from eil.align.uva import Alignment, uva_alignment
+from eil.align.uva import Alignment
 from eil.config import validate
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
@@ -143,7 +146,8 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
         encoder = _encoder(run, profile, inputs, say)
         say(f"[tables {inputs}] aligning ...")
         embeddings = encode(encoder, data)
-        alignment = uva_alignment(embeddings, profile.align)
+        best, tried = choose(embeddings, candidate_options(profile.align, profile.align_candidates))
+        alignment = tried[best].alignment
         table5[inputs] = paper_count(alignment, labels, "uva")
         if inputs == "image-action":
             reference = encode(encoder, perfect)[0]
