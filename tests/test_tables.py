@@ -35,6 +35,9 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     overall = json.loads((run / "align" / "report.json").read_text())["metrics"]["overall"]
     assert counts["table5"]["original"] == [overall["extraneous"], overall["frames"]]
     assert counts["table5"]["image-action"] == counts["table6"]["uva"]
+    # the run's own inputs: UVA chosen as the run's alignment chose it, the same selection
+    own = json.loads((run / "pipeline.json").read_text())["profile"]["embed"]["inputs"]
+    assert counts["table5"][own] == [overall["kept_extraneous"], overall["kept"]]
     with Dataset(run / "data" / "perfect.h5") as ds:
         reference_length = len(ds[0])
     # NN and DTW: one match per reference frame in each of the 4 demos
@@ -44,6 +47,8 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     assert "(28.4 %)" in md and "(6.8 %)" in md and "(11.6 %)" in md  # the paper's, beside
     r = eil_cli("results", tmp_path / "tables")  # the results page renders them
     assert r.returncode == 0 and "## Tables 5 and 6" in r.stdout and "(6.8 %)" in r.stdout
+    assert "Where these encoders and UVA differ from the paper's" in r.stdout
+    assert "- reach: encoder: a small conv net" in r.stdout
     # a second call reuses the encoders it trained
     r = eil_cli("tables", run, "--out", tmp_path / "tables")
     assert r.returncode == 0 and "training" not in r.stdout, r.stdout

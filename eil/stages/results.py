@@ -163,31 +163,29 @@ def _acting_differences(profile: Profile, methods) -> list[str]:
     return out
 
 
-def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]:
-    """Where this run's setting differs from the paper's, and why, read from its settings
-    (and the number of policies it trained per method, and which methods it ran)."""
-    out = _acting_differences(profile, methods)
-    e, p, c = profile.embed, profile.policy, profile.collect
-    for what, backbone, weights in (
-        ("encoder", e.backbone, e.backbone_weights),
-        ("policy", p.backbone, p.backbone_weights),
-    ):
-        if backbone != "resnet18":
-            out.append(
-                f"{what}: a small conv net, not the paper's ResNet-18 (this profile's CPU budget)"
-            )
-        elif weights is None:
-            out.append(
-                f"{what}: ResNet-18 from random init, not ImageNet weights (none can be "
-                "downloaded here)"
-            )
+def _backbone_difference(what: str, backbone: str, weights) -> list[str]:
+    if backbone != "resnet18":
+        return [f"{what}: a small conv net, not the paper's ResNet-18 (this profile's CPU budget)"]
+    if weights is None:
+        return [
+            f"{what}: ResNet-18 from random init, not ImageNet weights (none can be "
+            "downloaded here)"
+        ]
+    return []
+
+
+def encoder_differences(profile: Profile, inputs: bool = True) -> list[str]:
+    """Where the profile's encoder and UVA differ from the paper's, and why (``inputs``:
+    with its encoder inputs, which a table by encoder inputs leaves out)."""
+    e = profile.embed
+    out = _backbone_difference("encoder", e.backbone, e.backbone_weights)
     if e.aux != "none":
         out.append(
             f"encoder: TCC plus a self-supervised auxiliary ({e.aux}, weight {e.aux_weight:g}; "
             "from recorded proprioception, no labels): pure TCC from random init does not "
             "learn progress in this budget"
         )
-    if e.inputs != "image-action":
+    if inputs and e.inputs != "image-action":
         out.append(f"encoder inputs: {e.inputs} (the paper's table rows use image-action)")
     if profile.temporal is not None:
         out.append(
@@ -206,6 +204,15 @@ def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]
             + " (the paper's: every demo moves every round, no gap or stop rule, no "
             "look-ahead bound, every demo votes)"
         )
+    return out
+
+
+def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]:
+    """Where this run's setting differs from the paper's, and why, read from its settings
+    (and the number of policies it trained per method, and which methods it ran)."""
+    p, c = profile.policy, profile.collect
+    out = _acting_differences(profile, methods) + encoder_differences(profile)
+    out += _backbone_difference("policy", p.backbone, p.backbone_weights)
     paper_bc = (p.optimizer, p.lr, p.batch_size, p.steps, p.epochs) == ("adam", 3e-4, 10, None, 200)
     if not paper_bc:
         length = f"{p.steps} updates" if p.steps is not None else f"{p.epochs} epoch(s)"
@@ -409,11 +416,20 @@ def tables_section(folders: list[Path]) -> str:
     """The paper's Tables 5 and 6 from ``eil tables`` folders (their tables.json)."""
     runs = [r for f in folders for r in read_json(Path(f) / "tables.json")["runs"]]
     names = ", ".join(f"`{Path(f).name}`" for f in folders)
+    notes = []
+    for r in runs:
+        if r.get("profile"):  # tables.json of an earlier eil has none
+            profile = stored_profile(r["profile"], f"{r['run']}/pipeline.json")
+            found = encoder_differences(profile, inputs=False)
+            notes.append(f"{r['task']}: " + "; ".join(found) if found else f"{r['task']}: none")
+    where = "".join(f"- {n}\n" for n in notes)
     return (
         "## Tables 5 and 6: extraneous content after filtering\n\n"
         f"By `eil tables` ({names}), counted as the paper counts (NN and DTW: one match per "
-        "reference frame, repeats included); each encoder trained as its run's profile "
-        "trains its own.\n\n" + tables_markdown(runs)
+        "reference frame, repeats included, against the first perfect demo); each encoder "
+        "trained as its run's profile trains its own, only its inputs changed.\n\n"
+        + tables_markdown(runs)
+        + (f"\nWhere these encoders and UVA differ from the paper's:\n\n{where}" if where else "")
     )
 
 
