@@ -8,6 +8,7 @@ import typer
 
 from eil import EilError
 from eil.choices import (
+    ActionNorm,
     AuxName,
     AuxReadout,
     AuxTarget,
@@ -32,6 +33,9 @@ def embed_train(
     val_data: Path = typer.Option(None, help="validation dataset (e.g. perfect demos)"),
     val_demos: int = typer.Option(4, help="demos held out of --data without --val-data"),
     inputs: EncoderInputs = typer.Option("image-action"),
+    action_norm: ActionNorm = typer.Option(
+        "unit", help="psi_A's continuous input: unit (direction) or step (length kept)"
+    ),
     loss: EmbedLoss = typer.Option("tcc"),
     backbone: Backbone = typer.Option("conv", help="conv: fast on CPU"),
     backbone_weights: Path = typer.Option(None, help="local ResNet-18 state dict"),
@@ -68,6 +72,7 @@ def embed_train(
         aux_readout=no_aux,
         contact_height_m=None if aux == "contact" else "without --aux contact",
         temperature=None if loss == "tcc" else "to --loss tcn",
+        action_norm=None if inputs != "image" else "with --inputs image (no action input)",
         val_demos=None if val_data is None else "with --val-data (no demos are held out)",
     )
     cfg = validate_options(EmbedTrainConfig, locals(), "embed train options")

@@ -14,7 +14,7 @@ from pydantic import Field
 
 from eil import EilError
 from eil import distributed as dist
-from eil.choices import AuxReadout, AuxTarget, Backbone, Device, EmbedLoss
+from eil.choices import ActionNorm, AuxReadout, AuxTarget, Backbone, Device, EmbedLoss
 from eil.config import Strict
 from eil.embed import checkpoint
 from eil.embed.data import Demo, check_compatible, dataset_spec, load_demos, state_stats
@@ -37,6 +37,7 @@ class EmbedTrainConfig(Strict):
     val_data: Path | None = None
     val_demos: int = Field(4, ge=0)  # held out of ``data`` when no ``val_data`` is given
     inputs: Inputs = "image-action"
+    action_norm: ActionNorm = "unit"  # psi_A's continuous input (eil/embed/encoders.py)
     loss: EmbedLoss = "tcc"
     backbone: Backbone = "conv"
     backbone_weights: Path | None = None
@@ -94,6 +95,8 @@ class Trainer:
             inputs=cfg.inputs,
             backbone=cfg.backbone,
             action_space=spec["action_space"],
+            action_norm=cfg.action_norm,
+            step_m=spec.get("step_m") or 1.0,
             image_size=spec["image_size"],
             embed_dim=cfg.embed_dim,
         )
