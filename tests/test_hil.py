@@ -371,6 +371,30 @@ def test_teleop_replay_collects_labelled_episodes(backend, server, tmp_path):
         assert first.rgb.shape == (10, 32, 32, 3)
 
 
+@pytest.mark.parametrize("backend", ["sim", "franka"])
+def test_scripted_teleop_drives_as_the_expert_with_its_segments_marked(backend, server, tmp_path):
+    """The paper's real-robot collection played by a script: the discrete expert's keys, its
+    extraneous segments marked, succeed on the sim and on franky-sim (judged on the sim
+    camera's scene) and label the frames the expert's demonstrator labels."""
+    from eil.data.dataset import Dataset
+
+    extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
+    out = tmp_path / "s.h5"
+    r = run_eil(
+        "collect", "--task", "reach", "--teleop", "script", "--episodes", "2",
+        "--image-size", "32", "--robot", backend, "--out", out, *extra,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    with Dataset(out) as ds:
+        assert len(ds) == 2 and ds.attrs["teleop"]
+        for ep in ds:
+            assert ep.attrs["success"], ep.attrs
+            assert 0 < ep.extraneous.sum() < len(ep)
+            # one segment: away and back, the labelled frames in one stretch
+            starts = np.flatnonzero(np.diff(ep.extraneous.astype(int)) == 1)
+            assert len(starts) <= 1, ep.extraneous.tolist()
+
+
 def test_teleop_bad_key_file(tmp_path):
     keys = tmp_path / "k.txt"
     keys.write_text("w w jump")

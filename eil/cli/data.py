@@ -27,7 +27,9 @@ def collect(
     seed: int = typer.Option(0, help="base seed; episode i depends on (seed, i) only"),
     task_config: Path = typer.Option(None, help="task YAML (default configs/tasks/TASK.yaml)"),
     force: bool = typer.Option(False, "--force", help="overwrite an existing --out"),
-    teleop: TeleopName = typer.Option(None, help="replay: with --teleop-file"),
+    teleop: TeleopName = typer.Option(
+        None, help="replay: keys from --teleop-file; script: the scripted discrete expert's keys"
+    ),
     teleop_file: Path = typer.Option(None, help="keys to replay (see eil/hw/teleop.py)"),
     host: str = typer.Option("172.16.0.2", help="Franka controller IP (--robot franka)"),
     camera: CameraName = typer.Option("realsense", help="with --robot franka"),
@@ -41,7 +43,18 @@ def collect(
     check_robot(robot)
     if teleop is not None:
         _collect_teleop(
-            out, robot, task, episodes, teleop, teleop_file, host, camera, image_size, force
+            out,
+            robot,
+            task,
+            episodes,
+            teleop,
+            teleop_file,
+            host,
+            camera,
+            image_size,
+            force,
+            seed,
+            perfect,
         )
         return
     if robot != "sim":
@@ -67,24 +80,40 @@ def collect(
     _print_summary(dataset_info(out))
 
 
-def _collect_teleop(out, robot, task, episodes, teleop, teleop_file, host, camera, size, force):
+def _collect_teleop(
+    out, robot, task, episodes, teleop, teleop_file, host, camera, size, force, seed, perfect
+):
     from eil.stages.info import check_writable, dataset_info
-    from eil.stages.teleop import collect_teleop, keyboard_keys, replay_keys, teleop_robot
+    from eil.stages.teleop import (
+        ScriptedOperator,
+        TeleopPolicy,
+        collect_teleop,
+        keyboard_keys,
+        replay_keys,
+        teleop_robot,
+    )
 
     check_writable(out, force)
+    if teleop_file is not None and teleop != "replay":
+        raise EilError("--teleop-file goes with --teleop replay")
+    keys = None
     if teleop == "replay":
         if teleop_file is None:
             raise EilError("--teleop replay needs --teleop-file FILE")
         keys = replay_keys(teleop_file)
     elif teleop == "keyboard":
         keys = keyboard_keys()
-    else:
-        raise EilError(f"--teleop must be keyboard or replay, got {teleop!r}")
+    elif teleop != "script":
+        raise EilError(f"--teleop must be keyboard, replay or script, got {teleop!r}")
     arm = teleop_robot(robot, task, size, host, camera)
+    if keys is None:
+        operator = ScriptedOperator(arm, episodes, seed, perfect)
+    else:
+        operator = TeleopPolicy(keys)
     with LazyBar(unit="ep", desc="teleop") as bar:
         collect_teleop(
             arm,
-            keys,
+            operator,
             out,
             task,
             max_episodes=episodes,

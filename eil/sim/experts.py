@@ -14,8 +14,8 @@ import numpy as np
 
 from eil.config import ExtraneousConfig
 from eil.robots.actions import ActionSpace
+from eil.robots.base import Robot
 from eil.robots.task import TaskState
-from eil.sim.robot import SimRobot
 from eil.sim.tasks import Push, Reach, SimTask, Stir
 
 
@@ -267,13 +267,13 @@ class Demonstrator:
     taken its ``episode_steps`` steps or is done (``Expert.done``).
     """
 
-    def __init__(self, robot: SimRobot, extraneous: ExtraneousConfig | None):
+    def __init__(self, robot: Robot, extraneous: ExtraneousConfig | None):
         self.robot = robot
         self.space: ActionSpace = robot.action_space
         self.task = robot.task
         self.expert = make_expert(self.task, self.space)
         self.extraneous = extraneous
-        self.episode_steps = robot.task_config.episode_steps
+        self.episode_steps = self.task.config.episode_steps
         self.low = np.array(robot.safety.workspace_low)
         self.high = np.array(robot.safety.workspace_high)
 

@@ -4,7 +4,7 @@ dataset format as scripted sim collection."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 from eil import EilError
@@ -17,9 +17,17 @@ from eil.robots.base import Robot
 from eil.robots.loop import run_episode
 from eil.robots.registry import make_robot
 from eil.robots.trace import TaskTrace
+from eil.seeding import episode_seeds
 from eil.stages.cameras import make_camera
 
-__all__ = ["collect_teleop", "keyboard_keys", "replay_keys", "teleop_robot"]
+__all__ = [
+    "ScriptedOperator",
+    "TeleopPolicy",
+    "collect_teleop",
+    "keyboard_keys",
+    "replay_keys",
+    "teleop_robot",
+]
 
 
 def teleop_robot(robot: str, task: str, image_size: int, host: str, camera: str) -> Robot:
@@ -38,7 +46,7 @@ def teleop_robot(robot: str, task: str, image_size: int, host: str, camera: str)
 
 def collect_teleop(
     robot: Robot,
-    keys: Iterator[str],
+    operator: TeleopPolicy | ScriptedOperator,
     out: Path,
     task: str,
     *,
@@ -47,7 +55,8 @@ def collect_teleop(
     force: bool = False,
     on_episode: Callable[[int], None] | None = None,
 ) -> int:
-    """Record teleoperated episodes into ``out`` (atomically); returns how many were kept."""
+    """Record the episodes ``operator`` drives (a person's keys through a ``TeleopPolicy``,
+    or a ``ScriptedOperator``) into ``out`` (atomically); returns how many were kept."""
     if robot.action_space.kind != "discrete":
         raise EilError("teleoperation uses the six discrete moves: the robot must be discrete")
     attrs = {
@@ -59,7 +68,7 @@ def collect_teleop(
         "perfect": False,
         "teleop": True,
     }
-    teleop = TeleopPolicy(keys)
+    teleop = operator
     trace = TaskTrace(robot.task)
     kept = 0
     with DatasetWriter(Path(out), attrs, force=force) as writer, robot:
@@ -83,3 +92,32 @@ def collect_teleop(
         if kept == 0:
             raise EilError("no episode was kept; nothing written")
     return kept
+
+
+class ScriptedOperator:
+    """A person who drives as the scripted discrete expert does, marking its extraneous
+    segments as the ``e`` key would: the paper's real-robot collection played by a script,
+    an operator for ``collect_teleop`` in place of a ``TeleopPolicy``. Closed loop on the
+    robot it drives (its measured gripper, its task's scene), as a person watching the arm
+    is: the sim lags a discrete move's target (about 1.2 of 2 cm a move), franky-sim reaches
+    it, so keys planned on one would miss the goal on the other. Episode ``i``'s segments
+    are drawn from (``seed``, ``i``); ``episodes`` of them, then it quits."""
+
+    def __init__(self, robot: Robot, episodes: int, seed: int = 0, perfect: bool = False):
+        from eil.sim.experts import Demonstrator  # pybullet's banner, only when scripted
+
+        if robot.task is None:
+            raise EilError(f"--teleop script needs a task scene: {robot.name} has none")
+        task = robot.task.config
+        self.demonstrator = Demonstrator(robot, None if perfect else task.extraneous)
+        self.episodes, self.seed, self.started, self.quit = episodes, seed, 0, False
+
+    def reset(self) -> None:
+        self.demonstrator.reset(episode_seeds(self.seed, self.started)[1])
+        self.started += 1
+
+    def __call__(self, obs):
+        action, info = self.demonstrator(obs)
+        if action is None and self.started >= self.episodes:
+            self.quit = True
+        return action, info
