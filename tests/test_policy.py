@@ -512,6 +512,11 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
     results = json.loads((out / "results.json").read_text())
     assert {"RL", "RIL-Co"} <= set(results["methods"])
     assert "| RL |" in (out / "results.md").read_text()
+    # the results page shows how their returns went over training
+    r = eil_cli("results", out, "--out", tmp_path / "page.md")
+    page = (tmp_path / "page.md").read_text()
+    for name in ("rl", "rilco"):
+        assert f"![{name}: episode returns over training](" in page, page
     r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", "bc,sac", "--out", out)
     assert r.returncode == 2 and "--methods: unknown 'sac'" in r.stderr, r.stderr
 

@@ -241,13 +241,22 @@ def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]
     return out
 
 
-def _picture(folder: Path, page_dir: Path | None) -> str:
-    """A link to the run's alignment figure, relative to the page's folder (none without)."""
-    png = folder / "align" / "alignment.png"
+def _figure(png: Path, caption: str, page_dir: Path | None) -> str:
+    """A link to ``png``, relative to the page's folder (none without either)."""
     if page_dir is None or not png.is_file():
         return ""
     rel = Path(os.path.relpath(png.resolve(), Path(page_dir).resolve())).as_posix()
-    return f"![UVA alignment, extraneous frames shaded]({rel})\n\n"
+    return f"![{caption}]({rel})\n\n"
+
+
+def _pictures(folder: Path, page_dir: Path | None) -> str:
+    """The run's alignment figure, and the learning curve of each policy that acted in the
+    sim to learn (RL, RIL-Co: their episode returns over training)."""
+    alignment = folder / "align" / "alignment.png"
+    out = _figure(alignment, "UVA alignment, extraneous frames shaded", page_dir)
+    for png in sorted((folder / "policies").glob("*/returns.png")):
+        out += _figure(png, f"{png.parent.name}: episode returns over training", page_dir)
+    return out
 
 
 def _align_report(folder: Path) -> dict:
@@ -286,7 +295,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"{method_table(task, results['methods'])}\n\n"
         f"{alignment_table(task, results['alignment'], results.get('alignment_quality'))}\n\n"
         f"{candidates_table(align)}"
-        f"{_picture(folder, page_dir)}"
+        f"{_pictures(folder, page_dir)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
     )
 
