@@ -24,7 +24,7 @@ AuxName = Literal["progress", "hindsight", "hindsight-next", "remaining", "conta
 AuxTarget = Literal["none", AuxName]  # an encoder's auxiliary; a temporal head fits an AuxName
 AuxReadout = Literal["linear", "embedding"]
 # psi_A's continuous input: the direction alone (unit length, the released code) or the
-# action in units of the action step (its length kept)
+# action as recorded, in units of the action step (its length kept)
 ActionNorm = Literal["unit", "step"]
 TemporalInputs = Literal["embedding", "embedding-state", "state"]
 PolicyLoss = Literal["l2", "huber"]

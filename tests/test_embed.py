@@ -71,11 +71,11 @@ def test_action_branch_changes_embeddings():
 
 def test_action_norm_step_keeps_the_length_unit_does_not():
     rgb = torch.randint(0, 255, (1, 32, 32, 3), dtype=torch.uint8).repeat(2, 1, 1, 1)
-    long_and_short = torch.tensor([[0.03, 0.0, 0.0], [0.003, 0.0, 0.0]])  # one way, 10x apart
+    long_and_short = torch.tensor([[0.9, 0.0, 0.0], [0.09, 0.0, 0.0]])  # one way, 10x apart
     embs = {}
     for norm in ("unit", "step"):
         torch.manual_seed(0)
-        cfg = EncoderConfig(inputs="image-action", image_size=32, action_norm=norm, step_m=0.03)
+        cfg = EncoderConfig(inputs="image-action", image_size=32, action_norm=norm)
         embs[norm] = Embedder(cfg).eval()(rgb, long_and_short)
     assert torch.allclose(embs["unit"][0], embs["unit"][1])
     assert not torch.allclose(embs["step"][0], embs["step"][1])

@@ -30,7 +30,6 @@ def dataset_spec(path: Path) -> dict:
         return {
             "task": a.get("task"),
             "action_space": a.get("action_space"),
-            "step_m": a.get("step_m"),
             "image_size": a.get("image_size"),
             "episodes": len(ds),
         }

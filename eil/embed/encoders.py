@@ -23,7 +23,6 @@ class EncoderConfig(Strict):
     backbone: Backbone = "conv"
     action_space: ActionKind = "continuous"
     action_norm: ActionNorm = "unit"
-    step_m: float = Field(1.0, gt=0)  # the dataset's action step (action_norm "step")
     n_moves: int = 6
     image_size: int = Field(84, ge=16, le=1024)
     embed_dim: int = Field(32, ge=2, le=1024)
@@ -42,8 +41,8 @@ class EncoderConfig(Strict):
 
 class ActionEncoder(nn.Module):
     """psi_A: continuous actions, L2-normalised (``action_norm`` "unit", as the paper's
-    released code) or divided by the action step ("step"), then Linear+ReLU; discrete moves
-    get a learned embedding.
+    released code) or as recorded ("step": in units of the action step, length at most 1),
+    then Linear+ReLU; discrete moves get a learned embedding.
 
     "step" keeps the action's length, which a unit vector discards: a proportional expert
     heads the same way for a whole Reach demo and only its step shrinks, so the length is
@@ -53,7 +52,7 @@ class ActionEncoder(nn.Module):
     def __init__(self, config: EncoderConfig):
         super().__init__()
         self.discrete = config.action_space == "discrete"
-        self.norm, self.step_m = config.action_norm, config.step_m
+        self.unit = config.action_norm == "unit"
         if self.discrete:
             self.embed = nn.Embedding(config.n_moves, config.action_dim)
         else:
@@ -62,10 +61,8 @@ class ActionEncoder(nn.Module):
     def forward(self, a: torch.Tensor) -> torch.Tensor:
         if self.discrete:
             return self.embed(a.long())
-        if self.norm == "unit":
+        if self.unit:
             a = a / a.norm(dim=-1, keepdim=True).clamp_min(1e-6)
-        else:
-            a = a / self.step_m
         return torch.relu(self.linear(a))
 
 

@@ -96,7 +96,6 @@ class Trainer:
             backbone=cfg.backbone,
             action_space=spec["action_space"],
             action_norm=cfg.action_norm,
-            step_m=spec.get("step_m") or 1.0,
             image_size=spec["image_size"],
             embed_dim=cfg.embed_dim,
         )
