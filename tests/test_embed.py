@@ -412,3 +412,41 @@ def test_temporal_head_on_state_alone_and_its_errors(data, tmp_path, eil_cli):
     )
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     assert "target" in r.stderr and not (tmp_path / "y").exists()
+
+
+def _magnitude_videos(path, demos=12, t=20, size=16, seed=0):
+    """Videos whose frames all look alike and whose actions all point one way (a fixed
+    direction per video): only the action's length, shrinking over each video as a
+    proportional expert's does, tells how far along a frame is."""
+    rng = np.random.default_rng(seed)
+    with h5py.File(path, "w") as f:
+        f.attrs.update(
+            eil_format="eil-dataset/1", eil_version="test", task="reach", robot="sim",
+            action_space="continuous", step_m=0.05, image_size=size, n_episodes=demos,
+        )  # fmt: skip
+        data = f.create_group("data")
+        for i in range(demos):
+            g = data.create_group(f"demo_{i}")
+            obs = g.create_group("obs")
+            frame = rng.integers(0, 255, (1, size, size, 3), dtype=np.uint8)
+            obs.create_dataset("rgb", data=np.repeat(frame, t, axis=0))
+            for key, width in (("ee_pos", 3), ("ee_vel", 3), ("joint_pos", 7)):
+                obs.create_dataset(key, data=np.zeros((t, width), np.float32))
+            direction = rng.normal(size=3)
+            direction /= np.linalg.norm(direction)
+            length = np.linspace(1.0, 0.05, t) * rng.uniform(0.8, 1.2)
+            g.create_dataset("actions", data=(length[:, None] * direction).astype(np.float32))
+            g.attrs["success"] = True
+    return path
+
+
+def test_tcc_learns_progress_from_the_action_length_only_with_action_norm_step(tmp_path):
+    data = _magnitude_videos(tmp_path / "m.h5")
+    tau = {}
+    for norm in ("unit", "step"):
+        cfg = _cfg(data, inputs="image-action", action_norm=norm, lr=3e-3, val_demos=4)
+        more = {"steps": 300, "batch_videos": 4, "frames": 10, "eval_every": 300}
+        cfg = cfg.model_copy(update={**more, "checkpoint_every": 300})
+        tau[norm] = train(cfg, tmp_path / norm)["val"]["kendall_tau"]
+    # unit vectors all alike: every frame of a video embeds the same (no order at all)
+    assert tau["step"] > 0.4 and abs(tau["unit"]) < 0.1, tau
