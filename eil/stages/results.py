@@ -18,8 +18,8 @@ from eil.align.uva import UVAConfig
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.differences import differences, encoder_differences
-from eil.stages.run import Profile, stored_profile
-from eil.stages.tables import tables_markdown
+from eil.stages.run import EmbedSettings, Profile, stored_profile
+from eil.stages.tables import SYMBOLS, tables_markdown
 
 # paper Table 1: success rate (%), mean and std over its 3 training seeds
 PAPER_SUCCESS = {
@@ -44,6 +44,7 @@ PAPER_MIN_DISTANCE = {
 }  # fmt: skip
 # paper Table 5: extraneous share (%) of the demos before filtering, and after UVA (psi_I,A)
 PAPER_EXTRANEOUS = {"reach": (28.4, 6.8), "push": (25.1, 2.8), "stir": (30.6, 3.6)}
+EMBED_DEFAULTS = EmbedSettings()  # an encoder setting that differs is named in the tables
 PAPER_ORDER = ("Oracle", "EIL", "BC", "RL", "TCN", "RIL-Co", "Random")
 
 
@@ -284,6 +285,31 @@ def _estimates(quality: dict | None) -> list[str]:
     ]
 
 
+def encoder_recipe(profile: Profile) -> str:
+    """A profile's encoder in a few words: inputs, objective, how psi_A reads an action,
+    any temporal head, a learning rate other than the default."""
+    e = profile.embed
+    parts = [SYMBOLS[e.inputs]]
+    parts.append("TCC" if e.aux == "none" else f"TCC + {e.aux} ({e.aux_weight:g}, {e.aux_readout})")
+    if e.action_norm != "unit" and e.inputs != "image":
+        parts.append("action length kept")
+    if e.lr != EMBED_DEFAULTS.lr:
+        parts.append(f"lr {e.lr:g}")
+    if profile.temporal is not None:
+        parts.append(f"GRU ({profile.temporal.target})")
+    return ", ".join(parts)
+
+
+def _heldout(folder: Path) -> str:
+    """The run's encoder on its held-out perfect demos: Kendall's tau and cycle-consistency
+    ("-" where the folder does not keep its embed/metrics.json)."""
+    path = Path(folder) / "embed" / "metrics.json"
+    val = read_json(path).get("val", {}) if path.is_file() else {}
+    if "kendall_tau" not in val:
+        return "-"
+    return f"{val['kendall_tau']:.2f} / {val['cycle_consistency']:.2f}"
+
+
 def alignment_studies_table(folders: list[Path]) -> str:
     """One row per run's aligned dataset: the label metrics, the
     label-free figures beside them, the UVA options it ran with where they differ from
@@ -291,8 +317,9 @@ def alignment_studies_table(folders: list[Path]) -> str:
     and the paper's Table 5 share."""
     lines = [
         "| run | task | actions | seed | extraneous, before → after | task kept | ≤ 5 % and ≥ 85 % "
-        "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability | UVA options |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability | UVA options "
+        "| encoder | held-out τ / cycle |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for f in folders:
         info, profile = _run_info(f)
@@ -315,6 +342,8 @@ def alignment_studies_table(folders: list[Path]) -> str:
             "-" if before is None else f"{before:.1f} % → {after:.1f} %",
             *_estimates(q),
             (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
+            encoder_recipe(profile),
+            _heldout(f),
         ]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
