@@ -230,6 +230,46 @@ def test_deploy_random_policy(backend, server, tmp_path):
 
 
 @pytest.mark.parametrize("backend", ["franka", "sim"])
+def test_deploy_trials_from_successive_scene_seeds(backend, server, tmp_path):
+    """--episodes 3: three trials from seeds 7, 8, 9, each logged and scored, and the arm
+    homed before each (Table 4's trials on franky-sim)."""
+    extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
+    r = run_eil(
+        "deploy",
+        "--robot",
+        backend,
+        *extra,
+        "--policy",
+        "random",
+        "--task",
+        "reach",
+        "--max-steps",
+        "5",
+        "--episodes",
+        "3",
+        "--seed",
+        "7",
+        "--out",
+        tmp_path / "run",
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    trials = report["trials"]
+    assert [t["seed"] for t in trials] == [7, 8, 9]
+    assert all("min_distance" in t["metrics"] for t in trials)
+    wins = [t["metrics"]["success"] for t in trials]
+    assert report["success_rate"] == pytest.approx(sum(wins) / 3)
+    assert "metrics" not in report  # one trial's metrics are not the deployment's
+    assert f"success: {sum(wins)} of 3 trials" in r.stdout
+    steps = [json.loads(x) for x in (tmp_path / "run" / "steps.jsonl").read_text().splitlines()]
+    per_trial = [sum(s["episode"] == k for s in steps) for k in range(3)]
+    assert per_trial == [t["steps"] for t in trials] and report["steps"] == len(steps)
+    if backend == "franka":
+        sent = (tmp_path / "run" / "sent.jsonl").read_text().splitlines()
+        assert len(sent) == 3 + len(steps)  # a homing before each trial, then its steps
+
+
+@pytest.mark.parametrize("backend", ["franka", "sim"])
 def test_dry_run_sends_nothing(backend, server, tmp_path):
     extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
     r = run_eil(

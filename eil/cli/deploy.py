@@ -23,6 +23,7 @@ def deploy(
     camera_serial: str = typer.Option(None, help="RealSense serial (default: the first)"),
     task: str = typer.Option(None, help="scene for sim / sim camera (default: the policy's)"),
     max_steps: int = typer.Option(None, help="default 1.2 x the task's demo length"),
+    episodes: int = typer.Option(1, help="trials, from scene seeds --seed, --seed + 1, ..."),
     dry_run: bool = typer.Option(False, "--dry-run", help="compute and log, never move"),
     dynamics_factor: float = typer.Option(0.1, help="fraction of the arm's limits"),
     action_space: str = typer.Option(None, help="for --policy random"),
@@ -50,8 +51,31 @@ def deploy(
         dynamics_factor=franka,
     )
     cfg = validate_options(DeployConfig, locals(), "deploy options")
+    # a real scene is set up again by hand between trials (the sim's, and the sim camera's,
+    # come from each trial's seed)
+    real_scene = robot == "franka" and (camera or "realsense") == "realsense"
+    before = _ask_for_scene(cfg.episodes) if real_scene and cfg.episodes > 1 else None
     with LazyBar(unit="step", desc=f"deploy {robot}") as bar:
-        report = run_deploy(cfg, out, force=force, on_step=lambda n: bar.update(1))
-    print(json.dumps({k: v for k, v in report.items() if k != "metrics"}))
+        report = run_deploy(
+            cfg, out, force=force, on_step=lambda n: bar.update(1), before_episode=before
+        )
+    shown = {k: v for k, v in report.items() if k not in ("metrics", "trials")}
+    print(json.dumps(shown))
     if "metrics" in report:
         print("task metrics:", json.dumps(report["metrics"]))
+    elif "success_rate" in report:
+        wins = sum(t["metrics"]["success"] for t in report["trials"])
+        print(f"success: {wins} of {len(report['trials'])} trials")
+
+
+def _ask_for_scene(episodes: int):
+    def ask(k: int) -> None:
+        if k > 0:
+            typer.prompt(
+                f"trial {k + 1} of {episodes}: set the scene up, then press Enter",
+                default="",
+                show_default=False,
+                err=True,
+            )
+
+    return ask

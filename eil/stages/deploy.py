@@ -36,6 +36,7 @@ class DeployConfig(Strict):
     host: str = "172.16.0.2"
     camera: CameraName | None = None  # default: sim for --robot sim
     max_steps: int | None = Field(None, ge=1)  # default: 1.2 x the task's demo length
+    episodes: int = Field(1, ge=1, le=1000)  # trials, from scene seeds seed, seed + 1, ...
     dry_run: bool = False
     seed: int = 0
     action_space: ActionKind | None = None  # --policy random only
@@ -108,27 +109,47 @@ def _step_record(i: int, step: Step) -> dict:
     }
 
 
-def deploy(cfg: DeployConfig, out: Path, *, force: bool = False, on_step=None) -> dict:
+def deploy(
+    cfg: DeployConfig, out: Path, *, force: bool = False, on_step=None, before_episode=None
+) -> dict:
+    """Run ``cfg.episodes`` trials into ``out``; ``before_episode(k)`` (if given) is called
+    before trial k's reset (a person setting a real scene up again, say)."""
     agent, robot, task = build(cfg, command_log=None)
     policy = None if cfg.policy == "random" else Path(cfg.policy)
     with RunDir(Path(out), force=force, inputs=(policy,)) as run:
-        report = _deploy(cfg, run, agent, robot, task, on_step)
+        report = _deploy(cfg, run, agent, robot, task, on_step, before_episode)
         run.mark_complete()
     return report
 
 
-def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step) -> dict:
+def summary(trials: list[dict]) -> dict:
+    """The whole deployment's figures from its trials': steps and clamped steps; success
+    rate and mean minimum distance where every trial's scene measures them."""
+    out = {
+        "steps": sum(t["steps"] for t in trials),
+        "clamped_steps": sum(t["clamped_steps"] for t in trials),
+    }
+    measured = [t["metrics"] for t in trials if "metrics" in t]
+    if measured and len(measured) == len(trials):
+        out["success_rate"] = float(np.mean([m["success"] for m in measured]))
+        if all("min_distance" in m for m in measured):
+            out["min_distance"] = float(np.mean([m["min_distance"] for m in measured]))
+    return out
+
+
+def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step, before) -> dict:
     if cfg.robot == "franka":
         robot.command_log = run.file("sent.jsonl")  # every command that reaches the arm
     run.write_json("config.json", cfg.model_dump())
     task_cfg = load_task_config(task)
     steps = cfg.max_steps or math.ceil(1.2 * task_cfg.episode_steps)
     log_file = run.file("steps.jsonl")
-    count = {"n": 0}
+    count = {"n": 0, "episode": 0}
 
     def record(step: Step) -> None:
         with open(log_file, "a") as f:
-            f.write(json.dumps(_step_record(count["n"], step)) + "\n")
+            entry = {"episode": count["episode"], **_step_record(count["n"], step)}
+            f.write(json.dumps(entry) + "\n")
         count["n"] += 1
         if on_step is not None:
             on_step(count["n"])
@@ -140,27 +161,49 @@ def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step) ->
         "runtime": agent.runtime,
         "dry_run": cfg.dry_run,
     }
+    trials: list[dict] = []
     try:
         with robot:
-            obs = robot.reset(seed=cfg.seed)
-            trace = TaskTrace(robot.task)
-            trace.start()
-
-            def on(step: Step) -> None:
-                record(step)
-                trace.record(step)
-
-            log = run_episode(robot, agent, obs, steps, on_step=on)
-            report["steps"] = len(log)
-            report["clamped_steps"] = sum(s.applied.clamped for s in log.steps)
-            lat = [s.policy_s for s in log.steps]
-            report["policy_ms"] = 1000 * float(np.median(lat)) if lat else None
-            if robot.task is not None:  # a real scene has no ground truth to measure
-                report["metrics"] = trace.metrics(log)
+            for k in range(cfg.episodes):
+                count["episode"] = k
+                if before is not None:
+                    before(k)
+                trials.append(_trial(robot, agent, cfg.seed + k, steps, record))
+                run.log(f"trial {k}: {json.dumps(trials[-1])}")
     except KeyboardInterrupt:
-        report["interrupted"] = True
-        run.write_json("report.json", {**report, "steps": count["n"]})
+        report |= {"interrupted": True, "trials": trials, **summary(trials)}
+        report["steps"] = count["n"]  # the interrupted trial's steps too
+        run.write_json("report.json", report)
         raise
+    report |= summary(trials) | {"trials": trials}
+    lat = [t["policy_ms"] for t in trials if t["policy_ms"] is not None]
+    report["policy_ms"] = float(np.median(lat)) if lat else None
+    if cfg.episodes == 1 and "metrics" in trials[0]:
+        report["metrics"] = trials[0]["metrics"]
     run.write_json("report.json", report)
-    run.log(f"deployed {cfg.policy} on {cfg.robot}: {report.get('steps')} steps")
+    run.log(f"deployed {cfg.policy} on {cfg.robot}: {report['steps']} steps, {cfg.episodes} trials")
     return report
+
+
+def _trial(robot, agent, seed: int, max_steps: int, record) -> dict:
+    """One trial from scene ``seed``: its steps, clamps, median policy latency (ms) and,
+    where the robot has a task scene, its metrics."""
+    obs = robot.reset(seed=seed)
+    trace = TaskTrace(robot.task)
+    trace.start()
+
+    def on(step: Step) -> None:
+        record(step)
+        trace.record(step)
+
+    log = run_episode(robot, agent, obs, max_steps, on_step=on)
+    lat = [s.policy_s for s in log.steps]
+    trial = {
+        "seed": seed,
+        "steps": len(log),
+        "clamped_steps": sum(s.applied.clamped for s in log.steps),
+        "policy_ms": 1000 * float(np.median(lat)) if lat else None,
+    }
+    if robot.task is not None:  # a real scene has no ground truth to measure
+        trial["metrics"] = trace.metrics(log)
+    return trial
