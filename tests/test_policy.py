@@ -443,6 +443,18 @@ def _check_results_page(run, tmp_path, eil_cli, results):
     assert "kept by" not in row, row
     row = next(line for line in r.stdout.splitlines() if line.startswith("| `eil` |"))
     assert "frames kept by `selection.npz` |" in row, row
+    # an eil deploy folder: its trials' success beside the paper's Table 4 (the real arm)
+    deployed = tmp_path / "deployed"
+    r = eil_cli("deploy", "--robot", "sim", "--policy", run / "policies" / "eil", "--episodes",
+                "2", "--max-steps", "5", "--out", deployed)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    report = json.loads((deployed / "report.json").read_text())
+    r = eil_cli("results", run, deployed)
+    assert r.returncode == 0 and "## Deployments" in r.stdout, r.stderr[-2000:]
+    row = next(line for line in r.stdout.splitlines() if line.startswith("| `deployed` |"))
+    rate = f"{100 * report['success_rate']:.0f}"
+    assert "| reach | sim | sim | continuous | `extraneous.h5`" in row, row
+    assert f"kept by `selection.npz` | 2 | {rate} | 80 ± 9 |" in row, row
 
 
 def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):

@@ -158,7 +158,10 @@ def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step, be
         "robot": cfg.robot,
         "task": task,
         "policy": cfg.policy,
+        "camera": cfg.camera,
+        "action_space": agent.action_space.kind,
         "runtime": agent.runtime,
+        "training": agent.training,
         "dry_run": cfg.dry_run,
     }
     trials: list[dict] = []

@@ -44,6 +44,12 @@ PAPER_MIN_DISTANCE = {
 }  # fmt: skip
 # paper Table 5: extraneous share (%) of the demos before filtering, and after UVA (psi_I,A)
 PAPER_EXTRANEOUS = {"reach": (28.4, 6.8), "push": (25.1, 2.8), "stir": (30.6, 3.6)}
+# paper Table 4 (the real arm, six discrete moves, 20 demos, 20 trials): success (%) of BC
+# and EIL, mean and std
+PAPER_REAL_SUCCESS = {
+    "reach": {"BC": (40, 11), "EIL": (80, 9)},
+    "push": {"BC": (10, 7), "EIL": (75, 10)},
+}
 EMBED_DEFAULTS = EmbedSettings()  # an encoder setting that differs is named in the tables
 PAPER_ORDER = ("Oracle", "EIL", "BC", "RL", "TCN", "RIL-Co", "Random")
 
@@ -232,11 +238,8 @@ def evaluations_table(folders: list[Path]) -> str:
         require_complete(Path(folder), "eil results: evaluation")
         report = read_json(Path(folder) / "report.json")
         training = report.get("training") or {}
-        train, data = training.get("train_config") or {}, training.get("data") or {}
-        frames = training.get("train_frames")
-        on = "-" if not data else f"`{Path(data['path']).name}`, {frames} frames"
-        if data and training.get("selection"):
-            on += f" kept by `{Path(training['selection']).name}`"
+        train = training.get("train_config") or {}
+        on = _trained_on(training)
         state_policy = {"rilco": "RIL-Co", "embedding": "RL"}.get(
             training.get("method") or training.get("reward")
         )
@@ -257,6 +260,55 @@ def evaluations_table(folders: list[Path]) -> str:
             _paper(PAPER_SUCCESS.get(report["task"], {}).get(state_policy or "Oracle"), 1, 0),
             _pm(report.get("final_success_rate"), 100, 1),
             _pm(report.get("min_distance"), 100, 2),
+        ]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def _trained_on(training: dict) -> str:
+    """A policy's training data as its checkpoint records it: the file, its frames, and the
+    selection that kept them."""
+    data = training.get("data") or {}
+    if not data:
+        return "-"
+    on = f"`{Path(data['path']).name}`, {training.get('train_frames')} frames"
+    if training.get("selection"):
+        on += f" kept by `{Path(training['selection']).name}`"
+    return on
+
+
+def is_deploy_folder(folder: Path) -> bool:
+    """An ``eil deploy`` folder (its report lists trials)."""
+    report = Path(folder) / "report.json"
+    return report.is_file() and "trials" in read_json(report)
+
+
+def deployments_table(folders: list[Path]) -> str:
+    """One row per ``eil deploy`` folder: where it ran, what its policy was trained on, the
+    success over its trials, and the paper's Table 4 (the real arm) beside it."""
+    head = ["deployment", "task", "robot", "camera", "actions", "policy trained on"]
+    head += ["trials", "success (%)", "paper Table 4 (%)", "min distance (cm)", "clamped steps"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for folder in folders:
+        require_complete(Path(folder), "eil results: deployment")
+        report = read_json(Path(folder) / "report.json")
+        training = report.get("training") or {}
+        method = "EIL" if training.get("selection") else "BC" if training.get("data") else None
+        config = read_json(Path(folder) / "config.json")
+        robot = report["robot"] + (f" at {config['host']}" if report["robot"] == "franka" else "")
+        rate, dist = report.get("success_rate"), report.get("min_distance")
+        row = [
+            f"`{Path(folder).name}`",
+            report["task"],
+            robot,
+            report.get("camera") or "sim",
+            report.get("action_space", "-"),
+            _trained_on(training) if method else str(report["policy"]),
+            str(len(report["trials"])),
+            "-" if rate is None else f"{100 * rate:.0f}",
+            _paper(PAPER_REAL_SUCCESS.get(report["task"], {}).get(method), 1, 0),
+            "-" if dist is None else f"{100 * dist:.2f}",
+            str(report["clamped_steps"]),
         ]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
@@ -383,7 +435,8 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
     runs = [f for f in folders if is_run_folder(f)]
     aligned = [f for f in folders if is_aligned_run(f)]
     tables = [f for f in folders if is_tables_folder(f)]
-    evals = [f for f in folders if f not in runs + aligned + tables]
+    deployed = [f for f in folders if is_deploy_folder(f)]
+    evals = [f for f in folders if f not in runs + aligned + tables + deployed]
     sections = [run_section(f, page_dir) for f in runs]
     if len(aligned) > 1:
         sections.append(
@@ -402,6 +455,15 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
             "Single policies evaluated by `eil eval` on scenes no collection seed makes (seeds "
             "× episodes), each trained as its report records.\n\n"
             f"{evaluations_table(evals)}\n"
+        )
+    if deployed:
+        sections.append(
+            "## Deployments\n\n"
+            "Policies run by `eil deploy --episodes N` (trials from scene seeds `--seed`, "
+            "`--seed` + 1, ...), on the sim or on the Franka backend against "
+            "franky-sim with the sim camera: the paper's Table 4 setting (the real arm, six "
+            "discrete moves, 20 trials), judged as the sim judges success.\n\n"
+            f"{deployments_table(deployed)}\n"
         )
     head = (
         "# Results\n\n"
