@@ -202,6 +202,31 @@ def test_mismatch_is_refused_before_connecting():
     assert not robot.connected
 
 
+def test_settling_reads_the_positions_not_a_velocity_that_never_reads_zero():
+    """franky-sim reports 0.077 rad/s on joint 7 of an arm at rest: a still arm whose
+    positions do not move is still after one window; one whose positions move waits."""
+    from types import SimpleNamespace
+
+    robot = _franka("127.0.0.1", settle_s=0.3)
+    reads = {"n": 0}
+
+    def state(step_rad: float):
+        def read():
+            reads["n"] += 1
+            q = np.full(7, 0.1) + step_rad * reads["n"]
+            return SimpleNamespace(q=q, dq=np.array([0, 0, 0, 0, 0, 0, 0.077]))
+
+        return read
+
+    robot._state = state(0.0)
+    robot._settle()
+    assert reads["n"] == 2  # one window: still
+    reads["n"] = 0
+    robot._state = state(0.01)  # 0.01 rad a window of 0.03 s: 0.3 rad/s
+    robot._settle()
+    assert reads["n"] > 2  # waited for it to stop, until settle_s
+
+
 @pytest.mark.parametrize("backend", ["franka", "sim"])
 def test_deploy_random_policy(backend, server, tmp_path):
     extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []

@@ -52,6 +52,18 @@ from eil.robots.safety import SafetyLimits
 HOME_TCP = (0.45, 0.0, 0.18)  # the sim's home: the same start pose on both backends
 POLL_S = 0.01  # how often a running motion is polled (Python sleeps between polls)
 CALL_TIMEOUT_S = 5.0  # error recovery, stop: request-reply exchanges with the controller
+# an arm is still when its measured joints move slower than still_rad_s over this window
+# (positions, not the reported velocities: franky-sim reports 0.077 rad/s on joint 7 of an
+# arm at rest, whose position drifts 1.5e-4 rad/s; measured, franky-sim 2.0 with mujoco)
+SETTLE_WINDOW_S = 0.03
+
+
+def joint_speed(q_before: np.ndarray, q_after: np.ndarray, dt_s: float) -> float:
+    """The fastest joint's speed (rad/s) between two measured joint positions ``dt_s``
+    apart."""
+    if dt_s <= 0:
+        raise ValueError(f"dt_s must be positive, got {dt_s}")
+    return float(np.abs(np.asarray(q_after) - np.asarray(q_before)).max() / dt_s)
 
 
 class FrankaRobot(Robot):
@@ -302,10 +314,13 @@ class FrankaRobot(Robot):
         """Wait (at most ``settle_s``) until the joints are still, so that the next
         observation shows where the motion ended."""
         deadline = time.monotonic() + self.settle_s
+        q_before, t_before = np.array(self._state().q), time.monotonic()
         while time.monotonic() < deadline:
-            if np.abs(np.array(self._state().dq)).max() < self.still_rad_s:
+            time.sleep(SETTLE_WINDOW_S)
+            q, t = np.array(self._state().q), time.monotonic()
+            if joint_speed(q_before, q, t - t_before) < self.still_rad_s:
                 return
-            time.sleep(0.01)
+            q_before, t_before = q, t
 
     def _execute(self, q_target: np.ndarray) -> dict:
         self._check_model()
