@@ -252,10 +252,11 @@ def _device(cfg) -> str:
     return getattr(cfg, "device", "cpu")
 
 
-def without_retired(model, stored: dict, where: str) -> dict:
-    """A stored config less the options its trainer no longer has (``model.retired``: each
-    one's value, the only one it ever ran with, so dropping it changes nothing); one stored
-    with another value is refused."""
+def as_options_now(model, stored: dict, where: str) -> dict:
+    """A stored config in today's options: less those its trainer no longer has
+    (``model.retired``: each one's value, the only one it ever ran with, so dropping it
+    changes nothing; one stored with another value is refused), and with those added since
+    at the value every run before them had (``model.introduced``), not today's default."""
     retired = getattr(model, "retired", {})
     for key, value in retired.items():
         if key in stored and stored[key] != value:
@@ -263,7 +264,8 @@ def without_retired(model, stored: dict, where: str) -> dict:
                 f"{where}: {key} {stored[key]!r} is no longer an option (training now always "
                 f"uses {value!r}); start a new run"
             )
-    return {k: v for k, v in stored.items() if k not in retired}
+    added = {k: v for k, v in getattr(model, "introduced", {}).items() if k not in stored}
+    return {**{k: v for k, v in stored.items() if k not in retired}, **added}
 
 
 def _resume_config(cfg, saved, given: set[str] | None, length_key: str):
@@ -308,7 +310,7 @@ def _stored_config(cfg, out: Path, given: set[str] | None, length_key: str):
     if not (Path(out).is_dir() and any(Path(out).iterdir())):
         raise EilError(f"--resume: {out} holds no run to resume")
     where = f"{out}/config.json"
-    stored = without_retired(type(cfg), read_json(Path(out) / "config.json"), where)
+    stored = as_options_now(type(cfg), read_json(Path(out) / "config.json"), where)
     saved = absolute_paths(validate(type(cfg), stored, where))
     cfg = _resume_config(cfg, saved, given, length_key)
     _check_inputs_unchanged(out, cfg)

@@ -205,7 +205,7 @@ def test_embedding_readout_puts_the_auxiliary_in_the_first_dimensions(data, tmp_
 
     kw = {"aux": "hindsight", "aux_weight": 100.0, "aux_readout": "embedding", "lr": 1e-3}
     errors = []
-    for steps in (1, 60):
+    for steps in (1, 120):
         train(_cfg(data["cont"], **kw, steps=steps), tmp_path / f"s{steps}")
         embs = encode(tmp_path / f"s{steps}", data["cont"])
         demos = load_demos(data["cont"], True)

@@ -91,6 +91,11 @@ def test_profile_task_overrides():
     old["policy"]["weight_decay"] = 0.1
     with pytest.raises(EilError, match="weight_decay 0.1 is no longer an option"):
         stored_profile(old, "pipeline.json")
+    # and from before an option was added: the value it ran with then, not today's default
+    old["policy"]["weight_decay"] = 1e-4
+    del old["embed"]["action_norm"]
+    assert stored_profile(old, "pipeline.json").embed.action_norm == "unit"
+    assert Profile(name="x").embed.action_norm == "step"
     assert Profile(name="x").temporal is None  # no temporal head unless a profile asks
     assert (
         Profile(name="x", tasks={"push": {"temporal": {"hidden": 8}}})

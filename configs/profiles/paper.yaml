@@ -12,6 +12,10 @@ embed:
   inputs: image-action
   steps: 10000
   batch_videos: 8
+  # the released code's psi_A: actions as unit vectors (eil's default keeps their length);
+  # the paper gives no learning rate: eil's earlier default
+  action_norm: unit
+  lr: 3.0e-4
 # UVA as the paper words it (eil.align.uva.PAPER_UVA): every demo moves every round, no
 # gap or stop rule, no look-ahead bound, every demo votes
 align:

@@ -18,6 +18,11 @@ embed:
   # not separate extraneous frames within this CPU budget (issue 18).
   aux: hindsight
   aux_weight: 10.0
+  # the recipes here (and the tasks' below) were measured with psi_A's unit actions and a
+  # learning rate of 3e-4, eil's defaults before pure TCC learnt Reach with the action's
+  # length kept and 1e-3 (docs/results.md); Push's pure TCC did not meet the bar with them
+  action_norm: unit
+  lr: 3.0e-4
 align:
   # a bounded look-ahead, as long as the longest extraneous stretch of Reach and Stir (20
   # and 19 frames) and under a third of a demo: unbounded, a walk can jump far ahead on a

@@ -34,7 +34,7 @@ def embed_train(
     val_demos: int = typer.Option(4, help="demos held out of --data without --val-data"),
     inputs: EncoderInputs = typer.Option("image-action"),
     action_norm: ActionNorm = typer.Option(
-        "unit", help="psi_A's continuous input: unit (direction) or step (length kept)"
+        "step", help="psi_A's continuous input: unit (direction) or step (length kept)"
     ),
     loss: EmbedLoss = typer.Option("tcc"),
     backbone: Backbone = typer.Option("conv", help="conv: fast on CPU"),
@@ -43,7 +43,7 @@ def embed_train(
     steps: int = typer.Option(1500),
     batch_videos: int = typer.Option(4),
     frames: int = typer.Option(20, help="frames sampled per video each step"),
-    lr: float = typer.Option(3e-4),
+    lr: float = typer.Option(1e-3),
     temperature: float = typer.Option(0.1, help="TCC softmax temperature"),
     aux: AuxTarget = typer.Option(
         "none",

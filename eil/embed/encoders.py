@@ -22,7 +22,7 @@ class EncoderConfig(Strict):
     inputs: Inputs = "image-action"
     backbone: Backbone = "conv"
     action_space: ActionKind = "continuous"
-    action_norm: ActionNorm = "unit"
+    action_norm: ActionNorm = "unit"  # a checkpoint from before the option: unit vectors
     n_moves: int = 6
     image_size: int = Field(84, ge=16, le=1024)
     embed_dim: int = Field(32, ge=2, le=1024)

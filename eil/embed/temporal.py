@@ -71,7 +71,7 @@ class TemporalConfig(Strict):
     seed: int = 0
 
     # options that are fixed now, with the value each is fixed at: an earlier run's
-    # config.json may still name them (a resume drops them: eil.training.without_retired)
+    # config.json may still name them (a resume drops them: eil.training.as_options_now)
     retired: ClassVar[dict] = {"batch_demos": BATCH_DEMOS}
 
 

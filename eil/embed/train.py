@@ -37,7 +37,9 @@ class EmbedTrainConfig(Strict):
     val_data: Path | None = None
     val_demos: int = Field(4, ge=0)  # held out of ``data`` when no ``val_data`` is given
     inputs: Inputs = "image-action"
-    action_norm: ActionNorm = "unit"  # psi_A's continuous input (eil/embed/encoders.py)
+    # psi_A's continuous input (eil/embed/encoders.py): the action as recorded, its length
+    # kept; with unit vectors pure TCC does not learn progress here (docs/results.md)
+    action_norm: ActionNorm = "step"
     loss: EmbedLoss = "tcc"
     backbone: Backbone = "conv"
     backbone_weights: Path | None = None
@@ -45,7 +47,7 @@ class EmbedTrainConfig(Strict):
     steps: int = Field(1500, ge=1)
     batch_videos: int = Field(4, ge=2)
     frames: int = Field(20, ge=4)
-    lr: float = Field(3e-4, gt=0)
+    lr: float = Field(1e-3, gt=0)
     temperature: float = Field(0.1, gt=0)
     # optional self-supervised auxiliary regressed from the embedding, from the recorded
     # gripper positions (no labels); the targets are described in eil/embed/targets.py
@@ -63,7 +65,7 @@ class EmbedTrainConfig(Strict):
     checkpoint_every: int = Field(500, ge=1)
 
     # options that are fixed now, with the value each is fixed at: an earlier run's
-    # config.json may still name them (a resume drops them: eil.training.without_retired)
+    # config.json may still name them (a resume drops them: eil.training.as_options_now)
     retired: ClassVar[dict] = {
         "tcc_kind": "regression",
         "variance_lambda": 1e-3,
@@ -72,6 +74,8 @@ class EmbedTrainConfig(Strict):
         "tcn_margin": 0.2,
         "augment_shift": 0,
     }
+    # options added since, with the value every run before them had
+    introduced: ClassVar[dict] = {"action_norm": "unit"}
 
 
 class FirstDims(torch.nn.Module):

@@ -64,7 +64,7 @@ class BCTrainConfig(Strict):
     device: Device = "auto"
 
     # options that are fixed now, with the value each is fixed at: an earlier run's
-    # config.json may still name them (a resume drops them: eil.training.without_retired)
+    # config.json may still name them (a resume drops them: eil.training.as_options_now)
     retired: ClassVar[dict] = {"weight_decay": WEIGHT_DECAY}
 
 

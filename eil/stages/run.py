@@ -52,7 +52,7 @@ from eil.stages.evaluate import (
 from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.stages.rilco import RILCoConfig, train_rilco
 from eil.stages.rl import RLConfig, train_rl
-from eil.training import without_retired
+from eil.training import as_options_now
 
 
 class CollectStage(Strict):
@@ -143,9 +143,9 @@ class Profile(Strict):
 
 
 def stored_profile(data: dict, where: str) -> Profile:
-    """A profile as a run's ``pipeline.json`` holds it. An option retired since is dropped
-    at the one value it always had (``eil.training.without_retired``); stored with another
-    value, it is refused."""
+    """A profile as a run's ``pipeline.json`` holds it, in today's options
+    (``eil.training.as_options_now``: one retired since is dropped at the one value it
+    always had, one added since takes the value the run had before it)."""
     data = dict(data)
     for section, model in (
         ("embed", EmbedTrainConfig),
@@ -153,7 +153,7 @@ def stored_profile(data: dict, where: str) -> Profile:
         ("policy", BCTrainConfig),
     ):
         if isinstance(data.get(section), dict):
-            data[section] = without_retired(model, data[section], f"{where}: {section}")
+            data[section] = as_options_now(model, data[section], f"{where}: {section}")
     return validate(Profile, data, where)
 
 
