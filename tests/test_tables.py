@@ -6,6 +6,8 @@ import numpy as np
 
 from eil.align.uva import Alignment
 from eil.data.dataset import Dataset
+from eil.stages.results import encoder_recipe
+from eil.stages.run import Profile
 from eil.stages.tables import INPUTS, paper_count
 
 
@@ -22,6 +24,14 @@ def test_paper_count_counts_every_reference_frames_match():
     assert paper_count(alignment, labels, "nn") == (4, 6)
     assert paper_count(alignment, labels, "dtw") == (4, 6)
     assert paper_count(alignment, labels, "uva") == (2, 5)
+
+
+def test_encoder_recipe_names_the_action_length_only_where_there_is_one():
+    """A continuous action's length kept is named; discrete moves have none to keep."""
+    assert encoder_recipe(Profile(name="x")) == "ψ_I,A, TCC, action length kept"
+    assert encoder_recipe(Profile(name="x").with_action_space("discrete")) == "ψ_I,A, TCC"
+    unit = Profile(name="x", embed={"action_norm": "unit", "lr": 3e-4})
+    assert encoder_recipe(unit) == "ψ_I,A, TCC, lr 0.0003"
 
 
 def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
@@ -49,6 +59,7 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     assert r.returncode == 0 and "## Tables 5 and 6" in r.stdout and "(6.8 %)" in r.stdout
     assert "Where these encoders and UVA differ from the paper's" in r.stdout
     assert "- reach: encoder: a small conv net" in r.stdout
+    assert "; encoder: psi_A reads each action as recorded" in r.stdout
     # a second call reuses the encoders it trained
     r = eil_cli("tables", run, "--out", tmp_path / "tables")
     assert r.returncode == 0 and "training" not in r.stdout, r.stdout

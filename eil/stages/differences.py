@@ -38,6 +38,17 @@ def _backbone_difference(what: str, backbone: str, weights) -> list[str]:
     return []
 
 
+def reads_action_length(profile: Profile) -> bool:
+    """The profile's psi_A keeps a continuous action's length (discrete moves, and an
+    encoder that sees no action, have none to keep)."""
+    e = profile.embed
+    return (
+        e.action_norm == "step"
+        and e.inputs != "image"
+        and profile.collect.action_space == "continuous"
+    )
+
+
 def encoder_differences(profile: Profile, inputs: bool = True) -> list[str]:
     """Where the profile's encoder and UVA differ from the paper's, and why (``inputs``:
     with its encoder inputs, which a table by encoder inputs leaves out)."""
@@ -46,8 +57,13 @@ def encoder_differences(profile: Profile, inputs: bool = True) -> list[str]:
     if e.aux != "none":
         out.append(
             f"encoder: TCC plus a self-supervised auxiliary ({e.aux}, weight {e.aux_weight:g}; "
-            "from recorded proprioception, no labels): pure TCC from random init does not "
-            "learn progress in this budget"
+            "from recorded proprioception, no labels): with unit actions, pure TCC from "
+            "random init does not learn progress in this budget"
+        )
+    if reads_action_length(profile):
+        out.append(
+            "encoder: psi_A reads each action as recorded, its length kept (the released "
+            "code's unit vectors drop the shrinking step that is these experts' cue to progress)"
         )
     if inputs and e.inputs != "image-action":
         out.append(f"encoder inputs: {e.inputs} (the paper's table rows use image-action)")

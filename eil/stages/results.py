@@ -17,7 +17,7 @@ from eil import EilError
 from eil.align.uva import UVAConfig
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
-from eil.stages.differences import differences, encoder_differences
+from eil.stages.differences import differences, encoder_differences, reads_action_length
 from eil.stages.run import EmbedSettings, Profile, stored_profile
 from eil.stages.tables import SYMBOLS, tables_markdown
 
@@ -343,7 +343,7 @@ def encoder_recipe(profile: Profile) -> str:
     e = profile.embed
     parts = [SYMBOLS[e.inputs]]
     parts.append("TCC" if e.aux == "none" else f"TCC + {e.aux} ({e.aux_weight:g}, {e.aux_readout})")
-    if e.action_norm != "unit" and e.inputs != "image":
+    if reads_action_length(profile):
         parts.append("action length kept")
     if e.lr != EMBED_DEFAULTS.lr:
         parts.append(f"lr {e.lr:g}")
