@@ -458,6 +458,15 @@ def test_scripted_teleop_drives_as_the_expert_with_its_segments_marked(backend, 
             # one segment: away and back, the labelled frames in one stretch
             starts = np.flatnonzero(np.diff(ep.extraneous.astype(int)) == 1)
             assert len(starts) <= 1, ep.extraneous.tolist()
+        assert not ds.attrs["perfect"]
+    if backend == "sim":  # --perfect: no segment, and the file says so
+        r = run_eil(
+            "collect", "--task", "reach", "--teleop", "script", "--perfect", "--episodes", "1",
+            "--image-size", "32", "--out", tmp_path / "p.h5",
+        )  # fmt: skip
+        assert r.returncode == 0, r.stderr[-2000:]
+        with Dataset(tmp_path / "p.h5") as ds:
+            assert ds.attrs["perfect"] and not ds[0].extraneous.any()
 
 
 def test_teleop_bad_key_file(tmp_path):

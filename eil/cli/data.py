@@ -109,7 +109,7 @@ def _collect_teleop(
     if keys is None:
         operator = ScriptedOperator(arm, episodes, seed, perfect)
     else:
-        operator = TeleopPolicy(keys)
+        operator = TeleopPolicy(keys, perfect)
     with LazyBar(unit="ep", desc="teleop") as bar:
         collect_teleop(
             arm,

@@ -76,8 +76,9 @@ class TeleopPolicy:
     """The person as a policy for the shared control loop: returns the next move (with its
     extraneous label), or None when the episode is finished."""
 
-    def __init__(self, keys: Iterator[str]):
+    def __init__(self, keys: Iterator[str], perfect: bool = False):
         self.keys = keys
+        self.perfect = perfect  # the person says these demos hold no extraneous stretch
         self.marking = False
         self.quit = False
 

@@ -65,21 +65,20 @@ def collect_teleop(
         "action_space": "discrete",
         "step_m": robot.action_space.step_m,
         "image_size": robot.image_size,
-        "perfect": False,
+        "perfect": operator.perfect,
         "teleop": True,
     }
-    teleop = operator
     trace = TaskTrace(robot.task)
     kept = 0
     with DatasetWriter(Path(out), attrs, force=force) as writer, robot:
         for index in range(max_episodes * 10):  # discarded attempts do not count
-            if kept >= max_episodes or teleop.quit:
+            if kept >= max_episodes or operator.quit:
                 break
             obs = robot.reset(seed=index)
-            teleop.reset()
+            operator.reset()
             trace.start()  # the sim's or the sim camera's scene; nothing for a real one
             try:
-                log = run_episode(robot, teleop, obs, max_steps, on_step=trace.record)
+                log = run_episode(robot, operator, obs, max_steps, on_step=trace.record)
             except Discard:
                 continue
             if len(log) == 0:
@@ -110,7 +109,8 @@ class ScriptedOperator:
             raise EilError(f"--teleop script needs a task scene: {robot.name} has none")
         task = robot.task.config
         self.demonstrator = Demonstrator(robot, None if perfect else task.extraneous)
-        self.episodes, self.seed, self.started, self.quit = episodes, seed, 0, False
+        self.episodes, self.seed, self.perfect = episodes, seed, perfect
+        self.started, self.quit = 0, False
 
     def reset(self) -> None:
         self.demonstrator.reset(episode_seeds(self.seed, self.started)[1])
