@@ -158,8 +158,13 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
             selections[inputs] = run / "tables" / inputs / "selection.npz"
             selections[inputs].parent.mkdir(parents=True, exist_ok=True)
             save_selection(selections[inputs], alignment.keep, data, "uva")
-    out = {"task": task, "run": str(run), "profile": info.get("profile"), "table5": table5}
-    out["table6"] = table6
+    out = {
+        "task": task,
+        "run": str(run),
+        "profile": info.get("profile"),
+        "table5": table5,
+        "table6": table6,
+    }
     if with_policies:
         out["table3"] = _table3(run, profile, task, selections, say)
     return out
