@@ -415,7 +415,7 @@ def test_temporal_head_on_state_alone_and_its_errors(data, tmp_path, eil_cli):
 
 
 def _magnitude_videos(path, demos=12, t=20, size=16, seed=0):
-    """Videos whose frames all look alike and whose actions all point one way (a fixed
+    """Videos whose frames are all one image and whose actions all point one way (a fixed
     direction per video): only the action's length, shrinking over each video as a
     proportional expert's does, tells how far along a frame is."""
     rng = np.random.default_rng(seed)
@@ -425,10 +425,10 @@ def _magnitude_videos(path, demos=12, t=20, size=16, seed=0):
             action_space="continuous", step_m=0.05, image_size=size, n_episodes=demos,
         )  # fmt: skip
         data = f.create_group("data")
+        frame = rng.integers(0, 255, (1, size, size, 3), dtype=np.uint8)  # one for all
         for i in range(demos):
             g = data.create_group(f"demo_{i}")
             obs = g.create_group("obs")
-            frame = rng.integers(0, 255, (1, size, size, 3), dtype=np.uint8)
             obs.create_dataset("rgb", data=np.repeat(frame, t, axis=0))
             for key, width in (("ee_pos", 3), ("ee_vel", 3), ("joint_pos", 7)):
                 obs.create_dataset(key, data=np.zeros((t, width), np.float32))
@@ -448,5 +448,6 @@ def test_tcc_learns_progress_from_the_action_length_only_with_action_norm_step(t
         more = {"steps": 300, "batch_videos": 4, "frames": 10, "eval_every": 300}
         cfg = cfg.model_copy(update={**more, "checkpoint_every": 300})
         tau[norm] = train(cfg, tmp_path / norm)["val"]["kendall_tau"]
-    # unit vectors all alike: every frame of a video embeds the same (no order at all)
-    assert tau["step"] > 0.4 and abs(tau["unit"]) < 0.1, tau
+    # unit vectors all alike: every frame of a video embeds the same (no order at all); with
+    # the length kept, tau 0.30-0.95 over training seeds 0-2 and 1 or 2 threads (measured)
+    assert tau["step"] > 0.2 and abs(tau["unit"]) < 0.1, tau
