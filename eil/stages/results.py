@@ -475,16 +475,20 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
 
 
 def summary_table(folders: list[Path]) -> str:
-    """One row per run: each method's success (%), ours with the paper's in brackets."""
+    """One row per run (its folder, from where the runs' folders part): each method's
+    success (%), ours with the paper's in brackets."""
     runs = [Path(f) for f in folders if is_run_folder(f)]
+    if not runs:
+        raise EilError("eil results --readme: no eil run folder among the folders given")
+    common = Path(os.path.commonpath([f.resolve().parent for f in runs]))
     rows = [read_json(f / "results.json") for f in runs]
     kinds = [_run_info(f)[1].collect.action_space for f in runs]
     names = _in_paper_order(n for r in rows for n in r["methods"])
     lines = [
-        "| task (profile) | " + " | ".join(names) + " |",
-        "|" + "---|" * (len(names) + 1),
+        "| task (profile) | run | " + " | ".join(names) + " |",
+        "|" + "---|" * (len(names) + 2),
     ]
-    for r, kind in zip(rows, kinds, strict=True):
+    for f, r, kind in zip(runs, rows, kinds, strict=True):
         cells = []
         for name in names:
             m = r["methods"].get(name)
@@ -492,7 +496,8 @@ def summary_table(folders: list[Path]) -> str:
             ours = "-" if m is None else f"{100 * m['success_rate']['mean']:.0f}"
             cells.append(ours + ("" if paper is None else f" ({paper[0]})"))
         label = r["profile"] + ("" if kind == "continuous" else f", {kind}")
-        lines.append(f"| {r['task']} ({label}) | " + " | ".join(cells) + " |")
+        where = f.resolve().relative_to(common).as_posix()
+        lines.append(f"| {r['task']} ({label}) | `{where}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
