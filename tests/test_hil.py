@@ -227,25 +227,21 @@ def test_settling_reads_the_positions_not_a_velocity_that_never_reads_zero():
     assert reads["n"] > 2  # waited for it to stop, until settle_s
 
 
+def _deploy_random(backend, server, out, *args):
+    """``eil deploy`` of the random policy on the sim, or on franky-sim with the sim camera."""
+    extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
+    return run_eil("deploy", "--robot", backend, *extra, "--policy", "random", *args, "--out", out)
+
+
+def _jsonl(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
 @pytest.mark.parametrize("backend", ["franka", "sim"])
 def test_deploy_random_policy(backend, server, tmp_path):
-    extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
-    r = run_eil(
-        "deploy",
-        "--robot",
-        backend,
-        *extra,
-        "--policy",
-        "random",
-        "--task",
-        "reach",
-        "--max-steps",
-        "8",
-        "--out",
-        tmp_path / "run",
-    )
+    r = _deploy_random(backend, server, tmp_path / "run", "--task", "reach", "--max-steps", "8")
     assert r.returncode == 0, r.stderr[-2000:]
-    steps = [json.loads(x) for x in (tmp_path / "run" / "steps.jsonl").read_text().splitlines()]
+    steps = _jsonl(tmp_path / "run" / "steps.jsonl")
     assert len(steps) == 8 and all("joint_target" in s for s in steps)
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["steps"] == 8 and "min_distance" in report["metrics"]
@@ -258,25 +254,8 @@ def test_deploy_random_policy(backend, server, tmp_path):
 def test_deploy_trials_from_successive_scene_seeds(backend, server, tmp_path):
     """--episodes 3: three trials from seeds 7, 8, 9, each logged and scored, and the arm
     homed before each (Table 4's trials on franky-sim)."""
-    extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
-    r = run_eil(
-        "deploy",
-        "--robot",
-        backend,
-        *extra,
-        "--policy",
-        "random",
-        "--task",
-        "reach",
-        "--max-steps",
-        "5",
-        "--episodes",
-        "3",
-        "--seed",
-        "7",
-        "--out",
-        tmp_path / "run",
-    )
+    more = ["--task", "reach", "--max-steps", "5", "--episodes", "3", "--seed", "7"]
+    r = _deploy_random(backend, server, tmp_path / "run", *more)
     assert r.returncode == 0, r.stderr[-2000:]
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     trials = report["trials"]
@@ -286,7 +265,7 @@ def test_deploy_trials_from_successive_scene_seeds(backend, server, tmp_path):
     assert report["success_rate"] == pytest.approx(sum(wins) / 3)
     assert "metrics" not in report  # one trial's metrics are not the deployment's
     assert f"success: {sum(wins)} of 3 trials" in r.stdout
-    steps = [json.loads(x) for x in (tmp_path / "run" / "steps.jsonl").read_text().splitlines()]
+    steps = _jsonl(tmp_path / "run" / "steps.jsonl")
     per_trial = [sum(s["episode"] == k for s in steps) for k in range(3)]
     assert per_trial == [t["steps"] for t in trials] and report["steps"] == len(steps)
     if backend == "franka":
@@ -296,26 +275,12 @@ def test_deploy_trials_from_successive_scene_seeds(backend, server, tmp_path):
 
 @pytest.mark.parametrize("backend", ["franka", "sim"])
 def test_dry_run_sends_nothing(backend, server, tmp_path):
-    extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
-    r = run_eil(
-        "deploy",
-        "--robot",
-        backend,
-        *extra,
-        "--policy",
-        "random",
-        "--max-steps",
-        "4",
-        "--dry-run",
-        "--out",
-        tmp_path / "run",
-    )
+    r = _deploy_random(backend, server, tmp_path / "run", "--max-steps", "4", "--dry-run")
     assert r.returncode == 0, r.stderr[-2000:]
-    steps = [json.loads(x) for x in (tmp_path / "run" / "steps.jsonl").read_text().splitlines()]
+    steps = _jsonl(tmp_path / "run" / "steps.jsonl")
     assert len(steps) == 4 and all(s["dry_run"] for s in steps)
     if backend == "franka":
-        sent = [json.loads(x) for x in (tmp_path / "run" / "sent.jsonl").read_text().splitlines()]
-        assert all(e.get("dry_run") for e in sent)
+        assert all(e.get("dry_run") for e in _jsonl(tmp_path / "run" / "sent.jsonl"))
 
 
 def test_sim_backend_fault_cases(tmp_path):
