@@ -165,13 +165,14 @@ def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step, be
         "dry_run": cfg.dry_run,
     }
     trials: list[dict] = []
+    trace = TaskTrace(robot.task)  # one for every trial: start() clears it
     try:
         with robot:
             for k in range(cfg.episodes):
                 count["episode"] = k
                 if before is not None:
                     before(k)
-                trials.append(_trial(robot, agent, cfg.seed + k, steps, record))
+                trials.append(_trial(robot, agent, trace, cfg.seed + k, steps, record))
                 run.log(f"trial {k}: {json.dumps(trials[-1])}")
     except KeyboardInterrupt:
         report |= {"interrupted": True, "trials": trials, **summary(trials)}
@@ -188,11 +189,10 @@ def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step, be
     return report
 
 
-def _trial(robot, agent, seed: int, max_steps: int, record) -> dict:
+def _trial(robot, agent, trace: TaskTrace, seed: int, max_steps: int, record) -> dict:
     """One trial from scene ``seed``: its steps, clamps, median policy latency (ms) and,
     where the robot has a task scene, its metrics."""
     obs = robot.reset(seed=seed)
-    trace = TaskTrace(robot.task)
     trace.start()
 
     def on(step: Step) -> None:
