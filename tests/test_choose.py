@@ -17,7 +17,7 @@ def test_the_label_free_score_ranks_options_as_the_labels_do():
     options = candidate_options(
         UVAConfig(), [{"stop_ratio": 0.5}, {"wait": False}, {"lookahead": 2}, {}]
     )
-    best, tried = choose(embs, options)
+    best, tried = choose([embs], options)
     kept = [selection_metrics(c.alignment.keep, labels)["overall"]["task_kept"] for c in tried]
     scores = [c.score for c in tried]
     assert list(np.argsort(scores)) == list(np.argsort(kept)) == [0, 1, 2, 3], (scores, kept)
@@ -38,3 +38,25 @@ def test_candidates_are_checked():
         candidate_options(UVAConfig(), [{}, {"lookahead": 0}])
     with pytest.raises(EilError, match="the same set"):
         candidate_options(UVAConfig(lookahead=20), [{}, {"lookahead": 20}])
+
+
+def test_an_encoder_is_chosen_as_the_labels_would():
+    """Two encoders' embeddings of the same demos: one that follows the task's progress, and
+    one whose every frame is that plus noise as large as the progress itself (an encoder
+    that learnt little). The score, computed without labels, keeps the first, whose
+    selection the labels also rate higher; each candidate records its encoder."""
+    embs, labels = synthetic_demos(12, seed=3)
+    rng = np.random.default_rng(0)
+    noisy = [e + 0.2 * rng.standard_normal(e.shape) for e in embs]
+    options = candidate_options(UVAConfig(), [{}, {"normalize": "demo"}])
+    best, tried = choose([noisy, embs], options)
+    assert [c.encoder for c in tried] == [0, 0, 1, 1]
+    assert tried[best].encoder == 1
+    kept = {
+        c.encoder: selection_metrics(c.alignment.keep, labels)["overall"]["task_kept"]
+        for c in tried
+        if c.options == options[0]
+    }
+    assert kept[1] > kept[0] + 0.05, kept
+    with pytest.raises(EilError, match="no UVA options or no embeddings"):
+        choose([], options)

@@ -424,8 +424,12 @@ def _check_results_page(run, tmp_path, eil_cli, results):
     assert "](run/align/alignment.png)" in text  # the figure, linked from the page's folder
     quality = results["alignment_quality"]
     assert f"| {100 * quality['supported_kept']:.1f} % | {quality['stability']:.2f} |" in text
-    assert "UVA options chosen between without labels" in text and "(chosen) |" in text
-    assert "| normalize demo" in text or "| **normalize demo** (chosen)" in text, text
+    # the two encoders and two sets of UVA options chosen between, each pair a row
+    assert "Encoders and UVA options chosen between without labels" in text
+    assert text.count("(chosen) |") == 1 and text.count("; normalize demo") == 2, text
+    assert text.count("TCC + hindsight (1, linear), action length kept; ") == 2, text
+    assert text.count("action length kept, GRU (contact); ") == 2, text
+    assert "the best by the label-free score of 2 candidates" in text
     summary = readme.read_text()
     assert "old" not in summary and "intro" in summary and "rest" in summary
     assert "| reach (tiny) | " in summary and "(85)" in summary
@@ -472,6 +476,8 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
         "embed/encoder.pt",
         "temporal/temporal.pt",
         "embeddings.npz",
+        "embed-c1/encoder.pt",
+        "embeddings-c1.npz",
         "align/selection.npz",
         "align/report.json",
         "align/alignment.png",
@@ -493,12 +499,22 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
     assert set(results["methods"]) == {"Random", "BC", "EIL", "Oracle"}
     assert all("final_success_rate" in m for m in results["methods"].values())  # Reach
     assert "success at the end (%)" in table
-    # the tiny profile's two sets of UVA options, scored without labels, the best kept
+    assert not (out / "temporal-c1").exists()  # its second encoder has no temporal head
+    # the tiny profile's two encoders with each of its two sets of UVA options, scored
+    # without labels, the best pair kept
     report = json.loads((out / "align/report.json").read_text())
     tried = report["candidates"]
-    assert [c["options"]["normalize"] for c in tried] == ["none", "demo"]
-    best = max(tried, key=lambda c: c["score"])
+    assert [(c["encoder"], c["options"]["normalize"]) for c in tried] == [
+        (0, "none"),
+        (0, "demo"),
+        (1, "none"),
+        (1, "demo"),
+    ]
+    best = max(tried, key=lambda c: c["score"])  # the first of equal scores
     assert report["options"] == best["options"] and "metrics" in best, tried
+    assert report["encoder_candidate"] == best["encoder"]
+    suffix = "-c1" if best["encoder"] else ""
+    assert report["embeddings"] == str(out / f"embeddings{suffix}.npz")
     # EIL trained on what UVA kept, BC on everything
     eil = json.loads((out / "policies/eil/metrics.json").read_text())["train_frames"]
     bc = json.loads((out / "policies/bc/metrics.json").read_text())["train_frames"]

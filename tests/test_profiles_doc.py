@@ -40,11 +40,12 @@ def test_profiles_doc_lists_every_difference():
     assert not listed - differing, f"no longer differ: {sorted(listed - differing)}"
 
 
-def test_no_shipped_profile_picks_a_tasks_alignment():
-    """UVA's options are the same for every task (candidates chosen between without labels,
-    eil/align/choose.py): no task's or action space's section sets one. (Issue 17 asks the
-    same of the embedding and temporal sections; quick's still set them per task.)"""
+def test_no_shipped_profile_picks_a_tasks_encoder_or_alignment():
+    """The encoder, any temporal head and UVA's options are the same for every task (where
+    a profile offers candidates, eil chooses between them without labels,
+    eil/align/choose.py): no task's or action space's section sets one."""
     for path in sorted((DOC.parent.parent / "configs" / "profiles").glob("*.yaml")):
         profile = load_profile(str(path))
         for name, sections in [*profile.tasks.items(), *profile.spaces.items()]:
-            assert "align" not in sections, f"{path.name}: {name} sets align"
+            for stage in ("embed", "temporal", "align"):
+                assert stage not in sections, f"{path.name}: {name} sets {stage}"

@@ -13,16 +13,42 @@ embed:
   backbone: conv
   inputs: image-action
   steps: 1500
-  # TCC plus a self-supervised auxiliary (the gripper's remaining displacement to where its
-  # own demo ends, from recorded proprioception; no labels): pure TCC from random init does
-  # not separate extraneous frames within this CPU budget (issue 18).
-  aux: hindsight
-  aux_weight: 10.0
-  # the recipes here (and the tasks' below) were measured with psi_A's unit actions and a
-  # learning rate of 3e-4, eil's defaults before pure TCC learnt Reach with the action's
-  # length kept and 1e-3 (docs/results.md); Push's pure TCC did not meet the bar with them
-  action_norm: unit
-  lr: 3.0e-4
+# the encoder recipes eil chooses between, for every task and action space alike, by the
+# label-free score that chooses the UVA options below (eil/align/choose.py): each is trained,
+# UVA runs with each set of options on each one's embeddings, and the best-scoring pair is
+# kept. The first is the paper's pure action-conditioned TCC (psi_I,A; the action's length
+# kept and lr 1e-3, eil's defaults). The others are the per-task recipes this profile had
+# (each picked by the label metrics of one seed-0 dataset: here only candidates that any
+# task may take), as they were measured, with psi_A's unit actions and lr 3e-4. Stir's
+# (TCC + the hindsight displacement) is not offered: pure TCC scored above it on Stir
+# seed 0 by the same label-free score (0.936 / 0.780), and each candidate costs an
+# encoder's training (about 8 minutes here)
+embed_candidates:
+  - {}
+  # the gripper state as an input, and the hindsight displacement from where each frame's
+  # action leads, read from the embedding's own first three dimensions (Reach's)
+  - embed:
+      inputs: image-action-state
+      aux: hindsight-next
+      aux_weight: 100.0
+      aux_readout: embedding
+      action_norm: unit
+      lr: 3.0e-4
+  # the gripper state as an input, the fraction of its way still to go read from the
+  # embedding itself, and a causal GRU (eil/embed/temporal.py) over each demo's frame
+  # embeddings and gripper state fitted to the contact target (eil/embed/targets.py; from
+  # recorded proprioception, no labels): what tells an excursion's way back from the first
+  # approach to the cube is the demo's past, which no single frame shows (Push's)
+  - embed:
+      inputs: image-action-state
+      aux: remaining
+      aux_weight: 10.0
+      aux_readout: embedding
+      action_norm: unit
+      lr: 3.0e-4
+    temporal:
+      target: contact
+      inputs: embedding-state
 align:
   # a bounded look-ahead, as long as the longest extraneous stretch of Reach and Stir (20
   # and 19 frames) and under a third of a demo: unbounded, a walk can jump far ahead on a
@@ -68,28 +94,7 @@ spaces:
       use_state: true
       state_velocity: false
 tasks:
-  reach:
-    embed:
-      # the gripper state as an input, and the hindsight displacement from where each
-      # frame's action leads, read from the embedding's own first three dimensions
-      inputs: image-action-state
-      aux: hindsight-next
-      aux_weight: 100.0
-      aux_readout: embedding
   push:
-    embed:
-      # the gripper state as an input, and the fraction of its way still to go, read from
-      # the embedding itself
-      inputs: image-action-state
-      aux: remaining
-      aux_readout: embedding
-    temporal:
-      # a causal GRU (eil/embed/temporal.py) over each demo's frame embeddings and gripper
-      # state, fitted to the contact target (eil/embed/targets.py; from recorded
-      # proprioception, no labels): what tells an excursion's way back from the first
-      # approach to the cube is the demo's past, which no single frame shows
-      target: contact
-      inputs: embedding-state
     policy:
       # the gripper's position as an input (the paper's Table 3 has policies with and
       # without the gripper state): the Oracle from 40 perfect demos succeeds in 54 % with

@@ -18,6 +18,11 @@ embed:
 temporal:
   steps: 5
   hidden: 8
+# two encoder recipes, chosen between (with the UVA options below) by the label-free score:
+# this one with the temporal head above, and one with an auxiliary and none
+embed_candidates:
+  - {}
+  - {embed: {aux: hindsight}, temporal: none}
 align: {}
 # two sets of UVA options, chosen between by the label-free score (eil/align/choose.py)
 align_candidates: [{}, {normalize: demo}]

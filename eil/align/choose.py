@@ -1,8 +1,9 @@
 """Choosing between sets of UVA options without labels.
 
-A profile (or a user) may offer several sets of UVA options for the same embeddings, say
-with and without per-demo normalisation. Each is run, and the one with the best label-free
-score (``eil/align/quality.py``) is kept:
+A profile (or a user) may offer several sets of UVA options, say with and without per-demo
+normalisation, and several encoders' embeddings of the same demos (a profile's
+``embed_candidates``). UVA runs with each set on each encoder's embeddings, and the pair
+with the best label-free score (``eil/align/quality.py``) is kept:
 
     score = supported_kept - unsupported_kept_share - (1 - stability)
 
@@ -10,13 +11,16 @@ the estimated share of task frames kept, less the estimated share of extraneous 
 left, less the instability of the selection over subsets of the demos. Each term is a share
 in [0, 1] and counts alike: a set of options that drops a tenth more of the task, leaves a
 tenth more unsupported frames, or keeps a tenth different frames when a quarter of the
-demos is left out, loses as much. Ties go to the earlier set. The same rule serves a user's
+demos is left out, loses as much. Each selection is judged in its own encoder's embedding
+space, by shares of frames, so the scores of different encoders compare. Ties go to the
+earlier encoder, then the earlier set. The same rule serves a user's
 unlabelled real-robot demos; where labels exist they score every candidate in the report,
 never choose.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,8 +33,10 @@ from eil.config import validate
 
 @dataclass
 class Candidate:
-    """One set of options, what it selected, and how that selection scores without labels."""
+    """One set of options on one encoder's embeddings, what it selected, and how that
+    selection scores without labels."""
 
+    encoder: int  # its index in ``choose``'s encodings
     options: UVAConfig
     alignment: Alignment
     quality: Quality
@@ -56,19 +62,22 @@ def candidate_options(base: UVAConfig, candidates: list[dict]) -> list[UVAConfig
 
 
 def choose(
-    embeddings: list[np.ndarray],
+    encodings: Sequence[list[np.ndarray]],
     options: list[UVAConfig],
     quality: QualityConfig | None = None,
 ) -> tuple[int, list[Candidate]]:
-    """UVA with each set of ``options``: (the index of the best-scoring one, every
-    candidate)."""
-    if not options:
-        raise EilError("no UVA options to choose between")
+    """UVA with each set of ``options`` on each of ``encodings`` (per encoder, the demos'
+    embeddings): (the index of the best-scoring candidate, every candidate, encoder by
+    encoder)."""
+    if not options or not encodings:
+        raise EilError("no UVA options or no embeddings to choose between")
     out = []
-    for o in options:
-        alignment = uva_alignment(embeddings, o)
-        q = selection_quality(embeddings, alignment.keep, o, quality)
-        summary = q.summary(alignment.keep)
-        out.append(Candidate(o, alignment, q, summary, label_free_score(summary["overall"])))
+    for e, embeddings in enumerate(encodings):
+        for o in options:
+            alignment = uva_alignment(embeddings, o)
+            q = selection_quality(embeddings, alignment.keep, o, quality)
+            summary = q.summary(alignment.keep)
+            score = label_free_score(summary["overall"])
+            out.append(Candidate(e, o, alignment, q, summary, score))
     best = int(np.argmax([c.score for c in out]))  # the first of equal scores
     return best, out

@@ -62,13 +62,15 @@ def reference_embedding(reference: Path, episode: int, encoder: Path | None) -> 
     return demos[episode]
 
 
-def _uva(embs, uva: UVAConfig, candidates: list[UVAConfig] | None, labels) -> tuple:
-    """UVA with ``uva``, or with the best of ``candidates`` by the label-free score
-    (``eil/align/choose.py``): (options, alignment, quality, what each candidate scored;
-    labels, where every demo has them, score each candidate beside it)."""
-    best, tried = choose(embs, candidates or [uva])
+def _uva(encodings, uva: UVAConfig, candidates: list[UVAConfig] | None, labels) -> tuple:
+    """UVA with ``uva``, or with the best of ``candidates``, on the best of ``encodings``
+    (per encoder, the demos' embeddings), by the label-free score (``eil/align/choose.py``):
+    (the chosen candidate, what each candidate scored; labels, where every demo has them,
+    score each candidate beside it)."""
+    best, tried = choose(encodings, candidates or [uva])
     records = [
         {
+            **({"encoder": c.encoder} if len(encodings) > 1 else {}),
             "options": c.options.model_dump(),
             "score": c.score,
             "quality": c.summary["overall"],
@@ -80,8 +82,7 @@ def _uva(embs, uva: UVAConfig, candidates: list[UVAConfig] | None, labels) -> tu
         }
         for c in tried
     ]
-    chosen = tried[best]
-    return chosen.options, chosen.alignment, chosen.quality, records if candidates else []
+    return tried[best], records if candidates or len(encodings) > 1 else []
 
 
 def align(
@@ -89,7 +90,7 @@ def align(
     out: Path,
     method: str = "uva",
     *,
-    embeddings: Path | None = None,
+    embeddings: Path | list[Path] | None = None,
     encoder: Path | None = None,
     reference: Path | None = None,
     reference_episode: int = 0,
@@ -99,7 +100,8 @@ def align(
 ) -> dict:
     """Align ``data`` and write selection.npz, report.json, alignment.png into ``out``;
     ``uva``: UVA's options (default ones if None), or ``candidates``: sets of them to choose
-    between without labels."""
+    between without labels; ``embeddings``: one file, or several encoders' embeddings of
+    ``data`` to choose between the same way (UVA only)."""
     if method not in METHODS:
         raise EilError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     if method != "uva" and reference is None:
@@ -107,25 +109,36 @@ def align(
     if method == "uva" and reference is not None:
         raise EilError("--method uva uses no reference; drop --reference")
     data = Path(data)
-    embs = _embed(data, embeddings, encoder, reference)
+    several = isinstance(embeddings, list | tuple)
+    if several and method != "uva":
+        raise EilError(f"--method {method} aligns one encoder's embeddings, got {len(embeddings)}")
+    paths = list(embeddings) if several else [embeddings]
+    encodings = [_embed(data, p, encoder, reference) for p in paths]
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
     labels = labels if all(lab is not None for lab in labels) else None
     tried, warnings = [], []
+    chosen = 0
     if method == "uva":
-        warnings = [w for w in [few_demos_warning(len(embs))] if w]
+        warnings = [w for w in [few_demos_warning(len(encodings[0]))] if w]
         for w in warnings:
             print(f"warning: {w}", file=sys.stderr)
-        uva, alignment, quality, tried = _uva(embs, uva or UVAConfig(), candidates, labels)
+        best, tried = _uva(encodings, uva or UVAConfig(), candidates, labels)
+        uva, alignment, quality, chosen = best.options, best.alignment, best.quality, best.encoder
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
-        alignment = (nn_alignment if method == "nn" else dtw_alignment)(embs, ref)
-        quality = selection_quality(embs, alignment.keep)
+        alignment = (nn_alignment if method == "nn" else dtw_alignment)(encodings[0], ref)
+        quality = selection_quality(encodings[0], alignment.keep)
     report = {
         "method": method,
         "options": uva.model_dump() if method == "uva" else {},
         "data": str(data),
-        "embeddings": str(embeddings) if embeddings else None,
+        "embeddings": str(paths[chosen]) if paths[chosen] else None,
+        **(
+            {"encoder_candidate": chosen, "encoder_embeddings": list(map(str, paths))}
+            if several
+            else {}
+        ),
         "encoder": str(encoder) if encoder else None,
         "reference": str(reference) if reference else None,
         "reference_episode": reference_episode if reference else None,
@@ -133,7 +146,7 @@ def align(
     }
     if tried:
         report["candidates"] = tried
-    inputs = (data, embeddings, encoder, reference)
+    inputs = (data, *paths, encoder, reference)
     return write_alignment(out, data, alignment, quality, labels, report, inputs, force)
 
 

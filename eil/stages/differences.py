@@ -57,8 +57,7 @@ def encoder_differences(profile: Profile, inputs: bool = True) -> list[str]:
     if e.aux != "none":
         out.append(
             f"encoder: TCC plus a self-supervised auxiliary ({e.aux}, weight {e.aux_weight:g}; "
-            "from recorded proprioception, no labels): with unit actions, pure TCC from "
-            "random init does not learn progress in this budget"
+            "from recorded proprioception, no labels), which the paper does not have"
         )
     if reads_action_length(profile):
         out.append(

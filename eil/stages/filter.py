@@ -1,8 +1,9 @@
 """``eil filter``: new demos joined to an existing UVA alignment, without embedding the old
 demos again or changing their selection.
 
-The new demos are embedded with the encoder the old ones were (a run's temporal head where
-it has one, else its encoder; an ``eil align --encoder`` folder's encoder), and UVA's walk
+The new demos are embedded with the encoder the old ones were (of a run, the encoder
+candidate its alignment kept: its temporal head where it has one, else its encoder; an
+``eil align --encoder`` folder's encoder), and UVA's walk
 runs again over old and new with the old demos replaying their recorded walks
 (``eil.align.uva.uva_join``) and the options the old alignment ran with. The output is what
 ``eil align`` writes for the new demos: selection.npz, report.json, alignment.png.
@@ -20,6 +21,7 @@ from eil.data.dataset import Dataset
 from eil.embed.encode import encode
 from eil.runs import read_json, require_complete
 from eil.stages.align import load_paths, write_alignment
+from eil.stages.run import chosen_encoder, encoder_suffix, final_encoder
 
 
 def aligned_parts(aligned: Path) -> tuple[Path, Path, dict, list]:
@@ -37,8 +39,9 @@ def aligned_parts(aligned: Path) -> tuple[Path, Path, dict, list]:
         raise EilError(f"{folder} has no paths.npz (made before eil kept UVA's walks): align again")
     data = Path(report["data"])
     if run:
-        encoder = aligned / "temporal" if (aligned / "temporal").is_dir() else aligned / "embed"
-        old = load_embeddings(aligned / "embeddings.npz", data)
+        suffix = encoder_suffix(chosen_encoder(aligned))
+        encoder = final_encoder(aligned, suffix)
+        old = load_embeddings(aligned / f"embeddings{suffix}.npz", data)
     elif report.get("encoder") is None:
         raise EilError(
             f"{folder} was aligned from given embeddings (--embeddings): no encoder to embed "

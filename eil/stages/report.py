@@ -32,7 +32,9 @@ from eil.stages.results import candidates_table, run_section
 
 MARKER = "<!-- eil report -->"  # the first line of every page: what --force may replace
 THUMB = 42  # pixels: the side of each frame in a demo's strip
-CURVES = ("embed", "temporal", "embed-tcn", "temporal-tcn")  # besides policies/*
+# learning curves besides policies/*: every encoder (embed/, embed-tcn/, embed-c1/, ...) and
+# temporal head
+CURVES = ("embed*", "temporal*")
 STYLE = """
 body { font-family: sans-serif; margin: 2em; max-width: 1400px; }
 table { border-collapse: collapse; margin: 1em 0; }
@@ -97,7 +99,8 @@ def _videos(folder: Path) -> str:
 
 
 def _curves(folder: Path) -> str:
-    runs = [folder / name for name in CURVES] + sorted((folder / "policies").glob("*"))
+    runs = [r for pattern in CURVES for r in sorted(folder.glob(pattern)) if r.is_dir()]
+    runs += sorted((folder / "policies").glob("*"))
     return "\n".join(
         f"<figure>{_img(r / 'loss.png', r.name)}<figcaption>{html.escape(r.name)}</figcaption>"
         "</figure>"

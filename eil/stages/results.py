@@ -18,7 +18,13 @@ from eil.align.uva import UVAConfig
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.differences import differences, encoder_differences, reads_action_length
-from eil.stages.run import EmbedSettings, Profile, stored_profile
+from eil.stages.run import (
+    EmbedSettings,
+    Profile,
+    chosen_encoder,
+    encoder_suffix,
+    stored_profile,
+)
 from eil.stages.tables import SYMBOLS, tables_markdown
 
 # paper Table 1: success rate (%), mean and std over its 3 training seeds
@@ -115,24 +121,29 @@ def alignment_table(task: str, overall: dict, quality: dict | None = None) -> st
     )
 
 
-def candidates_table(report: dict) -> str:
-    """The sets of UVA options an align stage chose between (``eil/align/choose.py``): each
-    one's label-free score and figures, and beside them what the labels say of it ("" when
-    it had none to choose between)."""
+def candidates_table(report: dict, encoders: list[str] = ()) -> str:
+    """The encoders (``encoders``: each candidate's recipe, where the profile had several)
+    and sets of UVA options an align stage chose between (``eil/align/choose.py``): each
+    pair's label-free score and figures, and beside them what the labels say of it (""
+    when it had none to choose between)."""
     tried = report.get("candidates") or []
     if not tried:
         return ""
     base = tried[0]["options"]
+    what = "Encoders and UVA options" if encoders else "UVA options"
     lines = [
-        "UVA options chosen between without labels (the label metrics only score):\n",
+        f"{what} chosen between without labels (the label metrics only score):\n",
         "| options | label-free score | est. extraneous after | est. task kept | stability "
         "| extraneous after (labels) | task kept (labels) |",
         "|---|---|---|---|---|---|---|",
     ]
+    chosen = (report.get("encoder_candidate", 0), report["options"])
     for c in tried:
         diff = {k: v for k, v in c["options"].items() if v != base[k]}
-        name = ", ".join(f"{k} {v}" for k, v in diff.items()) or "the first candidate"
-        if c["options"] == report["options"]:
+        name = ", ".join(f"{k} {v}" for k, v in diff.items()) or "the first set of options"
+        if encoders:
+            name = f"{encoders[c.get('encoder', 0)]}; {name}"
+        if (c.get("encoder", 0), c["options"]) == chosen:
             name = f"**{name}** (chosen)"
         q, m = c["quality"], c.get("metrics")
         labelled = (
@@ -193,9 +204,17 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     task = results["task"]
     made = (read_marker(folder) or {}).get("created", "?")
     align = _align_report(folder)
-    if align.get("candidates"):  # the options UVA ran with are the chosen candidate's
-        profile = profile.model_copy(update={"align": UVAConfig(**align["options"])})
+    encoders = [
+        encoder_recipe(profile.with_encoder(k)) for k in range(len(profile.embed_candidates))
+    ]
+    profile = profile.as_aligned(align)  # the encoder and UVA options the alignment kept
     found = differences(profile, results.get("train_seeds", 1), results["methods"])
+    if len(encoders) > 1:
+        found.insert(
+            0,
+            f"encoder: the best by the label-free score of {len(encoders)} candidates, "
+            "each trained (the paper trains one)",
+        )
     bullets = "\n".join(f"- {d}" for d in found)
     return (
         f"## {task.capitalize()} ({profile.name} profile, {profile.collect.action_space} "
@@ -205,7 +224,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
         f"{method_table(task, results['methods'])}\n\n"
         f"{alignment_table(task, results['alignment'], results.get('alignment_quality'))}\n\n"
-        f"{candidates_table(align)}"
+        f"{candidates_table(align, encoders)}"
         f"{_pictures(folder, page_dir)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
     )
@@ -353,9 +372,9 @@ def encoder_recipe(profile: Profile) -> str:
 
 
 def _heldout(folder: Path) -> str:
-    """The run's encoder on its held-out perfect demos: Kendall's tau and cycle-consistency
-    ("-" where the folder does not keep its embed/metrics.json)."""
-    path = Path(folder) / "embed" / "metrics.json"
+    """The encoder the run's alignment kept, on its held-out perfect demos: Kendall's tau
+    and cycle-consistency ("-" where the folder does not keep its metrics.json)."""
+    path = Path(folder) / f"embed{encoder_suffix(chosen_encoder(folder))}" / "metrics.json"
     val = read_json(path).get("val", {}) if path.is_file() else {}
     if "kendall_tau" not in val:
         return "-"
@@ -382,6 +401,8 @@ def alignment_studies_table(folders: list[Path]) -> str:
         options = {k: v for k, v in report["options"].items() if v != getattr(default, k)}
         good = m["extraneous_share_after"] <= 0.05 and m["task_kept"] >= 0.85
         chosen = " (chosen)" if report.get("candidates") else ""
+        several = len(profile.embed_candidates)
+        profile = profile.as_aligned(report)
         row = [
             f"`{Path(f).name}`",
             info["task"],
@@ -394,7 +415,7 @@ def alignment_studies_table(folders: list[Path]) -> str:
             "-" if before is None else f"{before:.1f} % → {after:.1f} %",
             *_estimates(q),
             (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
-            encoder_recipe(profile),
+            encoder_recipe(profile) + (f" (chosen of {several})" if several > 1 else ""),
             _heldout(f),
         ]
         lines.append("| " + " | ".join(row) + " |")

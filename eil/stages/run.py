@@ -6,8 +6,11 @@
     embed/               encoder run (TCC)            embeddings.npz: every frame embedded
     temporal/            temporal head over the encoder (profiles with a ``temporal`` stage;
                          embeddings.npz is then the head's outputs)
-    align/               UVA selection, report, alignment.png
-    embed-tcn/, temporal-tcn/, embeddings-tcn.npz, align-tcn/
+    embed-c1/, temporal-c1/, embeddings-c1.npz, ...
+                         the profile's other encoder candidates (``embed_candidates``)
+    align/               UVA selection, report (which encoder and UVA options it kept),
+                         alignment.png
+    embed-tcn/, temporal-tcn/, embeddings-tcn.npz, align-tcn/ (and -tcn-c1, ...)
                          the same with a TCN encoder (method ``tcn``, paper 4.1)
     policies/{eil,bc,oracle,tcn}/   policy runs       eval/{...,random}/  reports
     policies/rl/         the RL baseline (method ``rl``: SB3 in the sim, embedding reward)
@@ -89,11 +92,24 @@ def collection_seeds(seed: int, eval_seeds: int) -> dict[str, int]:
     return seeds
 
 
+class EncoderCandidate(Strict):
+    """One encoder recipe of ``Profile.embed_candidates``: embedding settings over the
+    profile's ``embed``, and the profile's temporal head (``profile``), none (``none``) or
+    one of its own (its settings)."""
+
+    embed: dict[str, Any] = {}
+    temporal: dict[str, Any] | Literal["profile", "none"] = "profile"
+
+
 class Profile(Strict):
     name: str
     collect: CollectStage = CollectStage()
     embed: EmbedSettings = EmbedSettings()
     temporal: TemporalSettings | None = None  # None: no temporal head (UVA aligns frames)
+    # encoder recipes to choose between by the same label-free score as the UVA options
+    # (eil/align/choose.py): each is trained, UVA with every set of options aligns each
+    # one's embeddings, and the best-scoring pair is kept; empty: ``embed`` alone
+    embed_candidates: list[EncoderCandidate] = []
     align: UVAConfig = UVAConfig()
     # sets of UVA options, each over ``align``, to choose between by the label-free score
     # (eil/align/choose.py); empty: ``align`` alone
@@ -114,6 +130,10 @@ class Profile(Strict):
         if unknown:
             raise ValueError(f"tasks: unknown task(s) {unknown} (known: {sorted(TASK_CONFIGS)})")
         candidate_options(self.align, self.align_candidates)  # refused now, not at align
+        encoders = [self.with_encoder(k) for k in range(len(self.embed_candidates))]
+        recipes = [(e.embed, e.temporal) for e in encoders]
+        if any(recipes[i] in recipes[:i] for i in range(len(recipes))):
+            raise ValueError("embed_candidates: two of them are the same encoder recipe")
         # each task's and space's settings checked now, not when they run (a resolved
         # profile has neither, and is not resolved again)
         if self.tasks or self.spaces:
@@ -121,6 +141,32 @@ class Profile(Strict):
                 for task in self.tasks or ["reach"]:
                     self._resolved(kind, task)
         return self
+
+    def with_encoder(self, k: int) -> Profile:
+        """This profile with the settings of its k-th encoder candidate merged in (and no
+        candidates); itself when it has none (k 0)."""
+        if not self.embed_candidates and k == 0:
+            return self
+        if not 0 <= k < len(self.embed_candidates):
+            raise EilError(
+                f"profile {self.name}: no encoder candidate {k} "
+                f"(it has {len(self.embed_candidates)})"
+            )
+        c = self.embed_candidates[k]
+        merged = self.model_dump()
+        merged["embed"] = {**merged["embed"], **c.embed}
+        if c.temporal != "profile":
+            merged["temporal"] = None if c.temporal == "none" else c.temporal
+        merged["embed_candidates"] = []
+        return validate(Profile, merged, f"profile {self.name}, embed_candidates[{k}]")
+
+    def as_aligned(self, report: dict) -> Profile:
+        """This profile as its run's align stage (``report``: its report.json) ran it: the
+        encoder candidate and the set of UVA options it kept."""
+        chosen = self.with_encoder(report.get("encoder_candidate", 0))
+        if not report.get("candidates"):
+            return chosen
+        return chosen.model_copy(update={"align": UVAConfig(**report["options"])})
 
     def with_action_space(self, kind: ActionKind) -> Profile:
         """This profile collecting (and so training and evaluating) in the ``kind`` space."""
@@ -229,6 +275,26 @@ def _check_same_run(previous: dict, task: str, profile: Profile, out: Path, seed
         )
 
 
+def encoder_suffix(k: int, loss: str = "") -> str:
+    """The folder suffix of a run's k-th encoder candidate (``loss``: "" for TCC, "-tcn"):
+    embed{suffix}/, temporal{suffix}/, embeddings{suffix}.npz."""
+    return f"{loss}-c{k}" if k else loss
+
+
+def chosen_encoder(run: Path, loss: str = "") -> int:
+    """The encoder candidate a run's align stage kept (0 before it ran, or without
+    candidates)."""
+    report = Path(run) / f"align{loss}" / "report.json"
+    return read_json(report).get("encoder_candidate", 0) if report.is_file() else 0
+
+
+def final_encoder(run: Path, suffix: str) -> Path:
+    """The encoder a run's embeddings{suffix}.npz came from: its temporal head where it has
+    one."""
+    temporal = Path(run) / f"temporal{suffix}"
+    return temporal if temporal.is_dir() else Path(run) / f"embed{suffix}"
+
+
 def _train(cfg, out: Path, force: bool):
     """A policy of any method: RL and RIL-Co act in the sim, the others clone."""
     trainer = {RLConfig: train_rl, RILCoConfig: train_rilco}.get(type(cfg), train_policy)
@@ -292,16 +358,20 @@ class Pipeline:
         return self.out.joinpath(*parts)
 
     # ---- each stage's settings, built (and so checked) in one place -----------------------
-    def _encoders(self) -> list[str]:
-        """The suffix of each encoder's folders: "" (TCC, embed/ ...) and, with the tcn
+    def _losses(self) -> list[str]:
+        """The suffix of each objective's folders: "" (TCC, embed/ ...) and, with the tcn
         method, "-tcn" (embed-tcn/ ...)."""
         return ["", "-tcn"] if "tcn" in self.methods else [""]
 
+    def _candidates(self) -> range:
+        return range(max(1, len(self.profile.embed_candidates)))
+
     def _check_settings(self) -> None:
-        for suffix in self._encoders():
-            self._embed_config(suffix)
-            if self.profile.temporal is not None:
-                self._temporal_config(suffix)
+        for loss in self._losses():
+            for k in self._candidates():
+                self._embed_config(loss, k)
+                if self.profile.with_encoder(k).temporal is not None:
+                    self._temporal_config(loss, k)
         for name in self.policies_run:
             self._policy_config(name)
         for name in self._evaluated():
@@ -310,13 +380,13 @@ class Pipeline:
     def _evaluated(self) -> tuple[str, ...]:
         return ("random", *self.policies_run) if "random" in self.methods else self.policies_run
 
-    def _embed_config(self, suffix: str = ""):
-        loss = {"loss": "tcn"} if suffix == "-tcn" else {}
+    def _embed_config(self, loss: str = "", k: int = 0):
+        objective = {"loss": "tcn"} if loss == "-tcn" else {}
         return validate(
             EmbedTrainConfig,
             {
-                **self.profile.embed.model_dump(),
-                **loss,
+                **self.profile.with_encoder(k).embed.model_dump(),
+                **objective,
                 "data": self.path("data", "extraneous.h5"),
                 "val_data": self.path("data", "heldout.h5"),
                 "device": self.device,
@@ -324,12 +394,12 @@ class Pipeline:
             "profile embed",
         )
 
-    def _temporal_config(self, suffix: str = ""):
+    def _temporal_config(self, loss: str = "", k: int = 0):
         return validate(
             TemporalConfig,
             {
-                **self.profile.temporal.model_dump(),
-                "encoder": self.path(f"embed{suffix}"),
+                **self.profile.with_encoder(k).temporal.model_dump(),
+                "encoder": self.path(f"embed{encoder_suffix(k, loss)}"),
                 "data": self.path("data", "extraneous.h5"),
                 "val_data": self.path("data", "heldout.h5"),
             },
@@ -358,7 +428,9 @@ class Pipeline:
         )
 
     def _rl_config(self, k: int):
-        return self._acting_config(RLConfig, "rl", k, encoder=self.path("embed"))
+        # the reward reads the frames' embeddings of the TCC encoder the alignment kept
+        kept = encoder_suffix(chosen_encoder(self.out))
+        return self._acting_config(RLConfig, "rl", k, encoder=self.path(f"embed{kept}"))
 
     def _rilco_config(self, k: int):
         return self._acting_config(RILCoConfig, "rilco", k)
@@ -432,16 +504,18 @@ class Pipeline:
             )
 
     def embed(self) -> None:
-        for suffix in self._encoders():
-            self._embed(suffix)
+        for loss in self._losses():
+            for k in self._candidates():
+                self._embed(loss, k)
 
-    def _embed(self, suffix: str) -> None:
-        cfg, embed = self._embed_config(suffix), self.path(f"embed{suffix}")
+    def _embed(self, loss: str, k: int) -> None:
+        suffix = encoder_suffix(k, loss)
+        cfg, embed = self._embed_config(loss, k), self.path(f"embed{suffix}")
         self._stage(f"embed{suffix} train", embed, lambda: train_encoder(cfg, embed, force=True))
         data = self.path("data", "extraneous.h5")
         encoder = embed
-        if self.profile.temporal is not None:
-            tcfg, encoder = self._temporal_config(suffix), self.path(f"temporal{suffix}")
+        if self.profile.with_encoder(k).temporal is not None:
+            tcfg, encoder = self._temporal_config(loss, k), self.path(f"temporal{suffix}")
             self._stage(
                 f"embed{suffix} temporal",
                 encoder,
@@ -455,16 +529,19 @@ class Pipeline:
         )
 
     def align(self) -> None:
-        for suffix in self._encoders():
-            out = self.path(f"align{suffix}")
+        for loss in self._losses():
+            out = self.path(f"align{loss}")
+            embeddings = [
+                self.path(f"embeddings{encoder_suffix(k, loss)}.npz") for k in self._candidates()
+            ]
             self._stage(
-                f"align{suffix}",
+                f"align{loss}",
                 out,
-                lambda out=out, suffix=suffix: align_stage(
+                lambda out=out, embeddings=embeddings: align_stage(
                     self.path("data", "extraneous.h5"),
                     out,
                     "uva",
-                    embeddings=self.path(f"embeddings{suffix}.npz"),
+                    embeddings=embeddings if len(embeddings) > 1 else embeddings[0],
                     force=True,
                     uva=self.profile.align,
                     candidates=candidate_options(self.profile.align, self.profile.align_candidates)

@@ -9,9 +9,10 @@
   policy settings otherwise; "with" gives what the profile's ``state_velocity`` says),
   evaluated as the run evaluates, in ``RUN/tables/policies/`` and ``RUN/tables/eval/``.
 
-Each input set's encoder is trained as the run's profile trains its own (and its temporal
-head, where the profile has one), only the inputs changed, in ``RUN/tables/<inputs>/``; the
-run's own encoder serves its own inputs. The reference is the first of the run's perfect
+Each input set's encoder is trained as the run trained the encoder its alignment kept (of
+the profile's ``embed_candidates``, where it has several; its temporal head, where it has
+one), only the inputs changed, in ``RUN/tables/<inputs>/``; that encoder serves its own
+inputs. The reference is the first of the run's perfect
 demos, embedded by the same encoder. UVA runs as the run's alignment does: with the
 profile's options, or the candidate among its ``align_candidates`` that scores best
 without labels (``eil/align/choose.py``).
@@ -44,7 +45,13 @@ from eil.files import atomic_output
 from eil.policy.train import BCTrainConfig, train_policy
 from eil.runs import is_complete, read_json, require_complete
 from eil.stages.evaluate import EvalConfig, evaluate
-from eil.stages.run import Profile, stored_profile
+from eil.stages.run import (
+    Profile,
+    chosen_encoder,
+    encoder_suffix,
+    final_encoder,
+    stored_profile,
+)
 
 INPUTS = ("image", "image-action", "image-action-state")
 SYMBOLS = {"image": "ψ_I", "image-action": "ψ_I,A", "image-action-state": "ψ_I,A,S"}
@@ -101,8 +108,8 @@ def paper_count(alignment: Alignment, labels: list[np.ndarray], method: str) -> 
 
 def _encoder(run: Path, profile: Profile, inputs: str, say: Callable[[str], None]) -> Path:
     """The final encoder (temporal head, where the profile has one) for ``inputs``."""
-    if inputs == profile.embed.inputs:
-        return run / ("temporal" if profile.temporal is not None else "embed")
+    if inputs == profile.embed.inputs:  # the encoder the run's alignment kept
+        return final_encoder(run, encoder_suffix(chosen_encoder(run)))
     folder = run / "tables" / inputs
     data, heldout = run / "data" / "extraneous.h5", run / "data" / "heldout.h5"
     embed = {**profile.embed.model_dump(), "inputs": inputs, "data": data, "val_data": heldout}
@@ -133,6 +140,7 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
     require_complete(run / "align", "eil tables: the run's alignment")
     info = read_json(run / "pipeline.json")
     profile = stored_profile(info.get("profile") or {}, str(run / "pipeline.json"))
+    profile = profile.with_encoder(chosen_encoder(run))
     task = info["task"]
     data, perfect = run / "data" / "extraneous.h5", run / "data" / "perfect.h5"
     with Dataset(data) as ds:
@@ -146,7 +154,9 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
         encoder = _encoder(run, profile, inputs, say)
         say(f"[tables {inputs}] aligning ...")
         embeddings = encode(encoder, data)
-        best, tried = choose(embeddings, candidate_options(profile.align, profile.align_candidates))
+        best, tried = choose(
+            [embeddings], candidate_options(profile.align, profile.align_candidates)
+        )
         alignment = tried[best].alignment
         table5[inputs] = paper_count(alignment, labels, "uva")
         if inputs == "image-action":
@@ -161,7 +171,7 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
     out = {
         "task": task,
         "run": str(run),
-        "profile": info.get("profile"),
+        "profile": profile.model_dump(mode="json"),  # with the encoder the run kept
         "table5": table5,
         "table6": table6,
     }
