@@ -236,6 +236,8 @@ def _embeddings_for(dataset, path, corrupt=None):
         arrays["demo_1"][0, 0] = np.nan
     elif corrupt == "checksum":
         sha = "0" * 64
+    elif corrupt == "noise":  # an encoder that learnt nothing: no path, no excursions
+        arrays = {k: rng.normal(size=v.shape).astype(np.float32) for k, v in arrays.items()}
     np.savez(path, **arrays, dataset_path=str(dataset), dataset_sha256=sha, encoder="test")
     return path
 
@@ -276,6 +278,30 @@ def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path, eil_cli):
         tmp_path / "nn",
     )
     assert r.returncode == 0, r.stderr
+
+
+def test_align_cli_chooses_between_encoders_without_labels(dataset, tmp_path, eil_cli):
+    """Several --embeddings: UVA aligns each, and the one whose selection scores best
+    without labels is kept (here the encoder that follows the task, not the noise)."""
+    noise = _embeddings_for(dataset, tmp_path / "noise.npz", "noise")
+    good = _embeddings_for(dataset, tmp_path / "good.npz")
+    out = tmp_path / "run"
+    r = eil_cli(
+        "align", "--data", dataset, "--embeddings", noise, "--embeddings", good, "--out", out
+    )
+    assert r.returncode == 0, r.stderr
+    assert f"kept the alignment of {good}" in r.stdout
+    import json
+
+    report = json.loads((out / "report.json").read_text())
+    assert report["encoder_candidate"] == 1 and report["embeddings"] == str(good)
+    assert [c["encoder"] for c in report["candidates"]] == [0, 1]
+    r = eil_cli(
+        "align", "--data", dataset, "--embeddings", noise, "--embeddings", good,
+        "--method", "nn", "--reference", good, "--out", tmp_path / "nn",
+    )  # fmt: skip
+    assert r.returncode == 2 and "aligns one encoder's embeddings, got 2" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize(

@@ -17,7 +17,11 @@ def align(
     data: Path = typer.Option(..., "--data", help="dataset (.h5)"),
     out: Path = typer.Option(..., "--out", help="run folder"),
     method: AlignMethod = typer.Option("uva", help="uva (no reference); nn, dtw: --reference"),
-    embeddings: Path = typer.Option(None, help="embeddings of --data (.npz, eil embed encode)"),
+    embeddings: list[Path] = typer.Option(
+        None,
+        help="embeddings of --data (.npz, eil embed encode); UVA: several encoders' to choose "
+        "between by the label-free score",
+    ),
     encoder: Path = typer.Option(None, help="encoder run: embed --data (and a .h5 reference)"),
     reference: Path = typer.Option(None, help="perfect reference demos (.h5 or .npz)"),
     reference_episode: int = typer.Option(0, help="which demo of --reference"),
@@ -55,11 +59,12 @@ def align(
             "max_voters": max_voters if max_voters > 0 else None,
         }
         uva = validate(UVAConfig, values, "UVA options")
+    given = list(embeddings or [])
     report = run_align(
         data,
         out,
         method,
-        embeddings=embeddings,
+        embeddings=given if len(given) > 1 else (given[0] if given else None),
         encoder=encoder,
         reference=reference,
         reference_episode=reference_episode,
@@ -67,6 +72,8 @@ def align(
         uva=uva,
     )
     print(report_table(report))
+    if len(given) > 1:
+        print(f"kept the alignment of {report['embeddings']} (the best label-free score)")
     print(f"wrote {out}/selection.npz, report.json, alignment.png")
 
 
