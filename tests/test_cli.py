@@ -128,3 +128,45 @@ def test_help_lists_commands():
     assert r.returncode == 0
     assert all(c in r.stdout for c in ("collect", "info", "video"))
     assert os.linesep in r.stdout
+
+
+def test_every_option_defaults_to_its_configs_default():
+    """A command's option that fills a config field defaults to that field's default, so
+    the config is where a default is decided and ``eil X`` runs what the pipeline's
+    ``X`` stage runs (an option the user must give is left out)."""
+    from pathlib import Path
+
+    import typer.main
+
+    from eil.cli import app
+    from eil.embed.temporal import TemporalConfig
+    from eil.embed.train import EmbedTrainConfig
+    from eil.policy.train import BCTrainConfig
+    from eil.stages.deploy import DeployConfig
+    from eil.stages.evaluate import EvalConfig
+
+    group = typer.main.get_command(app)
+    commands = {
+        ("embed", "train"): EmbedTrainConfig,
+        ("embed", "temporal"): TemporalConfig,
+        ("train",): BCTrainConfig,
+        ("eval",): EvalConfig,
+        ("deploy",): DeployConfig,
+    }
+    checked = 0
+    for names, model in commands.items():
+        command = group
+        for name in names:
+            command = command.commands[name]
+        for param in command.params:
+            field = model.model_fields.get(param.name)
+            if field is None or field.is_required() or param.required:
+                continue
+            default = field.get_default(call_default_factory=True)
+            cli = str(param.default) if isinstance(default, Path) else param.default
+            assert cli == (str(default) if isinstance(default, Path) else default), (
+                f"eil {' '.join(names)} --{param.name.replace('_', '-')}: {param.default!r}, "
+                f"{model.__name__}.{param.name}: {default!r}"
+            )
+            checked += 1
+    assert checked >= 40, checked

@@ -6,9 +6,10 @@ import numpy as np
 
 from eil.align.uva import Alignment
 from eil.data.dataset import Dataset
+from eil.stages.paper import INPUTS
 from eil.stages.results import encoder_recipe
 from eil.stages.run import Profile
-from eil.stages.tables import INPUTS, paper_count
+from eil.stages.tables import paper_count
 
 
 def test_paper_count_counts_every_reference_frames_match():

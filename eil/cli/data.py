@@ -42,19 +42,16 @@ def collect(
 
     check_robot(robot)
     if teleop is not None:
+        arm = dict(robot=robot, task=task, image_size=image_size, host=host, camera=camera)
         _collect_teleop(
             out,
-            robot,
-            task,
-            episodes,
             teleop,
             teleop_file,
-            host,
-            camera,
-            image_size,
-            force,
-            seed,
-            perfect,
+            arm=arm,
+            episodes=episodes,
+            seed=seed,
+            perfect=perfect,
+            force=force,
         )
         return
     if robot != "sim":
@@ -81,8 +78,18 @@ def collect(
 
 
 def _collect_teleop(
-    out, robot, task, episodes, teleop, teleop_file, host, camera, size, force, seed, perfect
-):
+    out: Path,
+    teleop: str,
+    teleop_file: Path | None,
+    *,
+    arm: dict,
+    episodes: int,
+    seed: int,
+    perfect: bool,
+    force: bool,
+) -> None:
+    """``eil collect --teleop``: ``arm``, teleop_robot's arguments; ``episodes``, the most a
+    person records (a scripted operator's count)."""
     from eil.stages.info import check_writable, dataset_info
     from eil.stages.teleop import (
         ScriptedOperator,
@@ -105,17 +112,17 @@ def _collect_teleop(
         keys = keyboard_keys()
     elif teleop != "script":
         raise EilError(f"--teleop must be keyboard, replay or script, got {teleop!r}")
-    arm = teleop_robot(robot, task, size, host, camera)
+    robot = teleop_robot(**arm)
     if keys is None:
-        operator = ScriptedOperator(arm, episodes, seed, perfect)
+        driver = ScriptedOperator(robot, episodes, seed, perfect)
     else:
-        operator = TeleopPolicy(keys, perfect)
+        driver = TeleopPolicy(keys, perfect)
     with LazyBar(unit="ep", desc="teleop") as bar:
         collect_teleop(
-            arm,
-            operator,
+            robot,
+            driver,
             out,
-            task,
+            arm["task"],
             max_episodes=episodes,
             force=force,
             on_episode=lambda n: bar.update(1),

@@ -18,6 +18,16 @@ from eil.align.uva import UVAConfig
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.differences import differences, encoder_differences, reads_action_length
+from eil.stages.paper import (
+    PAPER_MIN_DISTANCE,
+    PAPER_SUCCESS,
+    SYMBOLS,
+    in_paper_order,
+    mean_std,
+    paper_extraneous,
+    paper_mean_std,
+)
+from eil.stages.policy_results import deployments_table, evaluations_table, is_deploy_folder
 from eil.stages.run import (
     EmbedSettings,
     Profile,
@@ -25,56 +35,9 @@ from eil.stages.run import (
     encoder_suffix,
     stored_profile,
 )
-from eil.stages.tables import SYMBOLS, tables_markdown
+from eil.stages.tables import tables_markdown
 
-# paper Table 1: success rate (%), mean and std over its 3 training seeds
-PAPER_SUCCESS = {
-    "reach": {"Oracle": (100, 0), "EIL": (85, 3), "BC": (77, 4), "RL": (20, 5),
-              "TCN": (80, 3), "RIL-Co": (82, 5), "Random": (4, 3)},
-    "push": {"Oracle": (100, 0), "EIL": (79, 3), "BC": (66, 4), "RL": (16, 5),
-             "TCN": (76, 3), "RIL-Co": (22, 6), "Random": (0, 0)},
-    "stir": {"Oracle": (100, 0), "EIL": (83, 3), "BC": (55, 4), "RL": (32, 7),
-             "TCN": (61, 4), "RIL-Co": (54, 7), "Random": (0, 0)},
-}  # fmt: skip
-# paper Table 2: minimum distance (m), mean and std
-PAPER_MIN_DISTANCE = {
-    "reach": {"Oracle": (0.0175, 0.0105), "EIL": (0.0339, 0.0166), "BC": (0.0374, 0.0174),
-              "RL": (0.0716, 0.0224), "TCN": (0.0371, 0.0172), "RIL-Co": (0.0371, 0.0153),
-              "Random": (0.2059, 0.0675)},
-    "push": {"Oracle": (0.0242, 0.0060), "EIL": (0.0290, 0.0350), "BC": (0.0403, 0.0435),
-             "RL": (0.1768, 0.1790), "TCN": (0.0305, 0.0275), "RIL-Co": (0.1011, 0.0484),
-             "Random": (0.1456, 0.0152)},
-    "stir": {"Oracle": (0.0108, 0.0017), "EIL": (0.0388, 0.0173), "BC": (0.0543, 0.0300),
-             "RL": (0.0626, 0.0045), "TCN": (0.0504, 0.0175), "RIL-Co": (0.0723, 0.0410),
-             "Random": (1.2184, 0.1304)},
-}  # fmt: skip
-# paper Table 5: extraneous share (%) of the demos before filtering, and after UVA (psi_I,A)
-PAPER_EXTRANEOUS = {"reach": (28.4, 6.8), "push": (25.1, 2.8), "stir": (30.6, 3.6)}
-# paper Table 4 (the real arm, six discrete moves, 20 demos, 20 trials): success (%) of BC
-# and EIL, mean and std
-PAPER_REAL_SUCCESS = {
-    "reach": {"BC": (40, 11), "EIL": (80, 9)},
-    "push": {"BC": (10, 7), "EIL": (75, 10)},
-}
 EMBED_DEFAULTS = EmbedSettings()  # an encoder setting that differs is named in the tables
-PAPER_ORDER = ("Oracle", "EIL", "BC", "RL", "TCN", "RIL-Co", "Random")
-
-
-def _in_paper_order(names) -> list[str]:
-    names = list(dict.fromkeys(names))
-    return [n for n in PAPER_ORDER if n in names] + [n for n in names if n not in PAPER_ORDER]
-
-
-def _pm(stat: dict | None, scale: float, digits: int) -> str:
-    if stat is None:
-        return "-"
-    return f"{scale * stat['mean']:.{digits}f} ± {scale * stat['std']:.{digits}f}"
-
-
-def _paper(pair: tuple[float, float] | None, scale: float, digits: int) -> str:
-    if pair is None:
-        return "-"
-    return f"{scale * pair[0]:.{digits}f} ± {scale * pair[1]:.{digits}f}"
 
 
 def method_table(task: str, methods: dict[str, dict]) -> str:
@@ -87,17 +50,17 @@ def method_table(task: str, methods: dict[str, dict]) -> str:
     head += ["success at the end (%)"] if final else []
     head += ["orbit deviation (cm)"] if stir else []
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name in _in_paper_order(methods):
+    for name in in_paper_order(methods):
         m = methods[name]
         row = [
             name,
-            _pm(m.get("success_rate"), 100, 1),
-            _paper(PAPER_SUCCESS.get(task, {}).get(name), 1, 0),
-            _pm(m.get("min_distance"), 100, 2),
-            _paper(PAPER_MIN_DISTANCE.get(task, {}).get(name), 100, 2),
+            mean_std(m.get("success_rate"), 100, 1),
+            paper_mean_std(PAPER_SUCCESS.get(task, {}).get(name), 1, 0),
+            mean_std(m.get("min_distance"), 100, 2),
+            paper_mean_std(PAPER_MIN_DISTANCE.get(task, {}).get(name), 100, 2),
         ]
-        row += [_pm(m.get("final_success_rate"), 100, 1)] if final else []
-        row += [_pm(m.get("deviation"), 100, 2)] if stir else []
+        row += [mean_std(m.get("final_success_rate"), 100, 1)] if final else []
+        row += [mean_std(m.get("deviation"), 100, 2)] if stir else []
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
 
@@ -106,8 +69,7 @@ def alignment_table(task: str, overall: dict, quality: dict | None = None) -> st
     """The extraneous share before and after UVA and the task frames UVA kept, and beside
     them their label-free estimates and UVA's stability (``eil/align/quality.py``; "-" for
     a run made before eil computed them)."""
-    before, after = PAPER_EXTRANEOUS.get(task, (None, None))
-    paper = "-" if before is None else f"{before:.1f} % → {after:.1f} %"
+    paper = paper_extraneous(task)
     ours = (
         f"{100 * overall['extraneous_share_before']:.1f} % → "
         f"{100 * overall['extraneous_share_after']:.1f} %"
@@ -121,14 +83,16 @@ def alignment_table(task: str, overall: dict, quality: dict | None = None) -> st
     )
 
 
-def candidates_table(report: dict, encoders: list[str] = ()) -> str:
-    """The encoders (``encoders``: each candidate's recipe, where the profile had several)
-    and sets of UVA options an align stage chose between (``eil/align/choose.py``): each
-    pair's label-free score and figures, and beside them what the labels say of it (""
-    when it had none to choose between)."""
+def candidates_table(report: dict, encoders: list[str] | None = None) -> str:
+    """The encoders (``encoders``: each candidate's recipe; by default the names of their
+    embeddings files, where there were several) and sets of UVA options an align stage
+    chose between (``eil/align/choose.py``): each pair's label-free score and figures, and
+    beside them what the labels say of it ("" when it had none to choose between)."""
     tried = report.get("candidates") or []
     if not tried:
         return ""
+    if encoders is None:
+        encoders = [f"`{Path(e).name}`" for e in report.get("encoder_embeddings", [])]
     base = tried[0]["options"]
     what = "Encoders and UVA options" if encoders else "UVA options"
     lines = [
@@ -230,109 +194,6 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     )
 
 
-def _gripper_state(train: dict) -> str:
-    if not train.get("use_state"):
-        return "none"
-    return "position, velocity" if train.get("state_velocity", True) else "position"
-
-
-def _augmentation(train: dict) -> str:
-    """A policy's training augmentation, as its training config records it (an older one
-    that names no crop scale used 0.8)."""
-    parts = [f"crop {train.get('crop_scale', 0.8):g}, colour"] if train.get("augment", True) else []
-    parts += ["mirror"] if train.get("mirror") else []
-    return ", ".join(parts) or "none"
-
-
-def evaluations_table(folders: list[Path]) -> str:
-    """One row per ``eil eval`` folder: what its policy was trained with and on (the
-    training record of its report) and what it measured, the paper's Oracle beside (for an
-    RL or RIL-Co policy, the paper's RL or RIL-Co)."""
-    head = ["evaluation", "task", "actions", "scenes", "trained on", "gripper state"]
-    head += ["augmentation", "updates", "lr"]
-    head += ["success (%)"]
-    head += ["paper Oracle (RL, RIL-Co)", "success at the end (%)", "min distance (cm)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for folder in folders:
-        require_complete(Path(folder), "eil results: evaluation")
-        report = read_json(Path(folder) / "report.json")
-        training = report.get("training") or {}
-        train = training.get("train_config") or {}
-        on = _trained_on(training)
-        state_policy = {"rilco": "RIL-Co", "embedding": "RL"}.get(
-            training.get("method") or training.get("reward")
-        )
-        if state_policy:  # acting in the sim (eil/stages/rl.py, rilco.py): its budget
-            demos = training.get("demos") or training.get("goal_demos")
-            on = f"{state_policy} ({training['algo'].upper()}), demos `{Path(demos).name}`"
-        row = [
-            f"`{Path(folder).name}`",
-            report["task"],
-            report.get("action_space", "-"),
-            f"{report['seeds']} × {report['episodes']}",
-            on,
-            _gripper_state(train) if train else "-",
-            _augmentation(train) if train else "-",
-            str(train.get("steps") or "-"),
-            f"{train['lr']:g}" if "lr" in train else "-",
-            _pm(report.get("success_rate"), 100, 1),
-            _paper(PAPER_SUCCESS.get(report["task"], {}).get(state_policy or "Oracle"), 1, 0),
-            _pm(report.get("final_success_rate"), 100, 1),
-            _pm(report.get("min_distance"), 100, 2),
-        ]
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines)
-
-
-def _trained_on(training: dict) -> str:
-    """A policy's training data as its checkpoint records it: the file, its frames, and the
-    selection that kept them."""
-    data = training.get("data") or {}
-    if not data:
-        return "-"
-    on = f"`{Path(data['path']).name}`, {training.get('train_frames')} frames"
-    if training.get("selection"):
-        on += f" kept by `{Path(training['selection']).name}`"
-    return on
-
-
-def is_deploy_folder(folder: Path) -> bool:
-    """An ``eil deploy`` folder (its report lists trials)."""
-    report = Path(folder) / "report.json"
-    return report.is_file() and "trials" in read_json(report)
-
-
-def deployments_table(folders: list[Path]) -> str:
-    """One row per ``eil deploy`` folder: where it ran, what its policy was trained on, the
-    success over its trials, and the paper's Table 4 (the real arm) beside it."""
-    head = ["deployment", "task", "robot", "camera", "actions", "policy trained on"]
-    head += ["trials", "success (%)", "paper Table 4 (%)", "min distance (cm)", "clamped steps"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for folder in folders:
-        require_complete(Path(folder), "eil results: deployment")
-        report = read_json(Path(folder) / "report.json")
-        training = report.get("training") or {}
-        method = "EIL" if training.get("selection") else "BC" if training.get("data") else None
-        config = read_json(Path(folder) / "config.json")
-        robot = report["robot"] + (f" at {config['host']}" if report["robot"] == "franka" else "")
-        rate, dist = report.get("success_rate"), report.get("min_distance")
-        row = [
-            f"`{Path(folder).name}`",
-            report["task"],
-            robot,
-            report.get("camera") or "sim",
-            report.get("action_space", "-"),
-            _trained_on(training) if method else str(report["policy"]),
-            str(len(report["trials"])),
-            "-" if rate is None else f"{100 * rate:.0f}",
-            _paper(PAPER_REAL_SUCCESS.get(report["task"], {}).get(method), 1, 0),
-            "-" if dist is None else f"{100 * dist:.2f}",
-            str(report["clamped_steps"]),
-        ]
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines)
-
-
 def is_run_folder(folder: Path) -> bool:
     """An ``eil run`` folder that got to its table (else one stopped after a stage, or an
     ``eil eval`` or ``eil tables`` folder)."""
@@ -396,7 +257,6 @@ def alignment_studies_table(folders: list[Path]) -> str:
         info, profile = _run_info(f)
         report = _align_report(f)
         m, q = report["metrics"]["overall"], (report.get("quality") or {}).get("overall")
-        before, after = PAPER_EXTRANEOUS.get(info["task"], (None, None))
         default = UVAConfig()
         options = {k: v for k, v in report["options"].items() if v != getattr(default, k)}
         good = m["extraneous_share_after"] <= 0.05 and m["task_kept"] >= 0.85
@@ -412,7 +272,7 @@ def alignment_studies_table(folders: list[Path]) -> str:
             f"{100 * m['extraneous_share_after']:.1f} %",
             f"{100 * m['task_kept']:.1f} %",
             "yes" if good else "no",
-            "-" if before is None else f"{before:.1f} % → {after:.1f} %",
+            paper_extraneous(info["task"]),
             *_estimates(q),
             (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
             encoder_recipe(profile) + (f" (chosen of {several})" if several > 1 else ""),
@@ -504,7 +364,7 @@ def summary_table(folders: list[Path]) -> str:
     common = Path(os.path.commonpath([f.resolve().parent for f in runs]))
     rows = [read_json(f / "results.json") for f in runs]
     kinds = [_run_info(f)[1].collect.action_space for f in runs]
-    names = _in_paper_order(n for r in rows for n in r["methods"])
+    names = in_paper_order(n for r in rows for n in r["methods"])
     lines = [
         "| task (profile) | run | " + " | ".join(names) + " |",
         "|" + "---|" * (len(names) + 2),

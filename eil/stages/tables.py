@@ -45,6 +45,14 @@ from eil.files import atomic_output
 from eil.policy.train import BCTrainConfig, train_policy
 from eil.runs import is_complete, read_json, require_complete
 from eil.stages.evaluate import EvalConfig, evaluate
+from eil.stages.paper import (
+    INPUTS,
+    PAPER_TABLE3,
+    PAPER_TABLE5,
+    PAPER_TABLE6,
+    SYMBOLS,
+    TABLE3_COLUMNS,
+)
 from eil.stages.run import (
     Profile,
     chosen_encoder,
@@ -53,48 +61,7 @@ from eil.stages.run import (
     stored_profile,
 )
 
-INPUTS = ("image", "image-action", "image-action-state")
-SYMBOLS = {"image": "ψ_I", "image-action": "ψ_I,A", "image-action-state": "ψ_I,A,S"}
 METHODS = ("uva", "dtw", "nn")
-
-# (extraneous frames, total frames) of the paper's Table 5 (UVA by encoder inputs; "original":
-# before filtering) and Table 6 (psi_I,A by method)
-PAPER_TABLE5 = {
-    "reach": {
-        "original": (624, 2200),
-        "image": (108, 1650),
-        "image-action": (137, 2001),
-        "image-action-state": (91, 1299),
-    },
-    "push": {
-        "original": (624, 2489),
-        "image": (58, 2245),
-        "image-action": (63, 2245),
-        "image-action-state": (144, 2323),
-    },
-    "stir": {
-        "original": (624, 2040),
-        "image": (34, 1221),
-        "image-action": (48, 1338),
-        "image-action-state": (17, 987),
-    },
-}
-# success (%) of the paper's Table 3, by task and policy input ("state": with the gripper
-# state, "image": without), in the columns BC, EIL(psi_I), EIL(psi_I,A), EIL(psi_I,A,S), Oracle
-TABLE3_COLUMNS = ("BC", *INPUTS, "Oracle")
-PAPER_TABLE3 = {
-    task: {variant: dict(zip(TABLE3_COLUMNS, row, strict=True)) for variant, row in rows.items()}
-    for task, rows in {
-        "reach": {"state": (77, 85, 85, 80, 99), "image": (74, 70, 78, 88, 100)},
-        "push": {"state": (66, 67, 77, 74, 97), "image": (57, 76, 79, 73, 100)},
-        "stir": {"state": (55, 47, 74, 75, 100), "image": (54, 38, 83, 72, 100)},
-    }.items()
-}
-PAPER_TABLE6 = {
-    "reach": {"original": (624, 2200), "uva": (137, 2001), "dtw": (237, 2040), "nn": (152, 2040)},
-    "push": {"original": (624, 2489), "uva": (63, 2245), "dtw": (180, 2440), "nn": (98, 2440)},
-    "stir": {"original": (624, 2040), "uva": (48, 1338), "dtw": (357, 2040), "nn": (195, 2040)},
-}
 
 
 def paper_count(alignment: Alignment, labels: list[np.ndarray], method: str) -> tuple[int, int]:
