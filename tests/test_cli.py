@@ -170,3 +170,19 @@ def test_every_option_defaults_to_its_configs_default():
             )
             checked += 1
     assert checked >= 40, checked
+
+
+def test_deploy_names_the_camera_that_films_the_scene():
+    """The report and the trial prompt read one answer: the sim films itself, the arm by
+    default the RealSense, whose scene a person sets up again between trials."""
+    from eil.stages.deploy import DeployConfig
+
+    cases = [
+        ({}, "sim", False),
+        ({"robot": "franka"}, "realsense", True),
+        ({"robot": "franka", "camera": "sim"}, "sim", False),
+        ({"robot": "franka", "camera": "realsense"}, "realsense", True),
+    ]
+    for given, camera, real in cases:
+        cfg = DeployConfig(**given)
+        assert (cfg.camera_name, cfg.real_scene) == (camera, real), given

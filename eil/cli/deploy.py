@@ -51,10 +51,7 @@ def deploy(
         dynamics_factor=franka,
     )
     cfg = validate_options(DeployConfig, locals(), "deploy options")
-    # a real scene is set up again by hand between trials (the sim's, and the sim camera's,
-    # come from each trial's seed)
-    real_scene = robot == "franka" and (camera or "realsense") == "realsense"
-    before = _ask_for_scene(cfg.episodes) if real_scene and cfg.episodes > 1 else None
+    before = _ask_for_scene(cfg.episodes) if cfg.real_scene and cfg.episodes > 1 else None
     with LazyBar(unit="step", desc=f"deploy {robot}") as bar:
         report = run_deploy(
             cfg, out, force=force, on_step=lambda n: bar.update(1), before_episode=before

@@ -52,6 +52,18 @@ class DeployConfig(Strict):
     runtime: Runtime = "auto"  # policy inference (policy/agent.py)
     allow_incomplete: bool = False  # a policy whose training did not finish: warn, not refuse
 
+    @property
+    def camera_name(self) -> CameraName:
+        """What films the scene: the sim's own camera on the sim, else ``camera`` (by
+        default the RealSense)."""
+        return "sim" if self.robot == "sim" else self.camera or "realsense"
+
+    @property
+    def real_scene(self) -> bool:
+        """A scene a person sets up again by hand between trials (the sim's, and the sim
+        camera's, come from each trial's seed)."""
+        return self.camera_name == "realsense"
+
 
 def build(cfg: DeployConfig, command_log: Path | None = None):
     """(agent, robot) for ``cfg``, checked against each other; nothing is connected yet."""
@@ -72,7 +84,7 @@ def build(cfg: DeployConfig, command_log: Path | None = None):
         )
     else:
         extra = {"serial": cfg.camera_serial} if cfg.camera_serial else {}
-        camera = make_camera(cfg.camera or "realsense", task, agent.image_size, **extra)
+        camera = make_camera(cfg.camera_name, task, agent.image_size, **extra)
         robot = make_robot(
             "franka",
             host=cfg.host,
@@ -158,7 +170,7 @@ def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step, be
         "robot": cfg.robot,
         "task": task,
         "policy": cfg.policy,
-        "camera": cfg.camera,
+        "camera": cfg.camera_name,
         "action_space": agent.action_space.kind,
         "runtime": agent.runtime,
         "training": agent.training,

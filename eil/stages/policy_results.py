@@ -102,7 +102,7 @@ def deployments_table(folders: list[Path]) -> str:
             f"`{Path(folder).name}`",
             report["task"],
             robot,
-            report.get("camera") or "sim",
+            report.get("camera") or ("sim" if report["robot"] == "sim" else "realsense"),
             report.get("action_space", "-"),
             _trained_on(training) if method else str(report["policy"]),
             str(len(report["trials"])),
