@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from eil import EilError
+from eil.align.choose import label_free_score
 from eil.align.uva import UVAConfig
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
@@ -242,16 +243,28 @@ def _heldout(folder: Path) -> str:
     return f"{val['kendall_tau']:.2f} / {val['cycle_consistency']:.2f}"
 
 
+def _labels_pick(report: dict) -> str:
+    """Where an align stage chose between candidates: the one the labels rate best (task
+    kept less extraneous left, the label-free score's counterpart), as "left / kept", to
+    judge the label-free choice by ("-" without candidates)."""
+    rated = [c["metrics"] for c in report.get("candidates") or [] if "metrics" in c]
+    if not rated:
+        return "-"
+    best = max(rated, key=lambda m: m["task_kept"] - m["extraneous_share_after"])
+    return f"{100 * best['extraneous_share_after']:.1f} % / {100 * best['task_kept']:.1f} %"
+
+
 def alignment_studies_table(folders: list[Path]) -> str:
-    """One row per run's aligned dataset: the label metrics, the
-    label-free figures beside them, the UVA options it ran with where they differ from
-    ``UVAConfig``'s defaults (chosen without labels where its profile offered candidates),
-    and the paper's Table 5 share."""
+    """One row per run's aligned dataset: the label metrics, the label-free figures and
+    score beside them, the UVA options it ran with where they differ from ``UVAConfig``'s
+    defaults and its encoder (chosen without labels where its profile offered candidates,
+    with the candidate the labels would have picked beside), and the paper's Table 5
+    share."""
     lines = [
         "| run | task | actions | seed | extraneous, before → after | task kept | ≤ 5 % and ≥ 85 % "
-        "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability | UVA options "
-        "| encoder | held-out τ / cycle |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability | label-free score "
+        "| UVA options | encoder | held-out τ / cycle | labels' pick: left / kept |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for f in folders:
         info, profile = _run_info(f)
@@ -274,9 +287,11 @@ def alignment_studies_table(folders: list[Path]) -> str:
             "yes" if good else "no",
             paper_extraneous(info["task"]),
             *_estimates(q),
+            "-" if q is None else f"{label_free_score(q):.3f}",
             (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
             encoder_recipe(profile) + (f" (chosen of {several})" if several > 1 else ""),
             _heldout(f),
+            _labels_pick(report),
         ]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
@@ -324,8 +339,11 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
             "## Every alignment\n\n"
             "Each run's dataset of demos with extraneous segments, aligned as its profile "
             "aligns (a run stopped with `--until align` included), scored by its labels "
-            "beside the label-free figures a user without labels has (issue 17's bar: at "
-            "most 5 % extraneous frames left, at least 85 % of the task kept).\n\n"
+            "beside the label-free figures a user without labels has and the score eil "
+            "chooses by (eil/align/choose.py); where it chose between candidates, the last "
+            "column is the one the labels rate best (task kept less extraneous left), which "
+            "only scores the choice. Issue 17's bar: at most 5 % extraneous frames left, at "
+            "least 85 % of the task kept.\n\n"
             f"{alignment_studies_table(aligned)}\n"
         )
     if tables:
