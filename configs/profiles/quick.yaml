@@ -1,5 +1,5 @@
-# quick: the whole pipeline on this 2-core CPU machine in under an hour (each of the three
-# policies takes 11-14 minutes of it).
+# quick: the whole pipeline on this 2-core CPU machine in about an hour (its three encoder
+# candidates take about 16 minutes of it, each of the three policies 11-14).
 # The light conv backbone stands in for ResNet-18 (the paper profile uses ResNet-18).
 name: quick
 collect:

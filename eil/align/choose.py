@@ -12,8 +12,10 @@ left, less the instability of the selection over subsets of the demos. Each term
 in [0, 1] and counts alike: a set of options that drops a tenth more of the task, leaves a
 tenth more unsupported frames, or keeps a tenth different frames when a quarter of the
 demos is left out, loses as much. Each selection is judged in its own encoder's embedding
-space, by shares of frames, so the scores of different encoders compare. Ties go to the
-earlier encoder, then the earlier set. The same rule serves a user's
+space, by shares of frames, so the scores of different encoders compare; but an encoder
+that maps an excursion onto the task's path hides it from its own support estimate, and
+its selection then scores as clean (docs/results.md scores every choice by the labels
+too). Ties go to the earlier encoder, then the earlier set. The same rule serves a user's
 unlabelled real-robot demos; where labels exist they score every candidate in the report,
 never choose.
 """
