@@ -60,3 +60,43 @@ def test_an_encoder_is_chosen_as_the_labels_would():
     assert kept[1] > kept[0] + 0.05, kept
     with pytest.raises(EilError, match="no UVA options or no embeddings"):
         choose([], options)
+
+
+def _blind(embs, labels):
+    """An encoder that maps each excursion onto the task's path: its frames lie on the way
+    from the frame before it to the frame after, as a slow stretch of the task would."""
+    out = []
+    for e, lab in zip(embs, labels, strict=True):
+        b, at = e.copy(), np.flatnonzero(lab)
+        if len(at):
+            lo, hi = max(at[0] - 1, 0), min(at[-1] + 1, len(e) - 1)
+            t = np.linspace(0, 1, len(at) + 2)[1:-1, None]
+            b[at] = (1 - t) * e[lo] + t * e[hi]
+        out.append(b)
+    return out
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_encoder_blind_to_the_excursions_is_outvoted(seed):
+    """Three encoders: one that hides each excursion on the task's path, and two that see
+    them (the second noisier). The blind one's own score is the best (its support estimate
+    cannot see what it hides, and it keeps more), but the consensus of the encoders' best
+    selections drops the excursions, and its agreement with it loses the choice."""
+    embs, labels = synthetic_demos(12, seed=seed, where="random")
+    rng = np.random.default_rng(seed)
+    noisier = [e + 0.01 * rng.standard_normal(e.shape) for e in embs]
+    options = candidate_options(UVAConfig(), [{}, {"normalize": "demo"}])
+    best, tried = choose([_blind(embs, labels), embs, noisier], options)
+    left = [selection_metrics(c.alignment.keep, labels)["overall"] for c in tried]
+    assert max(tried, key=lambda c: c.score).encoder == 0  # alone, the score is fooled
+    assert left[0]["extraneous_share_after"] > 0.15
+    assert tried[best].encoder != 0 and left[best]["extraneous_share_after"] <= 0.05
+    assert tried[best].agreement > tried[0].agreement + 0.1
+
+
+def test_with_one_encoder_the_choice_is_the_best_score():
+    embs, _ = synthetic_demos(10, seed=5, where="random")
+    options = candidate_options(UVAConfig(), [{}, {"normalize": "demo"}, {"stop_ratio": 0.5}])
+    best, tried = choose([embs], options)
+    assert best == int(np.argmax([c.score for c in tried]))
+    assert tried[best].agreement == 1.0

@@ -429,7 +429,7 @@ def _check_results_page(run, tmp_path, eil_cli, results):
     assert text.count("(chosen) |") == 1 and text.count("; normalize demo") == 2, text
     assert text.count("TCC + hindsight (1, linear), action length kept; ") == 2, text
     assert text.count("action length kept, GRU (contact); ") == 2, text
-    assert "the best by the label-free score of 2 candidates" in text
+    assert "the best of 2 candidates by the label-free score and the agreement" in text
     summary = readme.read_text()
     assert "old" not in summary and "intro" in summary and "rest" in summary
     assert "| reach (tiny) | " in summary and "(85)" in summary
@@ -510,7 +510,7 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
         (1, "none"),
         (1, "demo"),
     ]
-    best = max(tried, key=lambda c: c["score"])  # the first of equal scores
+    best = max(tried, key=lambda c: c["score"] + c["agreement"])  # the first of equal ones
     assert report["options"] == best["options"] and "metrics" in best, tried
     assert report["encoder_candidate"] == best["encoder"]
     suffix = "-c1" if best["encoder"] else ""

@@ -14,8 +14,15 @@ tenth more unsupported frames, or keeps a tenth different frames when a quarter 
 demos is left out, loses as much. Each selection is judged in its own encoder's embedding
 space, by shares of frames, so the scores of different encoders compare; but an encoder
 that maps an excursion onto the task's path hides it from its own support estimate, and
-its selection then scores as clean (docs/results.md scores every choice by the labels
-too). Ties go to the earlier encoder, then the earlier set. The same rule serves a user's
+its selection then scores as clean. So with several encoders a second term counts alike:
+
+    agreement = IoU(the selection, the frames most encoders' own best selections keep)
+
+each encoder's best selection by its score votes for its frames, and a frame most of them
+keep is in the consensus; one encoder's blind spot is outvoted by the others, which see
+the excursion it hides. The choice is the best ``score + agreement``. With one encoder
+the consensus is its best selection, whose agreement is 1, and the choice is the best
+score. Ties go to the earlier encoder, then the earlier set. The same rule serves a user's
 unlabelled real-robot demos; where labels exist they score every candidate in the report,
 never choose.
 """
@@ -43,7 +50,13 @@ class Candidate:
     alignment: Alignment
     quality: Quality
     summary: dict  # Quality.summary of the selection
-    score: float
+    score: float  # the module docstring's, of this selection alone
+    agreement: float = 1.0  # IoU with the encoders' consensus (module docstring)
+
+    @property
+    def choice(self) -> float:
+        """What ``choose`` ranks candidates by: score + agreement."""
+        return self.score + self.agreement
 
 
 def label_free_score(overall: dict) -> float:
@@ -81,5 +94,27 @@ def choose(
             summary = q.summary(alignment.keep)
             score = label_free_score(summary["overall"])
             out.append(Candidate(e, o, alignment, q, summary, score))
-    best = int(np.argmax([c.score for c in out]))  # the first of equal scores
-    return best, out
+    best: dict[int, Candidate] = {}  # each encoder's best by score, the first of equal ones
+    for c in out:
+        if c.encoder not in best or c.score > best[c.encoder].score:
+            best[c.encoder] = c
+    agreed = consensus([c.alignment.keep for c in best.values()])
+    for c in out:
+        c.agreement = iou(c.alignment.keep, agreed)
+    chosen = int(np.argmax([c.choice for c in out]))  # the first of equal ones
+    return chosen, out
+
+
+def consensus(selections: list[list[np.ndarray]]) -> list[np.ndarray]:
+    """Per demo, the frames kept by more than half of ``selections`` (each per demo a keep
+    mask)."""
+    demos = len(selections[0])
+    return [2 * np.sum([s[d] for s in selections], axis=0) > len(selections) for d in range(demos)]
+
+
+def iou(a: list[np.ndarray], b: list[np.ndarray]) -> float:
+    """Intersection over union of two selections' kept frames, over all demos (1 for two
+    empty ones)."""
+    both = sum(int((x & y).sum()) for x, y in zip(a, b, strict=True))
+    either = sum(int((x | y).sum()) for x, y in zip(a, b, strict=True))
+    return both / either if either else 1.0

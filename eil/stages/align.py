@@ -73,6 +73,7 @@ def _uva(encodings, uva: UVAConfig, candidates: list[UVAConfig] | None, labels) 
             **({"encoder": c.encoder} if len(encodings) > 1 else {}),
             "options": c.options.model_dump(),
             "score": c.score,
+            "agreement": c.agreement,
             "quality": c.summary["overall"],
             **(
                 {"metrics": selection_metrics(c.alignment.keep, labels)["overall"]}

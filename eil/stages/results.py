@@ -98,9 +98,9 @@ def candidates_table(report: dict, encoders: list[str] | None = None) -> str:
     what = "Encoders and UVA options" if encoders else "UVA options"
     lines = [
         f"{what} chosen between without labels (the label metrics only score):\n",
-        "| options | label-free score | est. extraneous after | est. task kept | stability "
-        "| extraneous after (labels) | task kept (labels) |",
-        "|---|---|---|---|---|---|---|",
+        "| options | label-free score | agreement | est. extraneous after | est. task kept "
+        "| stability | extraneous after (labels) | task kept (labels) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     chosen = (report.get("encoder_candidate", 0), report["options"])
     for c in tried:
@@ -119,6 +119,7 @@ def candidates_table(report: dict, encoders: list[str] | None = None) -> str:
         row = [
             name,
             f"{c['score']:.3f}",
+            f"{c['agreement']:.3f}" if "agreement" in c else "-",
             f"{100 * q['unsupported_kept_share']:.1f} %",
             f"{100 * q['supported_kept']:.1f} %",
             f"{q['stability']:.2f}" if "stability" in q else "-",
@@ -177,8 +178,8 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     if len(encoders) > 1:
         found.insert(
             0,
-            f"encoder: the best by the label-free score of {len(encoders)} candidates, "
-            "each trained (the paper trains one)",
+            f"encoder: the best of {len(encoders)} candidates by the label-free score and "
+            "the agreement with their consensus, each trained (the paper trains one)",
         )
     bullets = "\n".join(f"- {d}" for d in found)
     return (
@@ -254,6 +255,22 @@ def _labels_pick(report: dict) -> str:
     return f"{100 * best['extraneous_share_after']:.1f} % / {100 * best['task_kept']:.1f} %"
 
 
+def _choice(report: dict) -> str:
+    """The label-free score of a run's selection and, where it was chosen among several
+    encoders, its agreement with their consensus (``eil/align/choose.py``)."""
+    q = (report.get("quality") or {}).get("overall")
+    if q is None:
+        return "-"
+    chosen = (report.get("encoder_candidate", 0), report["options"])
+    agreement = [
+        c["agreement"]
+        for c in report.get("candidates") or []
+        if "agreement" in c and (c.get("encoder", 0), c["options"]) == chosen
+    ]
+    several = "encoder_candidate" in report and agreement
+    return f"{label_free_score(q):.3f}" + (f" + {agreement[0]:.3f}" if several else "")
+
+
 def alignment_studies_table(folders: list[Path]) -> str:
     """One row per run's aligned dataset: the label metrics, the label-free figures and
     score beside them, the UVA options it ran with where they differ from ``UVAConfig``'s
@@ -262,7 +279,8 @@ def alignment_studies_table(folders: list[Path]) -> str:
     share."""
     lines = [
         "| run | task | actions | seed | extraneous, before → after | task kept | ≤ 5 % and ≥ 85 % "
-        "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability | label-free score "
+        "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability "
+        "| label-free score (+ agreement) "
         "| UVA options | encoder | held-out τ / cycle | labels' pick: left / kept |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -287,7 +305,7 @@ def alignment_studies_table(folders: list[Path]) -> str:
             "yes" if good else "no",
             paper_extraneous(info["task"]),
             *_estimates(q),
-            "-" if q is None else f"{label_free_score(q):.3f}",
+            _choice(report),
             (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
             encoder_recipe(profile) + (f" (chosen of {several})" if several > 1 else ""),
             _heldout(f),
@@ -339,8 +357,9 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
             "## Every alignment\n\n"
             "Each run's dataset of demos with extraneous segments, aligned as its profile "
             "aligns (a run stopped with `--until align` included), scored by its labels "
-            "beside the label-free figures a user without labels has and the score eil "
-            "chooses by (eil/align/choose.py); where it chose between candidates, the last "
+            "beside the label-free figures a user without labels has and what eil chooses "
+            "by (eil/align/choose.py: the score, plus the agreement with the encoders' "
+            "consensus where there were several); where it chose between candidates, the last "
             "column is the one the labels rate best (task kept less extraneous left), which "
             "only scores the choice. Issue 17's bar: at most 5 % extraneous frames left, at "
             "least 85 % of the task kept.\n\n"
