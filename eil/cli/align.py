@@ -19,8 +19,8 @@ def align(
     method: AlignMethod = typer.Option("uva", help="uva (no reference); nn, dtw: --reference"),
     embeddings: list[Path] = typer.Option(
         None,
-        help="embeddings of --data (.npz, eil embed encode); UVA: several encoders' to choose "
-        "between by the label-free score",
+        help="embeddings of --data (.npz, eil embed encode); UVA: several encoders', chosen "
+        "between without labels (eil/align/choose.py)",
     ),
     encoder: Path = typer.Option(None, help="encoder run: embed --data (and a .h5 reference)"),
     reference: Path = typer.Option(None, help="perfect reference demos (.h5 or .npz)"),
@@ -73,7 +73,7 @@ def align(
     )
     print(report_table(report))
     if len(given) > 1:
-        print(f"kept the alignment of {report['embeddings']} (the best label-free score)")
+        print(f"kept the alignment of {report['embeddings']} (eil/align/choose.py, no labels)")
     print(f"wrote {out}/selection.npz, report.json, alignment.png")
 
 
