@@ -13,10 +13,10 @@ embed:
   backbone: conv
   inputs: image-action
   steps: 1500
-# the encoder recipes eil chooses between, for every task and action space alike, by the
-# label-free score that chooses the UVA options below (eil/align/choose.py): each is trained,
-# UVA runs with each set of options on each one's embeddings, and the best-scoring pair is
-# kept. The first is the paper's pure action-conditioned TCC (psi_I,A; the action's length
+# the encoder recipes eil chooses between, for every task and action space alike, without
+# labels (eil/align/choose.py: the score that chooses the UVA options below, plus agreement
+# with the encoders' consensus): each is trained, UVA runs with each set of options on each
+# one's embeddings, and the best pair is kept. The first is the paper's pure action-conditioned TCC (psi_I,A; the action's length
 # kept and lr 1e-3, eil's defaults). The others are the per-task recipes this profile had
 # (each picked by the label metrics of one seed-0 dataset: here only candidates that any
 # task may take), as they were measured, with psi_A's unit actions and lr 3e-4. Stir's

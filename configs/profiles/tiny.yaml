@@ -18,8 +18,9 @@ embed:
 temporal:
   steps: 5
   hidden: 8
-# two encoder recipes, chosen between (with the UVA options below) by the label-free score:
-# this one with the temporal head above, and one with an auxiliary and none
+# two encoder recipes, chosen between (with the UVA options below) without labels
+# (eil/align/choose.py): this one with the temporal head above, and one with an auxiliary
+# and none
 embed_candidates:
   - {}
   - {embed: {aux: hindsight}, temporal: none}
