@@ -6,7 +6,7 @@ as the selection. Beside them, the candidate the labels rate best.
     python scripts/encoder_choice_study.py RUN [RUN ...]
 
 Each RUN is an ``eil run`` folder aligned with several encoders (its embeddings*.npz and
-data/extraneous.h5 present); UVA runs again with each candidate's recorded options.
+data/extraneous.h5 present); eil/align/choose.py runs again with the recorded options.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from eil.align.choose import consensus, iou
+from eil.align.choose import choose, consensus, encoder_bests
 from eil.align.files import load_embeddings
 from eil.align.metrics import selection_metrics
-from eil.align.uva import UVAConfig, uva_alignment
+from eil.align.uva import UVAConfig
 from eil.data.dataset import Dataset
 
 
@@ -31,14 +31,11 @@ def study(run: Path) -> list[str]:
     encodings = [load_embeddings(Path(p), data) for p in report["encoder_embeddings"]]
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
-    tried = report["candidates"]
-    keeps = [uva_alignment(encodings[c["encoder"]], UVAConfig(**c["options"])).keep for c in tried]
-    best: dict[int, int] = {}
-    for i, c in enumerate(tried):
-        if c["encoder"] not in best or c["score"] > tried[best[c["encoder"]]]["score"]:
-            best[c["encoder"]] = i
-    agreed = consensus([keeps[i] for i in best.values()])
-    agreement = [iou(k, agreed) for k in keeps]
+    options = list({UVAConfig(**c["options"]): None for c in report["candidates"]})
+    best, tried = choose(encodings, options)  # what eil chooses, and every candidate
+    voters = encoder_bests(tried)
+    agreed = consensus([c.alignment.keep for c in voters])
+    keeps = [c.alignment.keep for c in tried]
 
     def cell(keep) -> str:
         m = selection_metrics(keep, labels)["overall"]
@@ -47,18 +44,17 @@ def study(run: Path) -> list[str]:
         return f"{100 * left:.1f} % | {100 * kept:.1f} % | {bar}"
 
     def name(i: int) -> str:
-        c, base = tried[i], tried[0]["options"]
-        diff = ", ".join(f"{k} {v}" for k, v in c["options"].items() if v != base[k])
-        return f"encoder {c['encoder']}" + (f", {diff}" if diff else "")
+        c, base = tried[i], tried[0].options.model_dump()
+        diff = ", ".join(f"{k} {v}" for k, v in c.options.model_dump().items() if v != base[k])
+        return f"encoder {c.encoder}" + (f", {diff}" if diff else "")
 
-    score = int(np.argmax([c["score"] for c in tried]))
-    both = int(np.argmax([c["score"] + a for c, a in zip(tried, agreement, strict=True)]))
-    rated = [m["task_kept"] - m["extraneous_share_after"] for m in (c["metrics"] for c in tried)]
-    labels_pick = int(np.argmax(rated))
+    score = int(np.argmax([c.score for c in tried]))
+    rated = [selection_metrics(k, labels)["overall"] for k in keeps]
+    labels_pick = int(np.argmax([m["task_kept"] - m["extraneous_share_after"] for m in rated]))
     return [
         f"| `{run.name}` | score | {name(score)} | {cell(keeps[score])} |",
-        f"| | score + agreement | {name(both)} | {cell(keeps[both])} |",
-        f"| | consensus of {len(best)} encoders | - | {cell(agreed)} |",
+        f"| | score + agreement | {name(best)} | {cell(keeps[best])} |",
+        f"| | consensus of {len(voters)} encoders | - | {cell(agreed)} |",
         f"| | labels' pick (scores only) | {name(labels_pick)} | {cell(keeps[labels_pick])} |",
     ]
 

@@ -94,15 +94,20 @@ def choose(
             summary = q.summary(alignment.keep)
             score = label_free_score(summary["overall"])
             out.append(Candidate(e, o, alignment, q, summary, score))
-    best: dict[int, Candidate] = {}  # each encoder's best by score, the first of equal ones
-    for c in out:
-        if c.encoder not in best or c.score > best[c.encoder].score:
-            best[c.encoder] = c
-    agreed = consensus([c.alignment.keep for c in best.values()])
+    agreed = consensus([c.alignment.keep for c in encoder_bests(out)])
     for c in out:
         c.agreement = iou(c.alignment.keep, agreed)
     chosen = int(np.argmax([c.choice for c in out]))  # the first of equal ones
     return chosen, out
+
+
+def encoder_bests(candidates: list[Candidate]) -> list[Candidate]:
+    """Each encoder's best candidate by its own score (the first of equal ones)."""
+    best: dict[int, Candidate] = {}
+    for c in candidates:
+        if c.encoder not in best or c.score > best[c.encoder].score:
+            best[c.encoder] = c
+    return list(best.values())
 
 
 def consensus(selections: list[list[np.ndarray]]) -> list[np.ndarray]:

@@ -86,6 +86,22 @@ def _uva(encodings, uva: UVAConfig, candidates: list[UVAConfig] | None, labels) 
     return tried[best], records if candidates or len(encodings) > 1 else []
 
 
+def _embeddings_files(method: str, embeddings, reference) -> list[Path | None]:
+    """The embeddings files ``align`` reads (one None: encode with the encoder), after
+    checking the method against what it was given."""
+    if method not in METHODS:
+        raise EilError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+    if method != "uva" and reference is None:
+        raise EilError(f"--method {method} needs a perfect --reference demo")
+    if method == "uva" and reference is not None:
+        raise EilError("--method uva uses no reference; drop --reference")
+    if not isinstance(embeddings, list | tuple):
+        return [embeddings]
+    if method != "uva":
+        raise EilError(f"--method {method} aligns one encoder's embeddings, got {len(embeddings)}")
+    return list(embeddings)
+
+
 def align(
     data: Path,
     out: Path,
@@ -103,17 +119,8 @@ def align(
     ``uva``: UVA's options (default ones if None), or ``candidates``: sets of them to choose
     between without labels; ``embeddings``: one file, or several encoders' embeddings of
     ``data`` to choose between the same way (UVA only)."""
-    if method not in METHODS:
-        raise EilError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
-    if method != "uva" and reference is None:
-        raise EilError(f"--method {method} needs a perfect --reference demo")
-    if method == "uva" and reference is not None:
-        raise EilError("--method uva uses no reference; drop --reference")
-    data = Path(data)
+    data, paths = Path(data), _embeddings_files(method, embeddings, reference)
     several = isinstance(embeddings, list | tuple)
-    if several and method != "uva":
-        raise EilError(f"--method {method} aligns one encoder's embeddings, got {len(embeddings)}")
-    paths = list(embeddings) if several else [embeddings]
     encodings = [_embed(data, p, encoder, reference) for p in paths]
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]

@@ -84,6 +84,13 @@ def alignment_table(task: str, overall: dict, quality: dict | None = None) -> st
     )
 
 
+def _is_chosen(report: dict, candidate: dict) -> bool:
+    """Whether ``candidate`` (a record of ``report["candidates"]``) is the one its align
+    stage kept: its encoder and its UVA options."""
+    kept = (report.get("encoder_candidate", 0), report["options"])
+    return (candidate.get("encoder", 0), candidate["options"]) == kept
+
+
 def candidates_table(report: dict, encoders: list[str] | None = None) -> str:
     """The encoders (``encoders``: each candidate's recipe; by default the names of their
     embeddings files, where there were several) and sets of UVA options an align stage
@@ -102,13 +109,12 @@ def candidates_table(report: dict, encoders: list[str] | None = None) -> str:
         "| stability | extraneous after (labels) | task kept (labels) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    chosen = (report.get("encoder_candidate", 0), report["options"])
     for c in tried:
         diff = {k: v for k, v in c["options"].items() if v != base[k]}
         name = ", ".join(f"{k} {v}" for k, v in diff.items()) or "the first set of options"
         if encoders:
             name = f"{encoders[c.get('encoder', 0)]}; {name}"
-        if (c.get("encoder", 0), c["options"]) == chosen:
+        if _is_chosen(report, c):
             name = f"**{name}** (chosen)"
         q, m = c["quality"], c.get("metrics")
         labelled = (
@@ -261,11 +267,10 @@ def _choice(report: dict) -> str:
     q = (report.get("quality") or {}).get("overall")
     if q is None:
         return "-"
-    chosen = (report.get("encoder_candidate", 0), report["options"])
     agreement = [
         c["agreement"]
         for c in report.get("candidates") or []
-        if "agreement" in c and (c.get("encoder", 0), c["options"]) == chosen
+        if "agreement" in c and _is_chosen(report, c)
     ]
     several = "encoder_candidate" in report and agreement
     return f"{label_free_score(q):.3f}" + (f" + {agreement[0]:.3f}" if several else "")
