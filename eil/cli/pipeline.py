@@ -29,10 +29,16 @@ def run_pipeline(
     train_seeds: int = typer.Option(
         1, min=1, help="policies per method, from successive seeds: mean +- std over them"
     ),
+    data: Path = typer.Option(
+        None,
+        help="a folder of extraneous.h5, perfect.h5, heldout.h5 collected elsewhere (the arm: "
+        "eil collect --robot franka): the run uses them instead of collecting in the sim",
+    ),
     device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force", help="start over"),
 ) -> None:
-    """The whole pipeline: collect, embed, align (UVA), train EIL/BC/Oracle, evaluate."""
+    """The whole pipeline: collect (or --data), embed, align (UVA), train EIL/BC/Oracle,
+    evaluate."""
     from eil.stages.run import Pipeline, check_methods, load_profile
 
     def say(line: str) -> None:
@@ -55,6 +61,7 @@ def run_pipeline(
         seed=seed,
         methods=chosen,
         train_seeds=train_seeds,
+        data=data,
     )
     result = pipeline.run(until)
     if until is not None:

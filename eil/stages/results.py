@@ -191,8 +191,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     return (
         f"## {task.capitalize()} ({profile.name} profile, {profile.collect.action_space} "
         "actions)\n\n"
-        f"Run folder `{folder.name}`, made {made}, seed {info.get('seed', 0)}; "
-        f"{profile.collect.episodes} training demos, "
+        f"Run folder `{folder.name}`, made {made}, {_demos(info, results, profile)}, "
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
         f"{method_table(task, results['methods'])}\n\n"
         f"{alignment_table(task, results['alignment'], results.get('alignment_quality'))}\n\n"
@@ -200,6 +199,16 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"{_pictures(folder, page_dir)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
     )
+
+
+def _demos(info: dict, results: dict, profile: Profile) -> str:
+    """Whose demos a run learnt from: the sim's collection of its seed, or those given by
+    ``--data`` (the robot they were collected on)."""
+    count = results.get("training_demos", profile.collect.episodes)  # older runs: the profile's
+    if info.get("data") is None:
+        return f"seed {info.get('seed', 0)}; {count} training demos"
+    robot = results.get("demos_robot", "?")
+    return f"demos collected on {robot}, given by `--data`; {count} training demos"
 
 
 def is_run_folder(folder: Path) -> bool:

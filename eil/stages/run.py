@@ -35,6 +35,7 @@ from eil.align.choose import candidate_options
 from eil.align.uva import UVAConfig
 from eil.choices import ActionKind, Until
 from eil.config import CONFIG_DIR, TASK_CONFIGS, Strict, read_yaml, settings_of, validate
+from eil.data.dataset import Dataset
 from eil.embed.encode import encode, save_embeddings
 from eil.embed.temporal import TemporalConfig, train_temporal
 from eil.embed.train import EmbedTrainConfig
@@ -53,6 +54,7 @@ from eil.stages.evaluate import (
     over_training_seeds,
 )
 from eil.stages.evaluate import evaluate as evaluate_policy
+from eil.stages.given import DATA_FILES, check_given, copy_dataset, expected_attrs
 from eil.stages.rilco import RILCoConfig, train_rilco
 from eil.stages.rl import RLConfig, train_rl
 from eil.training import as_options_now
@@ -250,9 +252,11 @@ def _done(output: Path) -> bool:
     return output.exists() if output.suffix else is_complete(output)
 
 
-def _check_same_run(previous: dict, task: str, profile: Profile, out: Path, seed: int) -> None:
-    """A rerun continues only the run it was: the same task and the same settings (compared
-    as validated profiles, so how they were written down does not matter)."""
+def _check_same_run(
+    previous: dict, task: str, profile: Profile, out: Path, seed: int, data: str | None
+) -> None:
+    """A rerun continues only the run it was: the same task, settings (compared as
+    validated profiles, so how they were written down does not matter) and demos."""
     name = (previous.get("profile") or {}).get("name")
     if previous.get("task") != task or name != profile.name:
         raise EilError(
@@ -263,6 +267,11 @@ def _check_same_run(previous: dict, task: str, profile: Profile, out: Path, seed
         raise EilError(
             f"{out} holds a run of seed {previous.get('seed', 0)}, not {seed} (pipeline.json); "
             "use --force or another --out"
+        )
+    if previous.get("data") != data:
+        raise EilError(
+            f"{out} holds a run of the demos of {previous.get('data') or 'its own collection'}, "
+            f"not {data or 'its own collection'} (pipeline.json); use --force or another --out"
         )
     try:
         same = stored_profile(previous.get("profile") or {}, str(out)) == profile
@@ -315,9 +324,12 @@ class Pipeline:
         seed: int = 0,
         methods: tuple[str, ...] = DEFAULT_METHODS,
         train_seeds: int = 1,
+        data: Path | None = None,
     ):
         """``inputs``: files the run reads besides its own (a profile YAML), which
         ``force`` never deletes; ``seed``: every collection seed derives from it;
+        ``data``: a folder of the run's three datasets, collected elsewhere (the arm's:
+        eil/stages/given.py), copied in place of the collect stage;
         ``methods``: the rows of the table (``METHODS``; a rerun may add some);
         ``train_seeds``: policies per method, from policy seeds s, s + 1, ... (s: the
         profile's), in policies/NAME, policies/NAME-s1, ... (a rerun may add some)."""
@@ -333,9 +345,11 @@ class Pipeline:
         self.device, self.say = device, log
         self.seeds = collection_seeds(seed, profile.eval.seeds)
         self._check_settings()  # a bad key fails now, not after the stages before it ran
+        self.given = None if data is None else check_given(Path(data), self._data_attrs())
         info = {
             "task": task,
             "seed": seed,
+            "data": None if data is None else str(Path(data).resolve()),
             "collection_seeds": self.seeds,
             "methods": list(self.methods),
             "train_seeds": train_seeds,
@@ -349,7 +363,8 @@ class Pipeline:
                     f"{self.out} already exists and holds no eil run (no pipeline.json); "
                     "choose another --out"
                 )
-            _check_same_run(read_json(marker), task, profile, self.out, seed)
+            _check_same_run(read_json(marker), task, profile, self.out, seed, info["data"])
+        inputs = (*inputs, *(self.given or {}).values())
         self.folder = RunDir(self.out, force=force, resume=again, inputs=inputs)
         self.folder.write_json("pipeline.json", info)
         self.timings: dict[str, float] = {}
@@ -480,9 +495,20 @@ class Pipeline:
         self.say(f"[{name}] done in {self.timings[name]:.0f} s")
 
     # ---- stages -------------------------------------------------------------------------
+    def _data_attrs(self) -> dict:
+        """What the run's datasets say of themselves, as its collect stage makes them."""
+        c = self.profile.collect
+        space = make_config(self.task, action_space=c.action_space).space
+        return expected_attrs(self.task, space.kind, space.step_m, c.image_size)
+
     def collect(self) -> None:
         c = self.profile.collect
         self.path("data").mkdir(exist_ok=True)
+        if self.given is not None:
+            for name in DATA_FILES:
+                out, source = self.path("data", f"{name}.h5"), self.given[name]
+                self._stage(f"collect {name}", out, lambda o=out, s=source: copy_dataset(s, o))
+            return
         sets = {
             "extraneous": {"episodes": c.episodes, "perfect": False},
             "perfect": {"episodes": c.perfect_episodes, "perfect": True},
@@ -586,10 +612,13 @@ class Pipeline:
         text = f"{head}\n\n{table}\n"
         with atomic_output(self.path("results.md"), replace=True) as f:
             f.write(text.encode())
+        with Dataset(self.path("data", "extraneous.h5")) as ds:
+            demos = {"training_demos": len(ds), "demos_robot": ds.attrs.get("robot", "sim")}
         summary = {
             "task": self.task,
             "profile": self.profile.name,
             "collection_seeds": self.seeds,
+            **demos,
             "train_seeds": self.train_seeds,
             "methods": {
                 k: {key: v[key] for key in (*SUMMARIES, "training_seeds") if key in v}
