@@ -16,7 +16,7 @@ from eil.policy.model import PolicyConfig, PolicyNet  # noqa: E402
 from eil.policy.train import BCTrainConfig, _optimizer, train_policy  # noqa: E402
 from eil.robots.actions import ActionSpace  # noqa: E402
 from eil.stages.collect import collect, make_config  # noqa: E402
-from eil.stages.run import load_profile  # noqa: E402
+from eil.stages.profile import load_profile  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,7 @@ def test_huber_loss_matches_l2_on_small_errors_and_caps_large_ones():
 
 
 def test_profile_task_overrides():
-    from eil.stages.run import Profile
+    from eil.stages.profile import Profile
 
     p = Profile(
         name="x",
@@ -83,7 +83,7 @@ def test_profile_task_overrides():
     with pytest.raises(EilError, match=r"tasks.stir: unknown key 'embed.stepz'"):  # every task's
         Profile(name="x", tasks={"stir": {"embed": {"stepz": 5}}})
     # a run's pipeline.json from before an option was retired: dropped at its one value
-    from eil.stages.run import stored_profile
+    from eil.stages.profile import stored_profile
 
     old = {**Profile(name="x").model_dump(mode="json")}
     old["policy"] = {**old["policy"], "weight_decay": 1e-4}

@@ -3,7 +3,7 @@
 import re
 from pathlib import Path
 
-from eil.stages.run import load_profile
+from eil.stages.profile import load_profile
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "profiles.md"
 

@@ -21,7 +21,7 @@ from eil.embed import checkpoint as encoder_checkpoint
 from eil.embed import head as temporal
 from eil.hw.teleop import replay_keys
 from eil.policy.train import load_policy
-from eil.stages.run import load_profile
+from eil.stages.profile import load_profile
 
 T, SIZE = 6, 8
 

@@ -7,8 +7,8 @@ import numpy as np
 from eil.align.uva import Alignment
 from eil.data.dataset import Dataset
 from eil.stages.paper import INPUTS
+from eil.stages.profile import Profile
 from eil.stages.results import encoder_recipe
-from eil.stages.run import Profile
 from eil.stages.tables import paper_count
 
 

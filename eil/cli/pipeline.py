@@ -39,7 +39,8 @@ def run_pipeline(
 ) -> None:
     """The whole pipeline: collect (or --data), embed, align (UVA), train EIL/BC/Oracle,
     evaluate."""
-    from eil.stages.run import Pipeline, check_methods, load_profile
+    from eil.stages.profile import load_profile
+    from eil.stages.run import Pipeline, check_methods
 
     def say(line: str) -> None:
         interrupts.raise_if_interrupted()  # between stages: a swallowed Ctrl-C stops here

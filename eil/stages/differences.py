@@ -5,7 +5,7 @@ with: one list of sentences, for the results page (``eil/stages/results.py``), t
 from __future__ import annotations
 
 from eil.align.uva import PAPER_UVA
-from eil.stages.run import Profile
+from eil.stages.profile import Profile
 
 
 def _acting_differences(profile: Profile, methods) -> list[str]:

@@ -21,7 +21,7 @@ from eil.data.dataset import Dataset
 from eil.embed.encode import encode
 from eil.runs import read_json, require_complete
 from eil.stages.align import load_paths, write_alignment
-from eil.stages.run import chosen_encoder, encoder_suffix, final_encoder
+from eil.stages.layout import chosen_encoder, encoder_suffix, final_encoder
 
 
 def aligned_parts(aligned: Path) -> tuple[Path, Path, dict, list]:

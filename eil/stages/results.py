@@ -19,6 +19,7 @@ from eil.align.uva import UVAConfig
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.differences import differences, encoder_differences, reads_action_length
+from eil.stages.layout import chosen_encoder, encoder_suffix
 from eil.stages.paper import (
     PAPER_MIN_DISTANCE,
     PAPER_SUCCESS,
@@ -29,13 +30,7 @@ from eil.stages.paper import (
     paper_mean_std,
 )
 from eil.stages.policy_results import deployments_table, evaluations_table, is_deploy_folder
-from eil.stages.run import (
-    EmbedSettings,
-    Profile,
-    chosen_encoder,
-    encoder_suffix,
-    stored_profile,
-)
+from eil.stages.profile import EmbedSettings, Profile, stored_profile
 from eil.stages.tables import tables_markdown
 
 EMBED_DEFAULTS = EmbedSettings()  # an encoder setting that differs is named in the tables

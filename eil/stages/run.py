@@ -26,15 +26,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Literal
-
-from pydantic import Field, model_validator
+from typing import Any
 
 from eil import EilError
 from eil.align.choose import candidate_options
-from eil.align.uva import UVAConfig
-from eil.choices import ActionKind, Until
-from eil.config import CONFIG_DIR, TASK_CONFIGS, Strict, read_yaml, settings_of, validate
+from eil.choices import Until
+from eil.config import validate
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode, save_embeddings
 from eil.embed.temporal import TemporalConfig, train_temporal
@@ -55,28 +52,11 @@ from eil.stages.evaluate import (
 )
 from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.stages.given import DATA_FILES, check_given, copy_dataset, expected_attrs
+from eil.stages.layout import chosen_encoder, encoder_suffix, policy_name
+from eil.stages.profile import Profile, stored_profile
 from eil.stages.rilco import RILCoConfig, train_rilco
 from eil.stages.rl import RLConfig, train_rl
-from eil.training import as_options_now
 
-
-class CollectStage(Strict):
-    episodes: int = Field(40, ge=2)
-    perfect_episodes: int = Field(40, ge=2)
-    heldout_episodes: int = Field(16, ge=2)
-    image_size: int = Field(84, ge=16)
-    action_space: ActionKind = "continuous"
-    workers: int = Field(2, ge=1)
-
-
-# each stage's section of a profile: its config's fields but those the pipeline fills in
-EmbedSettings = settings_of(EmbedTrainConfig, "data", "val_data", "device")
-TemporalSettings = settings_of(TemporalConfig, "encoder", "data", "val_data")
-PolicySettings = settings_of(BCTrainConfig, "data", "selection", "device")
-EvalSettings = settings_of(EvalConfig, "task", "policy", "action_space", "image_size")
-RLSettings = settings_of(RLConfig, "task", "action_space", "image_size", "encoder", "data")
-RILCoSettings = settings_of(RILCoConfig, "task", "action_space", "image_size", "data")
-Stage = Literal["collect", "embed", "temporal", "align", "policy", "eval"]
 SEED_STRIDE = 3000  # run seed S collects from S * 3000 + (0, 1000, 2000)
 
 
@@ -94,127 +74,6 @@ def collection_seeds(seed: int, eval_seeds: int) -> dict[str, int]:
     return seeds
 
 
-class EncoderCandidate(Strict):
-    """One encoder recipe of ``Profile.embed_candidates``: embedding settings over the
-    profile's ``embed``, and the profile's temporal head (``profile``), none (``none``) or
-    one of its own (its settings)."""
-
-    embed: dict[str, Any] = {}
-    temporal: dict[str, Any] | Literal["profile", "none"] = "profile"
-
-
-class Profile(Strict):
-    name: str
-    collect: CollectStage = CollectStage()
-    embed: EmbedSettings = EmbedSettings()
-    temporal: TemporalSettings | None = None  # None: no temporal head (UVA aligns frames)
-    # encoder recipes to choose between by the same label-free score as the UVA options
-    # (eil/align/choose.py): each is trained, UVA with every set of options aligns each
-    # one's embeddings, and the best-scoring pair is kept; empty: ``embed`` alone
-    embed_candidates: list[EncoderCandidate] = []
-    align: UVAConfig = UVAConfig()
-    # sets of UVA options, each over ``align``, to choose between by the label-free score
-    # (eil/align/choose.py); empty: ``align`` alone
-    align_candidates: list[dict[str, Any]] = []
-    policy: PolicySettings = PolicySettings()
-    rl: RLSettings = RLSettings()  # the rl method's (eil/stages/rl.py)
-    rilco: RILCoSettings = RILCoSettings()  # the rilco method's (eil/stages/rilco.py)
-    eval: EvalSettings = EvalSettings()
-    # per action space, per stage: settings for runs that collect in that space (applied
-    # before a task's)
-    spaces: dict[ActionKind, dict[Stage, dict]] = {}
-    # per task, per stage: settings that replace the ones above for that task only
-    tasks: dict[str, dict[Stage, dict]] = {}
-
-    @model_validator(mode="after")
-    def _known_tasks(self) -> Profile:
-        unknown = sorted(set(self.tasks) - set(TASK_CONFIGS))
-        if unknown:
-            raise ValueError(f"tasks: unknown task(s) {unknown} (known: {sorted(TASK_CONFIGS)})")
-        candidate_options(self.align, self.align_candidates)  # refused now, not at align
-        encoders = [self.with_encoder(k) for k in range(len(self.embed_candidates))]
-        recipes = [(e.embed, e.temporal) for e in encoders]
-        if any(recipes[i] in recipes[:i] for i in range(len(recipes))):
-            raise ValueError("embed_candidates: two of them are the same encoder recipe")
-        # each task's and space's settings checked now, not when they run (a resolved
-        # profile has neither, and is not resolved again)
-        if self.tasks or self.spaces:
-            for kind in {self.collect.action_space, *self.spaces}:
-                for task in self.tasks or ["reach"]:
-                    self._resolved(kind, task)
-        return self
-
-    def with_encoder(self, k: int) -> Profile:
-        """This profile with the settings of its k-th encoder candidate merged in (and no
-        candidates); itself when it has none (k 0)."""
-        if not self.embed_candidates and k == 0:
-            return self
-        if not 0 <= k < len(self.embed_candidates):
-            raise EilError(
-                f"profile {self.name}: no encoder candidate {k} "
-                f"(it has {len(self.embed_candidates)})"
-            )
-        c = self.embed_candidates[k]
-        merged = self.model_dump()
-        merged["embed"] = {**merged["embed"], **c.embed}
-        if c.temporal != "profile":
-            merged["temporal"] = None if c.temporal == "none" else c.temporal
-        merged["embed_candidates"] = []
-        return validate(Profile, merged, f"profile {self.name}, embed_candidates[{k}]")
-
-    def as_aligned(self, report: dict) -> Profile:
-        """This profile as its run's align stage (``report``: its report.json) ran it: the
-        encoder candidate and the set of UVA options it kept."""
-        chosen = self.with_encoder(report.get("encoder_candidate", 0))
-        if not report.get("candidates"):
-            return chosen
-        return chosen.model_copy(update={"align": UVAConfig(**report["options"])})
-
-    def with_action_space(self, kind: ActionKind) -> Profile:
-        """This profile collecting (and so training and evaluating) in the ``kind`` space."""
-        merged = self.model_dump()
-        merged["collect"]["action_space"] = kind
-        return validate(Profile, merged, f"profile {self.name}, action space {kind}")
-
-    def for_task(self, task: str) -> Profile:
-        """This profile with the settings of its action space (``spaces``), then of
-        ``tasks[task]``, merged in (and both dropped)."""
-        return self._resolved(self.collect.action_space, task)
-
-    def _resolved(self, kind: ActionKind, task: str) -> Profile:
-        merged = self.model_dump(exclude={"tasks", "spaces"})
-        merged["collect"]["action_space"] = kind
-        for section in (self.spaces.get(kind, {}), self.tasks.get(task, {})):
-            for stage, values in section.items():
-                merged[stage] = {**(merged[stage] or {}), **values}
-        return validate(Profile, merged, f"profile {self.name}, {kind} actions, tasks.{task}")
-
-
-def stored_profile(data: dict, where: str) -> Profile:
-    """A profile as a run's ``pipeline.json`` holds it, in today's options
-    (``eil.training.as_options_now``: one retired since is dropped at the one value it
-    always had, one added since takes the value the run had before it)."""
-    data = dict(data)
-    for section, model in (
-        ("embed", EmbedTrainConfig),
-        ("temporal", TemporalConfig),
-        ("policy", BCTrainConfig),
-    ):
-        if isinstance(data.get(section), dict):
-            data[section] = as_options_now(model, data[section], f"{where}: {section}")
-    return validate(Profile, data, where)
-
-
-def load_profile(name_or_path: str) -> Profile:
-    path = Path(name_or_path)
-    if not path.suffix:
-        path = CONFIG_DIR / "profiles" / f"{name_or_path}.yaml"
-    if not path.is_file():
-        known = sorted(p.stem for p in (CONFIG_DIR / "profiles").glob("*.yaml"))
-        raise EilError(f"unknown profile {name_or_path!r} (known: {', '.join(known)})")
-    return validate(Profile, read_yaml(path), str(path))
-
-
 # the methods eil run can compare (paper Table 1), by name, with their table labels; the
 # default is all but tcn (which trains a second encoder), rl and rilco (which act in the sim)
 METHODS = {
@@ -227,12 +86,6 @@ METHODS = {
     "rilco": "RIL-Co",
 }
 DEFAULT_METHODS = ("random", "bc", "eil", "oracle")
-
-
-def policy_name(method: str, k: int) -> str:
-    """The folder name of ``method``'s policy from its k-th training seed (k = 0: the
-    method's own name, as a run of one seed has it)."""
-    return method if k == 0 else f"{method}-s{k}"
 
 
 def check_methods(methods: tuple[str, ...]) -> tuple[str, ...]:
@@ -282,26 +135,6 @@ def _check_same_run(
             f"{out} holds a {task} run of profile {name} with other settings (pipeline.json); "
             "use --force or another --out"
         )
-
-
-def encoder_suffix(k: int, loss: str = "") -> str:
-    """The folder suffix of a run's k-th encoder candidate (``loss``: "" for TCC, "-tcn"):
-    embed{suffix}/, temporal{suffix}/, embeddings{suffix}.npz."""
-    return f"{loss}-c{k}" if k else loss
-
-
-def chosen_encoder(run: Path, loss: str = "") -> int:
-    """The encoder candidate a run's align stage kept (0 before it ran, or without
-    candidates)."""
-    report = Path(run) / f"align{loss}" / "report.json"
-    return read_json(report).get("encoder_candidate", 0) if report.is_file() else 0
-
-
-def final_encoder(run: Path, suffix: str) -> Path:
-    """The encoder a run's embeddings{suffix}.npz came from: its temporal head where it has
-    one."""
-    temporal = Path(run) / f"temporal{suffix}"
-    return temporal if temporal.is_dir() else Path(run) / f"embed{suffix}"
 
 
 def _train(cfg, out: Path, force: bool):

@@ -45,6 +45,7 @@ from eil.files import atomic_output
 from eil.policy.train import BCTrainConfig, train_policy
 from eil.runs import is_complete, read_json, require_complete
 from eil.stages.evaluate import EvalConfig, evaluate
+from eil.stages.layout import chosen_encoder, encoder_suffix, final_encoder
 from eil.stages.paper import (
     INPUTS,
     PAPER_TABLE3,
@@ -53,13 +54,7 @@ from eil.stages.paper import (
     SYMBOLS,
     TABLE3_COLUMNS,
 )
-from eil.stages.run import (
-    Profile,
-    chosen_encoder,
-    encoder_suffix,
-    final_encoder,
-    stored_profile,
-)
+from eil.stages.profile import Profile, stored_profile
 
 METHODS = ("uva", "dtw", "nn")
 
