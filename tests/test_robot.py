@@ -121,3 +121,27 @@ def test_fast_render_composite_equals_full_render():
             full = Camera(robot.client, robot.image_size, robot.camera_config).render()
             robot.client.changeVisualShape(robot.table, -1, rgbaColor=[0, 0, 0, 0])
             np.testing.assert_array_equal(fast, full)
+
+
+@pytest.mark.parametrize("task", ["push", "reach"])
+def test_sim_camera_arm_pushes_the_cube_the_real_arm_pushes(task):
+    """The sim camera of the real arm (``SimRobot.mirror``) shows the arm at the measured
+    joints; on Push it gets there through the physics, so a sweep of the real arm through
+    the cube pushes the sim's cube along as it would push a real one; on Reach, with nothing
+    to push, the arm is set there."""
+    from eil.sim import SimRobot
+
+    with SimRobot(task=task, image_size=32) as sim:
+        sim.reset(seed=0)
+        state = sim.task.state()
+        start = state.object_pos if task == "push" else state.goal
+        q = sim._measured_joints()
+        path = [start + np.array([dx, 0.0, 0.0]) for dx in np.arange(-0.06, 0.061, 0.02)]
+        path = [np.array([p[0], p[1], 0.02]) for p in path]
+        for target in path:
+            q = sim.kinematics.ik(target, q)
+            sim.mirror(q)
+            assert np.abs(sim._measured_joints() - q).max() < 1e-9  # shown where it is
+        if task == "push":  # the gripper went 6 cm past the cube's centre: pushed along x
+            moved = sim.task.state().object_pos - start
+            assert moved[0] > 0.02 and abs(moved[1]) < 0.02, moved

@@ -24,6 +24,11 @@ from eil.sim.urdf import bullet_urdf
 
 HOME_TCP = (0.45, 0.0, 0.18)
 ARM_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+# the sim camera drives its arm to the real arm's joints in at most this many control
+# periods (a move of the arm runs to its end before the next frame; the sim's own arm
+# covers about 60 % of a move a period, so ten leave well under a millimetre)
+MIRROR_PERIODS = 10
+MIRROR_TOLERANCE_RAD = 1e-3
 
 
 TABLE_HALF_EXTENTS = (0.45, 0.5, 0.02)
@@ -175,9 +180,18 @@ class SimRobot(Robot):
         )
 
     def mirror(self, q: np.ndarray) -> None:
-        """Show the arm at joints ``q`` without simulating (the sim camera of the real arm)."""
+        """Show the arm at joints ``q`` (the sim camera of the real arm). A scene with an
+        object the arm moves (Push's cube) sees the arm driven there through the physics,
+        one control period after another (``MIRROR_PERIODS`` at most), so that it pushes
+        what it meets as the real arm would; any other scene sees it set there."""
         self._require()
-        self._set_joints(np.asarray(q, dtype=np.float64))
+        q = np.asarray(q, dtype=np.float64)
+        if self.task.moves_objects:
+            for _ in range(MIRROR_PERIODS):
+                if np.abs(self._measured_joints() - q).max() < MIRROR_TOLERANCE_RAD:
+                    break
+                self._execute(q)
+        self._set_joints(q)
 
     def render(self) -> np.ndarray:
         self._require()

@@ -41,6 +41,10 @@ class SimTask(Task):
     """A task scene in a PyBullet client: ``build`` once per simulator, ``reset`` per
     episode (which sets ``episode_attrs``)."""
 
+    # the arm moves a body of the scene (the sim camera of the real arm then drives its arm
+    # through the physics: SimRobot.mirror)
+    moves_objects = False
+
     def __init__(self, config: TaskConfig):
         super().__init__()
         self.config = config
@@ -110,6 +114,7 @@ class Reach(SimTask):
 class Push(SimTask):
     name = "push"
     config: PushConfig
+    moves_objects = True
 
     def build(self, client) -> None:
         self.client = client
