@@ -47,6 +47,10 @@ def test_run_uses_the_given_demos(given, tmp_path, eil_cli):
     assert r.returncode == 2 and f"holds a run of the demos of {given.resolve()}" in r.stderr
     r = _run(eil_cli, out, "--task", "reach")
     assert r.returncode == 2 and "not its own collection" in r.stderr
+    # --force never deletes the demos it was given, even from inside the run folder
+    r = _run(eil_cli, out, "--task", "reach", "--data", out / "data", "--force")
+    assert r.returncode == 2 and "holds this command's input" in r.stderr, r.stderr
+    assert (out / "data" / "extraneous.h5").is_file()
 
 
 def _swap(folder, a, b):
