@@ -203,7 +203,14 @@ def _demos(info: dict, results: dict, profile: Profile) -> str:
     if info.get("data") is None:
         return f"seed {info.get('seed', 0)}; {count} training demos"
     robot = results.get("demos_robot", "?")
-    return f"demos collected on {robot}, given by `--data`; {count} training demos"
+    said = f"demos collected on {robot}, given by `--data`; {count} training demos"
+    if robot != "sim":  # the arm's demos, judged in the sim below and on the arm in Table 4's
+        said += (
+            " (the table below is their policies in the PyBullet sim, whose arm covers about "
+            "60 % of each move where the arm covers all of it; their trials on the arm are "
+            "under Deployments)"
+        )
+    return said
 
 
 def is_run_folder(folder: Path) -> bool:
