@@ -56,6 +56,10 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     md = (tmp_path / "tables" / "tables.md").read_text()
     assert "### Table 5" in md and "### Table 6" in md and "| reach | extraneous % |" in md
     assert "(28.4 %)" in md and "(6.8 %)" in md and "(11.6 %)" in md  # the paper's, beside
+    # and the share of the task UVA kept, ours alone (the paper gives none)
+    ext, total = counts["table5"][own]
+    kept = 100 * (total - ext) / (overall["frames"] - overall["extraneous"])
+    assert "| reach | task frames kept | 100.0 % | " in md and f" {kept:.1f} % " in md, md
     r = eil_cli("results", tmp_path / "tables")  # the results page renders them
     assert r.returncode == 0 and "## Tables 5 and 6" in r.stdout and "(6.8 %)" in r.stdout
     assert "Where these encoders and UVA differ from the paper's" in r.stdout

@@ -191,6 +191,13 @@ def _cells(ours: dict, paper: dict | None, keys) -> list[list[str]]:
     return rows
 
 
+def _task_kept(table: dict, key: str) -> str:
+    """The share of the original task frames a UVA selection kept (ours; the paper gives
+    none)."""
+    (ext0, total0), (ext, total) = table["original"], table[key]
+    return f"{100 * (total - ext) / (total0 - ext0):.1f} %" if total0 > ext0 else "-"
+
+
 def _beside(value: str, paper: dict | None, key: str, fmt) -> str:
     return value if paper is None or key not in paper else f"{value} ({fmt(paper[key])})"
 
@@ -249,7 +256,10 @@ def tables_markdown(results: list[dict]) -> str:
             "|---|---|" + "---|" * len(heads),
         ]
         for r in results:
-            for row in _cells(r[name], paper_of.get(r["task"]), keys):
+            rows = _cells(r[name], paper_of.get(r["task"]), keys)
+            if number == 5:  # UVA keeps each frame once: what share of the task it kept
+                rows.append(["task frames kept"] + [_task_kept(r[name], k) for k in keys])
+            for row in rows:
                 lines.append(f"| {r['task']} | " + " | ".join(row) + " |")
         parts.append("\n".join(lines))
     return "\n\n".join(parts) + "\n"
