@@ -87,3 +87,20 @@ def test_given_demos_that_do_not_fit_are_refused_before_any_stage(
     assert r.returncode == 2 and message in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not out.exists()  # nothing was written
+
+
+def test_attr_mismatches_name_the_attribute_and_both_values():
+    from eil.stages.given import attr_mismatches, expected_attrs
+
+    want = expected_attrs("push", "discrete", 0.03, 84)
+    good = {**want, "perfect": True, "robot": "franka"}
+    assert attr_mismatches("p.h5", good, want, perfect=True) == []
+    assert attr_mismatches("p.h5", {**good, "step_m": 0.03 + 1e-12}, want, perfect=True) == []
+    for step, shown in ((0.02, "0.02"), ("0.03", "'0.03'"), (None, "None")):
+        wrong = attr_mismatches("p.h5", {**good, "step_m": step}, want, perfect=True)
+        assert wrong == [f"p.h5: attr step_m is {shown}, the run needs 0.03"], wrong
+    wrong = attr_mismatches("p.h5", {**good, "image_size": 32}, want, perfect=False)
+    assert wrong == [
+        "p.h5: attr image_size is 32, the run needs 84",
+        "p.h5: attr perfect is True, this file holds demos with extraneous segments",
+    ]

@@ -37,11 +37,11 @@ def attr_mismatches(path: Path, attrs: dict, expected: dict, perfect: bool) -> l
     wrong = []
     for key, want in expected.items():
         have = attrs.get(key)
-        same = (
-            have is not None and abs(float(have) - float(want)) < 1e-9
-            if isinstance(want, float)
-            else have == want
-        )
+        if isinstance(want, float):  # a step in metres, as stored (a float or a number)
+            number = isinstance(have, int | float) and not isinstance(have, bool)
+            same = number and abs(float(have) - want) < 1e-9
+        else:
+            same = have == want
         if not same:
             wrong.append(f"{path}: attr {key} is {have!r}, the run needs {want!r}")
     if bool(attrs.get("perfect")) != perfect:
