@@ -3,6 +3,7 @@
     data/extraneous.h5   demos with extraneous segments (what EIL and BC learn from)
     data/perfect.h5      perfect demos (what the Oracle learns from)
     data/heldout.h5      perfect demos the encoder is validated on
+                         (collected in the sim, or copied from ``--data``: eil/stages/given.py)
     embed/               encoder run (TCC)            embeddings.npz: every frame embedded
     temporal/            temporal head over the encoder (profiles with a ``temporal`` stage;
                          embeddings.npz is then the head's outputs)
