@@ -430,6 +430,8 @@ def summary_table(folders: list[Path]) -> str:
             ours = "-" if m is None else f"{100 * m['success_rate']['mean']:.0f}"
             cells.append(ours + ("" if paper is None else f" ({paper[0]})"))
         label = r["profile"] + ("" if kind == "continuous" else f", {kind}")
+        if r.get("demos_robot", "sim") != "sim":  # the arm's demos, their policies in the sim
+            label += f", {r['demos_robot']} demos"
         where = f.resolve().relative_to(common).as_posix()
         lines.append(f"| {r['task']} ({label}) | `{where}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
