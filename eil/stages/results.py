@@ -196,13 +196,18 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     )
 
 
+def _demos_robot(results: dict) -> str:
+    """The robot a run's training demos were collected on (older runs: the sim's)."""
+    return results.get("demos_robot", "sim")
+
+
 def _demos(info: dict, results: dict, profile: Profile) -> str:
     """Whose demos a run learnt from: the sim's collection of its seed, or those given by
     ``--data`` (the robot they were collected on)."""
     count = results.get("training_demos", profile.collect.episodes)  # older runs: the profile's
     if info.get("data") is None:
         return f"seed {info.get('seed', 0)}; {count} training demos"
-    robot = results.get("demos_robot", "?")
+    robot = _demos_robot(results)
     said = f"demos collected on {robot}, given by `--data`; {count} training demos"
     if robot != "sim":  # the arm's demos, judged in the sim below and on the arm in Table 4's
         said += (
@@ -430,8 +435,8 @@ def summary_table(folders: list[Path]) -> str:
             ours = "-" if m is None else f"{100 * m['success_rate']['mean']:.0f}"
             cells.append(ours + ("" if paper is None else f" ({paper[0]})"))
         label = r["profile"] + ("" if kind == "continuous" else f", {kind}")
-        if r.get("demos_robot", "sim") != "sim":  # the arm's demos, their policies in the sim
-            label += f", {r['demos_robot']} demos"
+        if _demos_robot(r) != "sim":  # the arm's demos, their policies in the sim
+            label += f", {_demos_robot(r)} demos"
         where = f.resolve().relative_to(common).as_posix()
         lines.append(f"| {r['task']} ({label}) | `{where}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)
