@@ -38,6 +38,7 @@ def train(
     mirror: bool = typer.Option(
         False, "--mirror/--no-mirror", help="also mirrored frames (a mirror-symmetric task)"
     ),
+    chunk: int = typer.Option(1, help="actions learned per frame, ensembled over time (ACT)"),
     seed: int = typer.Option(0),
     device: Device = typer.Option("auto"),
     force: bool = typer.Option(False, "--force"),

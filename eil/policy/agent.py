@@ -6,6 +6,7 @@ never reaches an arm."""
 from __future__ import annotations
 
 import warnings
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,33 @@ from eil.robots.task import low_level_state
 from eil.runs import read_json, require_complete
 
 RUNTIMES = ("auto", "onnx", "torch")
+# ACT's temporal ensembling weights: w_i = exp(-m i), i = 0 the oldest prediction of a step
+ENSEMBLE_DECAY = 0.01
+
+
+class ChunkEnsemble:
+    """ACT's temporal ensembling of action chunks: a policy predicts, at every step, the
+    actions of this step and the next chunk - 1; the action taken is the weighted mean of
+    every prediction made for this step so far (continuous actions, or move probabilities).
+    With chunk 1 it is the prediction itself. ``reset`` begins an episode."""
+
+    def __init__(self, chunk: int, decay: float = ENSEMBLE_DECAY):
+        self.chunk, self.decay = chunk, decay
+        self.reset()
+
+    def reset(self) -> None:
+        self.t = 0
+        self.pending: deque[tuple[int, np.ndarray]] = deque()  # (step made at, (chunk, n))
+
+    def __call__(self, steps: np.ndarray) -> np.ndarray:
+        """This step's ``(chunk, n)`` predictions -> this step's ``(n,)`` action."""
+        self.pending.append((self.t, steps))
+        while self.pending[0][0] + self.chunk <= self.t:
+            self.pending.popleft()
+        now = np.stack([pred[self.t - made] for made, pred in self.pending])  # oldest first
+        weights = np.exp(-self.decay * np.arange(len(now)))
+        self.t += 1
+        return (weights[:, None] * now).sum(0) / weights.sum()
 
 
 class PolicyAgent:
@@ -47,6 +75,7 @@ class PolicyAgent:
         if runtime == "onnx" or (runtime == "auto" and device == "cpu"):
             self.onnx = _onnx_runner(model, required=runtime == "onnx")
         self.runtime = "torch" if self.onnx is None else "onnx"
+        self.ensemble = ChunkEnsemble(self.config.chunk)
 
     @classmethod
     def load(cls, path: Path, device: str = "cpu", runtime: str = "auto") -> PolicyAgent:
@@ -70,6 +99,10 @@ class PolicyAgent:
     def check(self, robot: Robot) -> None:
         check_fits(self, robot)
 
+    def reset(self) -> None:
+        """An episode begins: the chunks predicted in the last one are forgotten."""
+        self.ensemble.reset()
+
     @torch.inference_mode()
     def __call__(self, obs: Observation):
         rgb = torch.from_numpy(np.ascontiguousarray(obs.rgb))[None].to(self.device)
@@ -79,9 +112,12 @@ class PolicyAgent:
             out = self.onnx(rgb.numpy(), state.numpy())
         else:
             out = self.model(rgb, state)[0].cpu().numpy()
+        steps = out.reshape(self.config.chunk, self.config.n_outputs)
         if self.config.action_space == "discrete":
-            return np.int64(out.argmax()), {}
-        return np.clip(out, -1.0, 1.0).astype(np.float32), {}
+            logits = steps - steps.max(-1, keepdims=True)
+            probs = np.exp(logits) / np.exp(logits).sum(-1, keepdims=True)
+            return np.int64(self.ensemble(probs).argmax()), {}
+        return np.clip(self.ensemble(steps), -1.0, 1.0).astype(np.float32), {}
 
 
 def _onnx_runner(model, required: bool):
@@ -114,6 +150,9 @@ class RandomAgent:
 
     def check(self, robot: Robot) -> None:
         check_fits(self, robot)
+
+    def reset(self) -> None:
+        """Each action is drawn afresh: nothing to forget between episodes."""
 
     def __call__(self, obs: Observation):
         return self.action_space.sample(self.rng), {}
@@ -160,6 +199,9 @@ class StateAgent:
         if robot.task is None:
             raise EilError(f"policy {self.name} acts from the task's state: {robot.name} has none")
         self.scene = robot.task
+
+    def reset(self) -> None:
+        """It acts from the state alone: nothing to forget between episodes."""
 
     def __call__(self, obs: Observation):
         if self.scene is None:

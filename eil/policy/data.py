@@ -45,3 +45,18 @@ def load_frames(path: Path, demos: list[int], selection: list[np.ndarray] | None
         actions=torch.from_numpy(np.concatenate(actions)),
         demo=np.concatenate(demo_ids),
     )
+
+
+def chunk_steps(demo: np.ndarray, chunk: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """For frames in demo order (``demo``: each frame's demo, as ``Frames.demo``): the index
+    of each frame's next ``chunk`` frames in the same demo, (N, chunk), and which of them
+    exist, (N, chunk) bool; past a demo's end the index repeats its last frame, masked out.
+    In a selection the next frame is the next one kept: the demo as it is imitated."""
+    n = len(demo)
+    idx = np.arange(n)[:, None] + np.arange(chunk)[None, :]
+    # the last frame of each frame's demo: frames are contiguous per demo
+    ends = np.flatnonzero(np.r_[demo[1:] != demo[:-1], True])
+    last = ends[np.searchsorted(ends, np.arange(n))]
+    exists = idx <= last[:, None]
+    idx = np.minimum(idx, last[:, None])
+    return torch.from_numpy(idx), torch.from_numpy(exists)

@@ -29,7 +29,7 @@ def onnx_available() -> bool:
 
 
 class OnnxPolicyRunner:
-    """``(1, H, W, 3) uint8`` image (+ ``(1, 6)`` normalised state) -> ``(n_outputs,)``
+    """``(1, H, W, 3) uint8`` image (+ ``(1, 6)`` normalised state) -> ``(chunk * n_outputs,)``
     float32, the same numbers as ``PolicyNet.forward`` within ``atol``."""
 
     def __init__(self, model, threads: int | None = None, atol: float = ATOL, seed: int = 0):

@@ -22,7 +22,7 @@ from eil.config import Strict
 from eil.data.dataset import Dataset
 from eil.files import checksum
 from eil.policy.augment import augment, mirror
-from eil.policy.data import Frames, load_frames
+from eil.policy.data import Frames, chunk_steps, load_frames
 from eil.policy.model import PolicyConfig, PolicyNet
 from eil.runs import RunDir
 from eil.training import LoopConfig, resolve_device, run_training
@@ -60,6 +60,9 @@ class BCTrainConfig(Strict):
     # half of each batch seen in a mirror (eil.policy.augment.mirror): only for a task
     # whose config says its scene is mirror-symmetric
     mirror: bool = False
+    # actions learned per frame: this step's and the next chunk - 1 of its demo (ACT's
+    # chunks; eil.policy.model.PolicyConfig), ensembled over time by the agent
+    chunk: int = Field(1, ge=1, le=64)
     seed: int = 0
     device: Device = "auto"
 
@@ -111,12 +114,15 @@ class BCTrainer:
             image_size=attrs["image_size"],
             use_state=cfg.use_state,
             state_velocity=cfg.state_velocity,
+            chunk=cfg.chunk,
         )
         self.device = dist.device_for(world, resolve_device(cfg.device))
         torch.manual_seed(cfg.seed)
         self.model = PolicyNet(self.config, cfg.backbone_weights)
         self.model.set_action_stats(self.train.actions.float())
         self.model = self.model.to(self.device)
+        # each frame's next `chunk` frames in its demo, and which exist
+        self.chunks = {id(f): chunk_steps(f.demo, cfg.chunk) for f in (self.train, self.val) if f}
         self.per_epoch = -(-len(self.train) // (cfg.batch_size * world.size))
         # --steps is the exact number of updates: the last epoch may stop short
         self.total_steps = cfg.epochs * self.per_epoch if cfg.steps is None else cfg.steps
@@ -140,13 +146,16 @@ class BCTrainer:
         )
 
     def _batch(self, frames: Frames, idx: torch.Tensor, train: bool):
-        rgb, states, actions = frames.rgb[idx], frames.states[idx], frames.actions[idx]
+        """Images, normalised states, the (B, chunk, ...) actions from each frame on and
+        the (B, chunk) mask of those that exist."""
+        steps, exists = self.chunks[id(frames)]
+        rgb, states, actions = frames.rgb[idx], frames.states[idx], frames.actions[steps[idx]]
         if train and self.cfg.mirror:
             rgb, states, actions = mirror(rgb, states, actions, self.aug_gen)
         if train and self.cfg.augment:
             rgb = augment(rgb, self.aug_gen, min_scale=self.cfg.crop_scale)
         states = ((states - self.mean) / self.std).to(self.device)
-        return rgb.to(self.device), states, actions.to(self.device)
+        return rgb.to(self.device), states, actions.to(self.device), exists[idx].to(self.device)
 
     def loss(self, model: torch.nn.Module) -> tuple[torch.Tensor, bool]:
         """The loss of the epoch's next batch; the epoch ends with its last batch, or with
@@ -157,13 +166,13 @@ class BCTrainer:
             self._epoch_batches = list(mine.split(self.cfg.batch_size))
             self.position = (self.epoch, -1)
         self.position = (self.epoch, self.position[1] + 1)
-        rgb, states, actions = self._batch(self.train, self._epoch_batches.pop(0), train=True)
+        rgb, states, actions, mask = self._batch(self.train, self._epoch_batches.pop(0), True)
         self.images += len(rgb) * self.world.size
         ends = not self._epoch_batches or self.step + 1 == self.total_steps
         if ends:
             self.epoch += 1
             self._epoch_batches = []
-        return self.model.loss(model(rgb, states), actions, self.cfg.loss), ends
+        return self.model.loss(model(rgb, states), actions, self.cfg.loss, mask), ends
 
     @torch.no_grad()
     def validate(self) -> dict:
@@ -174,11 +183,12 @@ class BCTrainer:
         losses, correct, n = [], 0, 0
         for s in range(0, len(self.val), 256):
             idx = torch.arange(s, min(s + 256, len(self.val)))
-            rgb, states, actions = self._batch(self.val, idx, train=False)
+            rgb, states, actions, mask = self._batch(self.val, idx, train=False)
             out = self.model(rgb, states)
-            losses.append(self.model.loss(out, actions, self.cfg.loss).item() * len(idx))
-            if self.config.action_space == "discrete":
-                correct += int((out.argmax(-1) == actions).sum())
+            losses.append(self.model.loss(out, actions, self.cfg.loss, mask).item() * len(idx))
+            if self.config.action_space == "discrete":  # of this step's move
+                now = out.view(len(idx), self.config.chunk, -1)[:, 0].argmax(-1)
+                correct += int((now == actions[:, 0]).sum())
             n += len(idx)
         self.model.train()
         res = {"epoch": self.epoch, "val_loss": sum(losses) / n}

@@ -205,6 +205,7 @@ def _trial(robot, agent, trace: TaskTrace, seed: int, max_steps: int, record) ->
     """One trial from scene ``seed``: its steps, clamps, median policy latency (ms) and,
     where the robot has a task scene, its metrics."""
     obs = robot.reset(seed=seed)
+    agent.reset()
     trace.start()
 
     def on(step: Step) -> None:

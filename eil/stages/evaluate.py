@@ -85,6 +85,7 @@ def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) 
             for i in range(cfg.episodes):
                 scene_seed, _ = episode_seeds(EVAL_SEED_BASE + s, i)
                 obs = robot.reset(seed=scene_seed)
+                agent.reset()
                 trace.start()
                 log = run_episode(robot, agent, obs, steps, on_step=trace.record)
                 m = trace.metrics(log)

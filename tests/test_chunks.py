@@ -1,0 +1,107 @@
+"""Action chunks (ACT): targets of a frame's next steps within its demo, the masked loss, the
+agent's temporal ensemble, and a chunked policy trained and run end to end."""
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from eil.policy.agent import ChunkEnsemble, PolicyAgent  # noqa: E402
+from eil.policy.augment import mirror  # noqa: E402
+from eil.policy.data import chunk_steps  # noqa: E402
+from eil.policy.model import PolicyConfig, PolicyNet  # noqa: E402
+from eil.policy.train import BCTrainConfig, train_policy  # noqa: E402
+from eil.stages.collect import collect, make_config  # noqa: E402
+
+
+def test_chunk_steps_follow_each_demo_and_mask_past_its_end():
+    idx, exists = chunk_steps(np.array([0, 0, 0, 1, 1, 2]), 3)
+    assert idx.tolist() == [[0, 1, 2], [1, 2, 2], [2, 2, 2], [3, 4, 4], [4, 4, 4], [5, 5, 5]]
+    assert exists.sum(1).tolist() == [3, 2, 1, 2, 1, 1]
+    one, every = chunk_steps(np.array([0, 0, 1]), 1)
+    assert one.tolist() == [[0], [1], [2]] and every.all()
+
+
+@pytest.mark.parametrize("space", ["continuous", "discrete"])
+def test_chunk_loss_counts_only_steps_that_exist(space):
+    cont = space == "continuous"
+    net = PolicyNet(PolicyConfig(backbone="conv", image_size=32, action_space=space, chunk=3))
+    out = torch.randn(4, 3 * (3 if cont else 6))
+    target = torch.randn(4, 3, 3) if cont else torch.randint(0, 6, (4, 3))
+    mask = torch.tensor([[1, 1, 1], [1, 1, 0], [1, 0, 0], [1, 1, 1]], dtype=torch.bool)
+    other = target.clone()
+    other[~mask] = 5  # what lies past a demo's end does not count
+    assert torch.allclose(net.loss(out, target, mask=mask), net.loss(out, other, mask=mask))
+    assert not torch.allclose(net.loss(out, target), net.loss(out, other))
+    # chunk 1 is the single-step loss as before: mean over frames
+    single = PolicyNet(PolicyConfig(backbone="conv", image_size=32, action_space=space))
+    out1 = out[:, : 3 if cont else 6]
+    t1 = target[:, 0]
+    expected = (
+        ((out1 - t1) / single.action_std).pow(2).sum(-1).mean()
+        if cont
+        else torch.nn.functional.cross_entropy(out1, t1)
+    )
+    assert torch.allclose(single.loss(out1, t1), expected)
+
+
+def test_ensemble_averages_every_prediction_made_for_a_step_and_forgets_on_reset():
+    one = ChunkEnsemble(1)
+    assert one(np.array([[0.3, -0.1, 0.2]])).tolist() == pytest.approx([0.3, -0.1, 0.2])
+    ens = ChunkEnsemble(3, decay=0.0)
+    preds = [np.array([[t * 10.0 + k] for k in range(3)]) for t in range(4)]
+    got = [float(ens(p)[0]) for p in preds]
+    # step t: predictions made at t-2..t for it, i.e. (t-2)*10+2, (t-1)*10+1, t*10
+    assert got == pytest.approx([0.0, (1 + 10) / 2, (2 + 11 + 20) / 3, (12 + 21 + 30) / 3])
+    ens.reset()
+    assert float(ens(preds[3])[0]) == pytest.approx(30.0)
+    decayed = ChunkEnsemble(2, decay=1.0)  # the oldest weighs most, as ACT weighs
+    decayed(np.array([[1.0], [1.0]]))
+    assert float(decayed(np.array([[0.0], [0.0]]))[0]) == pytest.approx(1 / (1 + np.exp(-1)))
+
+
+def test_mirror_flips_every_step_of_a_chunk():
+    gen = torch.Generator().manual_seed(0)
+    rgb = torch.zeros(64, 8, 8, 3, dtype=torch.uint8)
+    rgb[:, :, :2] = 255  # a bar on the left: a flipped frame has it on the right
+    actions = torch.tensor([0.1, 0.2, 0.3]).repeat(64, 4, 1)
+    _, _, out = mirror(rgb, torch.zeros(64, 6), actions, gen)
+    flipped = out[:, 0, 1] < 0
+    assert 10 < int(flipped.sum()) < 54
+    assert (out[flipped, :, 1] == -0.2).all() and (out[~flipped, :, 1] == 0.2).all()
+    moves = torch.full((64, 4), 2)  # a move that a mirror turns into its opposite
+    _, _, mirrored = mirror(rgb, torch.zeros(64, 6), moves, torch.Generator().manual_seed(0))
+    assert ((mirrored == 3).all(1) == flipped).all()
+
+
+@pytest.mark.parametrize("space", ["continuous", "discrete"])
+def test_chunked_policy_trains_acts_and_matches_onnx(space, tmp_path):
+    from eil.sim import SimRobot
+
+    demos = make_config("reach", episodes=3, image_size=32, action_space=space)
+    data = collect(demos, tmp_path / "d.h5")
+    cfg = BCTrainConfig(
+        data=data, backbone="conv", epochs=1, batch_size=16, val_demos=1, chunk=4, use_state=True
+    )
+    meta = train_policy(cfg, tmp_path / "p")
+    assert np.isfinite(meta["best_val"])
+    fast = PolicyAgent.load(tmp_path / "p", runtime="onnx")
+    slow = PolicyAgent.load(tmp_path / "p", runtime="torch")
+    assert fast.config.chunk == 4
+    with SimRobot("reach", action_space=slow.action_space, image_size=32) as robot:
+        firsts = []
+        for _ in range(2):  # the second episode begins as the first: reset forgets
+            obs = robot.reset(seed=5)
+            fast.reset()
+            slow.reset()
+            acts = []
+            for _ in range(6):
+                a_fast, _ = fast(obs)
+                a_slow, _ = slow(obs)
+                np.testing.assert_allclose(a_fast, a_slow, atol=1e-4)
+                acts.append(a_slow)
+                robot.act(a_slow)
+                obs = robot.observe()
+            assert len(slow.ensemble.pending) == 4
+            firsts.append(acts[0])
+        np.testing.assert_allclose(firsts[0], firsts[1], atol=1e-6)
