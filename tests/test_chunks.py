@@ -75,7 +75,7 @@ def test_mirror_flips_every_step_of_a_chunk():
 
 
 @pytest.mark.parametrize("space", ["continuous", "discrete"])
-def test_chunked_policy_trains_acts_and_matches_onnx(space, tmp_path):
+def test_chunked_policy_trains_acts_and_matches_onnx(space, tmp_path, eil_cli):
     from eil.sim import SimRobot
 
     demos = make_config("reach", episodes=3, image_size=32, action_space=space)
@@ -105,3 +105,13 @@ def test_chunked_policy_trains_acts_and_matches_onnx(space, tmp_path):
             assert len(slow.ensemble.pending) == 4
             firsts.append(acts[0])
         np.testing.assert_allclose(firsts[0], firsts[1], atol=1e-6)
+    # evaluated by the CLI, and its chunk on the results page's row
+    r = eil_cli("eval", "--task", "reach", "--policy", tmp_path / "p", "--episodes", "2",
+                "--seeds", "1", "--videos", "0", "--out", tmp_path / "e")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    r = eil_cli("results", tmp_path / "e")
+    assert r.returncode == 0, r.stderr
+    head = next(line for line in r.stdout.splitlines() if line.startswith("| evaluation |"))
+    row = next(line for line in r.stdout.splitlines() if line.startswith("| `e` |"))
+    cells = dict(zip(head.split("|"), row.split("|"), strict=True))
+    assert cells[" chunk "].strip() == "4"

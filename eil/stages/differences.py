@@ -104,6 +104,11 @@ def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]
             "policy inputs: the image and the gripper's position; the paper optionally gives "
             "position and velocity (velocity lets a clone copy its last action)"
         )
+    if p.chunk > 1:
+        out.append(
+            f"policy: chunks of {p.chunk} actions per frame, ensembled over time (ACT), which "
+            "the paper does not have (its policy predicts one action)"
+        )
     if c.action_space != "continuous":
         out.append(f"action space: {c.action_space} (the paper's sim tasks are continuous)")
     scenes = f"{profile.eval.seeds} evaluation seeds ({profile.eval.episodes} scenes each)"

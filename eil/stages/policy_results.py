@@ -29,7 +29,7 @@ def evaluations_table(folders: list[Path]) -> str:
     training record of its report) and what it measured, the paper's Oracle beside (for an
     RL or RIL-Co policy, the paper's RL or RIL-Co)."""
     head = ["evaluation", "task", "actions", "scenes", "trained on", "gripper state"]
-    head += ["augmentation", "updates", "lr"]
+    head += ["augmentation", "updates", "lr", "chunk"]
     head += ["success (%)"]
     head += ["paper Oracle (RL, RIL-Co)", "success at the end (%)", "min distance (cm)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -55,6 +55,7 @@ def evaluations_table(folders: list[Path]) -> str:
             _augmentation(train) if train else "-",
             str(train.get("steps") or "-"),
             f"{train['lr']:g}" if "lr" in train else "-",
+            str(train.get("chunk", 1)) if train else "-",
             mean_std(report.get("success_rate"), 100, 1),
             paper_mean_std(
                 PAPER_SUCCESS.get(report["task"], {}).get(state_policy or "Oracle"), 1, 0
