@@ -47,7 +47,10 @@ def test_run_uses_the_given_demos(given, tmp_path, eil_cli):
     r = eil_cli("results", out, "--out", tmp_path / "page.md", "--readme", readme)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "| reach (tiny, franka demos) | " in readme.read_text()
-    assert "their trials on the arm are under Deployments" in (tmp_path / "page.md").read_text()
+    page = (tmp_path / "page.md").read_text()
+    assert "their trials on the arm are under Deployments" in page
+    # beside the paper's real-arm shares (its Table 4), not its sim demos' (Table 5)
+    assert "| 34.6 % → 9.6 % (Table 4) |" in page and "28.4 % → 6.8 %" not in page
     # a rerun on other demos, or on the sim's own collection, is another run
     other = tmp_path / "other"
     shutil.copytree(given, other)

@@ -72,12 +72,17 @@ PAPER_REAL_SUCCESS = {
     "reach": {"BC": (40, 11), "EIL": (80, 9)},
     "push": {"BC": (10, 7), "EIL": (75, 10)},
 }
+# paper Table 4: the extraneous share (%) of the real arm's demos, before filtering and after
+PAPER_REAL_EXTRANEOUS = {"reach": (34.6, 9.6), "push": (39.4, 4.1)}
 
 
-def paper_extraneous(task: str) -> str:
+def paper_extraneous(task: str, real: bool = False) -> str:
     """The extraneous share of the paper's demos of ``task`` before filtering and after UVA
-    on its psi_I,A embeddings (Table 5), as "28.4 % → 6.8 %"; "-" for a task it does not
-    have."""
+    on its psi_I,A embeddings, as "28.4 % → 6.8 %": of its sim demos (Table 5), or with
+    ``real`` of the real arm's (Table 4, marked so); "-" for a task it does not have."""
+    if real:
+        shares = PAPER_REAL_EXTRANEOUS.get(task)
+        return "-" if shares is None else f"{shares[0]:.1f} % → {shares[1]:.1f} % (Table 4)"
     counts = PAPER_TABLE5.get(task)
     if counts is None:
         return "-"

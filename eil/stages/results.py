@@ -61,11 +61,14 @@ def method_table(task: str, methods: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def alignment_table(task: str, overall: dict, quality: dict | None = None) -> str:
+def alignment_table(
+    task: str, overall: dict, quality: dict | None = None, real: bool = False
+) -> str:
     """The extraneous share before and after UVA and the task frames UVA kept, and beside
     them their label-free estimates and UVA's stability (``eil/align/quality.py``; "-" for
-    a run made before eil computed them)."""
-    paper = paper_extraneous(task)
+    a run made before eil computed them). ``real``: demos from the arm, beside the paper's
+    real-arm shares (Table 4)."""
+    paper = paper_extraneous(task, real)
     ours = (
         f"{100 * overall['extraneous_share_before']:.1f} % → "
         f"{100 * overall['extraneous_share_after']:.1f} %"
@@ -175,6 +178,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         encoder_recipe(profile.with_encoder(k)) for k in range(len(profile.embed_candidates))
     ]
     profile = profile.as_aligned(align)  # the encoder and UVA options the alignment kept
+    real = _demos_robot(results) != "sim"
     found = differences(profile, results.get("train_seeds", 1), results["methods"])
     if len(encoders) > 1:
         found.insert(
@@ -189,7 +193,8 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"Run folder `{folder.name}`, made {made}, {_demos(info, results, profile)}, "
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
         f"{method_table(task, results['methods'])}\n\n"
-        f"{alignment_table(task, results['alignment'], results.get('alignment_quality'))}\n\n"
+        f"{alignment_table(task, results['alignment'], results.get('alignment_quality'), real)}"
+        "\n\n"
         f"{candidates_table(align, encoders)}"
         f"{_pictures(folder, page_dir)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
@@ -199,6 +204,12 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
 def _demos_robot(results: dict) -> str:
     """The robot a run's training demos were collected on (older runs: the sim's)."""
     return results.get("demos_robot", "sim")
+
+
+def _results_of(folder: Path) -> dict:
+    """A run's results.json, or nothing for one stopped before its table."""
+    path = Path(folder) / "results.json"
+    return read_json(path) if path.is_file() else {}
 
 
 def _demos(info: dict, results: dict, profile: Profile) -> str:
@@ -324,7 +335,7 @@ def alignment_studies_table(folders: list[Path]) -> str:
             f"{100 * m['extraneous_share_after']:.1f} %",
             f"{100 * m['task_kept']:.1f} %",
             "yes" if good else "no",
-            paper_extraneous(info["task"]),
+            paper_extraneous(info["task"], _demos_robot(_results_of(f)) != "sim"),
             *_estimates(q),
             _choice(report),
             (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
