@@ -6,9 +6,9 @@ import numpy as np
 
 from eil.align.uva import Alignment
 from eil.data.dataset import Dataset
+from eil.stages.alignment_results import encoder_recipe
 from eil.stages.paper import INPUTS
 from eil.stages.profile import Profile
-from eil.stages.results import encoder_recipe
 from eil.stages.tables import paper_count
 
 

@@ -28,7 +28,8 @@ from eil.data.video import contact_sheet, mark_frames
 from eil.files import atomic_output
 from eil.runs import read_json, require_complete
 from eil.stages.align import report_table
-from eil.stages.results import candidates_table, run_section
+from eil.stages.alignment_results import candidates_table
+from eil.stages.results import run_section
 
 MARKER = "<!-- eil report -->"  # the first line of every page: what --force may replace
 THUMB = 42  # pixels: the side of each frame in a demo's strip

@@ -3,8 +3,9 @@ folders, with the paper's numbers beside ours and, for each run, where its setti
 from the paper's.
 
 Nothing on the page is typed by hand: our figures come from each folder's ``results.json``,
-its settings from ``pipeline.json``, the paper's figures from the tables below (Tables 1, 2
-and 5 of the paper, its psi_I,A encoder: images and actions).
+its settings from ``pipeline.json``, the paper's figures from ``eil/stages/paper.py``. The
+tables of alignments and of single policies are ``alignment_results.py``'s and
+``policy_results.py``'s.
 """
 
 from __future__ import annotations
@@ -14,26 +15,29 @@ import time
 from pathlib import Path
 
 from eil import EilError
-from eil.align.choose import label_free_score
-from eil.align.uva import UVAConfig
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
-from eil.stages.differences import differences, encoder_differences, reads_action_length
-from eil.stages.layout import chosen_encoder, encoder_suffix
+from eil.stages.alignment_results import (
+    align_report,
+    alignment_studies_table,
+    alignment_table,
+    candidates_table,
+    demos_robot,
+    encoder_recipe,
+    is_aligned_run,
+    run_info,
+)
+from eil.stages.differences import differences, encoder_differences
 from eil.stages.paper import (
     PAPER_MIN_DISTANCE,
     PAPER_SUCCESS,
-    SYMBOLS,
     in_paper_order,
     mean_std,
-    paper_extraneous,
     paper_mean_std,
 )
 from eil.stages.policy_results import deployments_table, evaluations_table, is_deploy_folder
-from eil.stages.profile import EmbedSettings, Profile, stored_profile
+from eil.stages.profile import Profile, stored_profile
 from eil.stages.tables import tables_markdown
-
-EMBED_DEFAULTS = EmbedSettings()  # an encoder setting that differs is named in the tables
 
 
 def method_table(task: str, methods: dict[str, dict]) -> str:
@@ -61,78 +65,6 @@ def method_table(task: str, methods: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
-def alignment_table(
-    task: str, overall: dict, quality: dict | None = None, real: bool = False
-) -> str:
-    """The extraneous share before and after UVA and the task frames UVA kept, and beside
-    them their label-free estimates and UVA's stability (``eil/align/quality.py``; "-" for
-    a run made before eil computed them). ``real``: demos from the arm, beside the paper's
-    real-arm shares (Table 4)."""
-    paper = paper_extraneous(task, real)
-    ours = (
-        f"{100 * overall['extraneous_share_before']:.1f} % → "
-        f"{100 * overall['extraneous_share_after']:.1f} %"
-    )
-    estimates = _estimates(quality)
-    return (
-        "| extraneous share, before → after UVA | paper (ψ_I,A) | task frames kept "
-        "| label-free: est. extraneous after | est. task kept | stability |\n"
-        "|---|---|---|---|---|---|\n"
-        f"| {ours} | {paper} | {100 * overall['task_kept']:.1f} % | {' | '.join(estimates)} |"
-    )
-
-
-def _is_chosen(report: dict, candidate: dict) -> bool:
-    """Whether ``candidate`` (a record of ``report["candidates"]``) is the one its align
-    stage kept: its encoder and its UVA options."""
-    kept = (report.get("encoder_candidate", 0), report["options"])
-    return (candidate.get("encoder", 0), candidate["options"]) == kept
-
-
-def candidates_table(report: dict, encoders: list[str] | None = None) -> str:
-    """The encoders (``encoders``: each candidate's recipe; by default the names of their
-    embeddings files, where there were several) and sets of UVA options an align stage
-    chose between (``eil/align/choose.py``): each pair's label-free score and figures, and
-    beside them what the labels say of it ("" when it had none to choose between)."""
-    tried = report.get("candidates") or []
-    if not tried:
-        return ""
-    if encoders is None:
-        encoders = [f"`{Path(e).name}`" for e in report.get("encoder_embeddings", [])]
-    base = tried[0]["options"]
-    what = "Encoders and UVA options" if encoders else "UVA options"
-    lines = [
-        f"{what} chosen between without labels (the label metrics only score):\n",
-        "| options | label-free score | agreement | est. extraneous after | est. task kept "
-        "| stability | extraneous after (labels) | task kept (labels) |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    for c in tried:
-        diff = {k: v for k, v in c["options"].items() if v != base[k]}
-        name = ", ".join(f"{k} {v}" for k, v in diff.items()) or "the first set of options"
-        if encoders:
-            name = f"{encoders[c.get('encoder', 0)]}; {name}"
-        if _is_chosen(report, c):
-            name = f"**{name}** (chosen)"
-        q, m = c["quality"], c.get("metrics")
-        labelled = (
-            [f"{100 * m['extraneous_share_after']:.1f} %", f"{100 * m['task_kept']:.1f} %"]
-            if m
-            else ["-", "-"]
-        )
-        row = [
-            name,
-            f"{c['score']:.3f}",
-            f"{c['agreement']:.3f}" if "agreement" in c else "-",
-            f"{100 * q['unsupported_kept_share']:.1f} %",
-            f"{100 * q['supported_kept']:.1f} %",
-            f"{q['stability']:.2f}" if "stability" in q else "-",
-            *labelled,
-        ]
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines) + "\n\n"
-
-
 def _figure(png: Path, caption: str, page_dir: Path | None) -> str:
     """A link to ``png``, relative to the page's folder (none without either)."""
     if page_dir is None or not png.is_file():
@@ -151,34 +83,21 @@ def _pictures(folder: Path, page_dir: Path | None) -> str:
     return out
 
 
-def _align_report(folder: Path) -> dict:
-    """The run's align/report.json ({} where there is none)."""
-    path = Path(folder) / "align" / "report.json"
-    return read_json(path) if path.is_file() else {}
-
-
-def _run_info(folder: Path) -> tuple[dict, Profile]:
-    """A run folder's pipeline.json, and the profile it records."""
-    path = Path(folder) / "pipeline.json"
-    info = read_json(path)
-    return info, stored_profile(info.get("profile") or {}, str(path))
-
-
 def run_section(folder: Path, page_dir: Path | None = None) -> str:
     """One run folder's section of the page (``page_dir``: where the page is written, for
     the link to the alignment figure)."""
     folder = Path(folder)
     require_complete(folder, "eil results: run")
     results = read_json(folder / "results.json")
-    info, profile = _run_info(folder)
+    info, profile = run_info(folder)
     task = results["task"]
     made = (read_marker(folder) or {}).get("created", "?")
-    align = _align_report(folder)
+    align = align_report(folder)
     encoders = [
         encoder_recipe(profile.with_encoder(k)) for k in range(len(profile.embed_candidates))
     ]
     profile = profile.as_aligned(align)  # the encoder and UVA options the alignment kept
-    real = _demos_robot(results) != "sim"
+    real = demos_robot(results) != "sim"
     found = differences(profile, results.get("train_seeds", 1), results["methods"])
     if len(encoders) > 1:
         found.insert(
@@ -201,24 +120,13 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     )
 
 
-def _demos_robot(results: dict) -> str:
-    """The robot a run's training demos were collected on (older runs: the sim's)."""
-    return results.get("demos_robot", "sim")
-
-
-def _results_of(folder: Path) -> dict:
-    """A run's results.json, or nothing for one stopped before its table."""
-    path = Path(folder) / "results.json"
-    return read_json(path) if path.is_file() else {}
-
-
 def _demos(info: dict, results: dict, profile: Profile) -> str:
     """Whose demos a run learnt from: the sim's collection of its seed, or those given by
     ``--data`` (the robot they were collected on)."""
     count = results.get("training_demos", profile.collect.episodes)  # older runs: the profile's
     if info.get("data") is None:
         return f"seed {info.get('seed', 0)}; {count} training demos"
-    robot = _demos_robot(results)
+    robot = demos_robot(results)
     said = f"demos collected on {robot}, given by `--data`; {count} training demos"
     if robot != "sim":  # the arm's demos, judged in the sim below and on the arm in Table 4's
         said += (
@@ -233,118 +141,6 @@ def is_run_folder(folder: Path) -> bool:
     """An ``eil run`` folder that got to its table (else one stopped after a stage, or an
     ``eil eval`` or ``eil tables`` folder)."""
     return (Path(folder) / "pipeline.json").is_file() and (Path(folder) / "results.json").is_file()
-
-
-def is_aligned_run(folder: Path) -> bool:
-    """An ``eil run`` folder that got as far as its alignment (``--until align`` or more)."""
-    folder = Path(folder)
-    return (folder / "pipeline.json").is_file() and (folder / "align" / "report.json").is_file()
-
-
-def _estimates(quality: dict | None) -> list[str]:
-    """The label-free figures' cells ("-" for a run made before eil computed them)."""
-    if quality is None:
-        return ["-", "-", "-"]
-    return [
-        f"{100 * quality['unsupported_kept_share']:.1f} %",
-        f"{100 * quality['supported_kept']:.1f} %",
-        f"{quality['stability']:.2f}" if "stability" in quality else "-",
-    ]
-
-
-def encoder_recipe(profile: Profile) -> str:
-    """A profile's encoder in a few words: inputs, objective, how psi_A reads an action,
-    any temporal head, a learning rate other than the default."""
-    e = profile.embed
-    parts = [SYMBOLS[e.inputs]]
-    parts.append("TCC" if e.aux == "none" else f"TCC + {e.aux} ({e.aux_weight:g}, {e.aux_readout})")
-    if reads_action_length(profile):
-        parts.append("action length kept")
-    if e.lr != EMBED_DEFAULTS.lr:
-        parts.append(f"lr {e.lr:g}")
-    if profile.temporal is not None:
-        parts.append(f"GRU ({profile.temporal.target})")
-    return ", ".join(parts)
-
-
-def _heldout(folder: Path) -> str:
-    """The encoder the run's alignment kept, on its held-out perfect demos: Kendall's tau
-    and cycle-consistency ("-" where the folder does not keep its metrics.json)."""
-    path = Path(folder) / f"embed{encoder_suffix(chosen_encoder(folder))}" / "metrics.json"
-    val = read_json(path).get("val", {}) if path.is_file() else {}
-    if "kendall_tau" not in val:
-        return "-"
-    return f"{val['kendall_tau']:.2f} / {val['cycle_consistency']:.2f}"
-
-
-def _labels_pick(report: dict) -> str:
-    """Where an align stage chose between candidates: the one the labels rate best (task
-    kept less extraneous left, the label-free score's counterpart), as "left / kept", to
-    judge the label-free choice by ("-" without candidates)."""
-    rated = [c["metrics"] for c in report.get("candidates") or [] if "metrics" in c]
-    if not rated:
-        return "-"
-    best = max(rated, key=lambda m: m["task_kept"] - m["extraneous_share_after"])
-    return f"{100 * best['extraneous_share_after']:.1f} % / {100 * best['task_kept']:.1f} %"
-
-
-def _choice(report: dict) -> str:
-    """The label-free score of a run's selection and, where it was chosen among several
-    encoders, its agreement with their consensus (``eil/align/choose.py``)."""
-    q = (report.get("quality") or {}).get("overall")
-    if q is None:
-        return "-"
-    agreement = [
-        c["agreement"]
-        for c in report.get("candidates") or []
-        if "agreement" in c and _is_chosen(report, c)
-    ]
-    several = "encoder_candidate" in report and agreement
-    return f"{label_free_score(q):.3f}" + (f" + {agreement[0]:.3f}" if several else "")
-
-
-def alignment_studies_table(folders: list[Path]) -> str:
-    """One row per run's aligned dataset: the label metrics, the label-free figures and
-    score beside them, the UVA options it ran with where they differ from ``UVAConfig``'s
-    defaults and its encoder (chosen without labels where its profile offered candidates,
-    with the candidate the labels would have picked beside), and the paper's Table 5
-    share."""
-    lines = [
-        "| run | task | actions | seed | extraneous, before → after | task kept | ≤ 5 % and ≥ 85 % "
-        "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability "
-        "| label-free score (+ agreement) "
-        "| UVA options | encoder | held-out τ / cycle | labels' pick: left / kept |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for f in folders:
-        info, profile = _run_info(f)
-        report = _align_report(f)
-        m, q = report["metrics"]["overall"], (report.get("quality") or {}).get("overall")
-        default = UVAConfig()
-        options = {k: v for k, v in report["options"].items() if v != getattr(default, k)}
-        good = m["extraneous_share_after"] <= 0.05 and m["task_kept"] >= 0.85
-        chosen = " (chosen)" if report.get("candidates") else ""
-        several = len(profile.embed_candidates)
-        profile = profile.as_aligned(report)
-        row = [
-            f"`{Path(f).name}`",
-            info["task"],
-            profile.collect.action_space,
-            str(info.get("seed", 0)),
-            f"{100 * m['extraneous_share_before']:.1f} % → "
-            f"{100 * m['extraneous_share_after']:.1f} %",
-            f"{100 * m['task_kept']:.1f} %",
-            "yes" if good else "no",
-            paper_extraneous(info["task"], _demos_robot(_results_of(f)) != "sim"),
-            *_estimates(q),
-            _choice(report),
-            (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
-            encoder_recipe(profile) + (f" (chosen of {several})" if several > 1 else ""),
-            _heldout(f),
-            _labels_pick(report),
-        ]
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines)
 
 
 def is_tables_folder(folder: Path) -> bool:
@@ -432,7 +228,7 @@ def summary_table(folders: list[Path]) -> str:
         raise EilError("eil results --readme: no eil run folder among the folders given")
     common = Path(os.path.commonpath([f.resolve().parent for f in runs]))
     rows = [read_json(f / "results.json") for f in runs]
-    kinds = [_run_info(f)[1].collect.action_space for f in runs]
+    kinds = [run_info(f)[1].collect.action_space for f in runs]
     names = in_paper_order(n for r in rows for n in r["methods"])
     lines = [
         "| task (profile) | run | " + " | ".join(names) + " |",
@@ -446,8 +242,8 @@ def summary_table(folders: list[Path]) -> str:
             ours = "-" if m is None else f"{100 * m['success_rate']['mean']:.0f}"
             cells.append(ours + ("" if paper is None else f" ({paper[0]})"))
         label = r["profile"] + ("" if kind == "continuous" else f", {kind}")
-        if _demos_robot(r) != "sim":  # the arm's demos, their policies in the sim
-            label += f", {_demos_robot(r)} demos"
+        if demos_robot(r) != "sim":  # the arm's demos, their policies in the sim
+            label += f", {demos_robot(r)} demos"
         where = f.resolve().relative_to(common).as_posix()
         lines.append(f"| {r['task']} ({label}) | `{where}` | " + " | ".join(cells) + " |")
     return "\n".join(lines)

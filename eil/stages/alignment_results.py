@@ -1,0 +1,226 @@
+"""The results page's tables of alignments (``eil/stages/results.py``): a run's extraneous
+share before and after UVA beside the paper's, the encoders and UVA options its align stage
+chose between without labels, and one row per aligned dataset (issue 17's bar), each with
+the label-free figures a user without labels has beside the label metrics."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from eil.align.choose import label_free_score
+from eil.align.uva import UVAConfig
+from eil.runs import read_json
+from eil.stages.differences import reads_action_length
+from eil.stages.layout import chosen_encoder, encoder_suffix
+from eil.stages.paper import SYMBOLS, paper_extraneous
+from eil.stages.profile import EmbedSettings, Profile, stored_profile
+
+EMBED_DEFAULTS = EmbedSettings()  # an encoder setting that differs is named in the tables
+
+
+def alignment_table(
+    task: str, overall: dict, quality: dict | None = None, real: bool = False
+) -> str:
+    """The extraneous share before and after UVA and the task frames UVA kept, and beside
+    them their label-free estimates and UVA's stability (``eil/align/quality.py``; "-" for
+    a run made before eil computed them). ``real``: demos from the arm, beside the paper's
+    real-arm shares (Table 4)."""
+    paper = paper_extraneous(task, real)
+    ours = (
+        f"{100 * overall['extraneous_share_before']:.1f} % → "
+        f"{100 * overall['extraneous_share_after']:.1f} %"
+    )
+    estimates = _estimates(quality)
+    return (
+        "| extraneous share, before → after UVA | paper (ψ_I,A) | task frames kept "
+        "| label-free: est. extraneous after | est. task kept | stability |\n"
+        "|---|---|---|---|---|---|\n"
+        f"| {ours} | {paper} | {100 * overall['task_kept']:.1f} % | {' | '.join(estimates)} |"
+    )
+
+
+def is_chosen(report: dict, candidate: dict) -> bool:
+    """Whether ``candidate`` (a record of ``report["candidates"]``) is the one its align
+    stage kept: its encoder and its UVA options."""
+    kept = (report.get("encoder_candidate", 0), report["options"])
+    return (candidate.get("encoder", 0), candidate["options"]) == kept
+
+
+def candidates_table(report: dict, encoders: list[str] | None = None) -> str:
+    """The encoders (``encoders``: each candidate's recipe; by default the names of their
+    embeddings files, where there were several) and sets of UVA options an align stage
+    chose between (``eil/align/choose.py``): each pair's label-free score and figures, and
+    beside them what the labels say of it ("" when it had none to choose between)."""
+    tried = report.get("candidates") or []
+    if not tried:
+        return ""
+    if encoders is None:
+        encoders = [f"`{Path(e).name}`" for e in report.get("encoder_embeddings", [])]
+    base = tried[0]["options"]
+    what = "Encoders and UVA options" if encoders else "UVA options"
+    lines = [
+        f"{what} chosen between without labels (the label metrics only score):\n",
+        "| options | label-free score | agreement | est. extraneous after | est. task kept "
+        "| stability | extraneous after (labels) | task kept (labels) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for c in tried:
+        diff = {k: v for k, v in c["options"].items() if v != base[k]}
+        name = ", ".join(f"{k} {v}" for k, v in diff.items()) or "the first set of options"
+        if encoders:
+            name = f"{encoders[c.get('encoder', 0)]}; {name}"
+        if is_chosen(report, c):
+            name = f"**{name}** (chosen)"
+        q, m = c["quality"], c.get("metrics")
+        labelled = (
+            [f"{100 * m['extraneous_share_after']:.1f} %", f"{100 * m['task_kept']:.1f} %"]
+            if m
+            else ["-", "-"]
+        )
+        row = [
+            name,
+            f"{c['score']:.3f}",
+            f"{c['agreement']:.3f}" if "agreement" in c else "-",
+            f"{100 * q['unsupported_kept_share']:.1f} %",
+            f"{100 * q['supported_kept']:.1f} %",
+            f"{q['stability']:.2f}" if "stability" in q else "-",
+            *labelled,
+        ]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n\n"
+
+
+def align_report(folder: Path) -> dict:
+    """The run's align/report.json ({} where there is none)."""
+    path = Path(folder) / "align" / "report.json"
+    return read_json(path) if path.is_file() else {}
+
+
+def run_info(folder: Path) -> tuple[dict, Profile]:
+    """A run folder's pipeline.json, and the profile it records."""
+    path = Path(folder) / "pipeline.json"
+    info = read_json(path)
+    return info, stored_profile(info.get("profile") or {}, str(path))
+
+
+def demos_robot(results: dict) -> str:
+    """The robot a run's training demos were collected on (older runs: the sim's)."""
+    return results.get("demos_robot", "sim")
+
+
+def results_of(folder: Path) -> dict:
+    """A run's results.json, or nothing for one stopped before its table."""
+    path = Path(folder) / "results.json"
+    return read_json(path) if path.is_file() else {}
+
+
+def is_aligned_run(folder: Path) -> bool:
+    """An ``eil run`` folder that got as far as its alignment (``--until align`` or more)."""
+    folder = Path(folder)
+    return (folder / "pipeline.json").is_file() and (folder / "align" / "report.json").is_file()
+
+
+def _estimates(quality: dict | None) -> list[str]:
+    """The label-free figures' cells ("-" for a run made before eil computed them)."""
+    if quality is None:
+        return ["-", "-", "-"]
+    return [
+        f"{100 * quality['unsupported_kept_share']:.1f} %",
+        f"{100 * quality['supported_kept']:.1f} %",
+        f"{quality['stability']:.2f}" if "stability" in quality else "-",
+    ]
+
+
+def encoder_recipe(profile: Profile) -> str:
+    """A profile's encoder in a few words: inputs, objective, how psi_A reads an action,
+    any temporal head, a learning rate other than the default."""
+    e = profile.embed
+    parts = [SYMBOLS[e.inputs]]
+    parts.append("TCC" if e.aux == "none" else f"TCC + {e.aux} ({e.aux_weight:g}, {e.aux_readout})")
+    if reads_action_length(profile):
+        parts.append("action length kept")
+    if e.lr != EMBED_DEFAULTS.lr:
+        parts.append(f"lr {e.lr:g}")
+    if profile.temporal is not None:
+        parts.append(f"GRU ({profile.temporal.target})")
+    return ", ".join(parts)
+
+
+def _heldout(folder: Path) -> str:
+    """The encoder the run's alignment kept, on its held-out perfect demos: Kendall's tau
+    and cycle-consistency ("-" where the folder does not keep its metrics.json)."""
+    path = Path(folder) / f"embed{encoder_suffix(chosen_encoder(folder))}" / "metrics.json"
+    val = read_json(path).get("val", {}) if path.is_file() else {}
+    if "kendall_tau" not in val:
+        return "-"
+    return f"{val['kendall_tau']:.2f} / {val['cycle_consistency']:.2f}"
+
+
+def _labels_pick(report: dict) -> str:
+    """Where an align stage chose between candidates: the one the labels rate best (task
+    kept less extraneous left, the label-free score's counterpart), as "left / kept", to
+    judge the label-free choice by ("-" without candidates)."""
+    rated = [c["metrics"] for c in report.get("candidates") or [] if "metrics" in c]
+    if not rated:
+        return "-"
+    best = max(rated, key=lambda m: m["task_kept"] - m["extraneous_share_after"])
+    return f"{100 * best['extraneous_share_after']:.1f} % / {100 * best['task_kept']:.1f} %"
+
+
+def _choice(report: dict) -> str:
+    """The label-free score of a run's selection and, where it was chosen among several
+    encoders, its agreement with their consensus (``eil/align/choose.py``)."""
+    q = (report.get("quality") or {}).get("overall")
+    if q is None:
+        return "-"
+    agreement = [
+        c["agreement"]
+        for c in report.get("candidates") or []
+        if "agreement" in c and is_chosen(report, c)
+    ]
+    several = "encoder_candidate" in report and agreement
+    return f"{label_free_score(q):.3f}" + (f" + {agreement[0]:.3f}" if several else "")
+
+
+def alignment_studies_table(folders: list[Path]) -> str:
+    """One row per run's aligned dataset: the label metrics, the label-free figures and
+    score beside them, the UVA options it ran with where they differ from ``UVAConfig``'s
+    defaults and its encoder (chosen without labels where its profile offered candidates,
+    with the candidate the labels would have picked beside), and the paper's Table 5
+    share."""
+    lines = [
+        "| run | task | actions | seed | extraneous, before → after | task kept | ≤ 5 % and ≥ 85 % "
+        "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability "
+        "| label-free score (+ agreement) "
+        "| UVA options | encoder | held-out τ / cycle | labels' pick: left / kept |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for f in folders:
+        info, profile = run_info(f)
+        report = align_report(f)
+        m, q = report["metrics"]["overall"], (report.get("quality") or {}).get("overall")
+        default = UVAConfig()
+        options = {k: v for k, v in report["options"].items() if v != getattr(default, k)}
+        good = m["extraneous_share_after"] <= 0.05 and m["task_kept"] >= 0.85
+        chosen = " (chosen)" if report.get("candidates") else ""
+        several = len(profile.embed_candidates)
+        profile = profile.as_aligned(report)
+        row = [
+            f"`{Path(f).name}`",
+            info["task"],
+            profile.collect.action_space,
+            str(info.get("seed", 0)),
+            f"{100 * m['extraneous_share_before']:.1f} % → "
+            f"{100 * m['extraneous_share_after']:.1f} %",
+            f"{100 * m['task_kept']:.1f} %",
+            "yes" if good else "no",
+            paper_extraneous(info["task"], demos_robot(results_of(f)) != "sim"),
+            *_estimates(q),
+            _choice(report),
+            (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
+            encoder_recipe(profile) + (f" (chosen of {several})" if several > 1 else ""),
+            _heldout(f),
+            _labels_pick(report),
+        ]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines)
