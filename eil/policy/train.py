@@ -122,7 +122,8 @@ class BCTrainer:
         self.model.set_action_stats(self.train.actions.float())
         self.model = self.model.to(self.device)
         # each frame's next `chunk` frames in its demo, and which exist
-        self.chunks = {id(f): chunk_steps(f.demo, cfg.chunk) for f in (self.train, self.val) if f}
+        self.train_chunks = chunk_steps(self.train.demo, cfg.chunk)
+        self.val_chunks = chunk_steps(self.val.demo, cfg.chunk) if self.val else None
         self.per_epoch = -(-len(self.train) // (cfg.batch_size * world.size))
         # --steps is the exact number of updates: the last epoch may stop short
         self.total_steps = cfg.epochs * self.per_epoch if cfg.steps is None else cfg.steps
@@ -145,10 +146,10 @@ class BCTrainer:
             curves={"val loss": "val_loss", "val accuracy": "val_accuracy"},
         )
 
-    def _batch(self, frames: Frames, idx: torch.Tensor, train: bool):
+    def _batch(self, frames: Frames, chunks: tuple, idx: torch.Tensor, train: bool):
         """Images, normalised states, the (B, chunk, ...) actions from each frame on and
-        the (B, chunk) mask of those that exist."""
-        steps, exists = self.chunks[id(frames)]
+        the (B, chunk) mask of those that exist (``chunks``: ``chunk_steps`` of ``frames``)."""
+        steps, exists = chunks
         rgb, states, actions = frames.rgb[idx], frames.states[idx], frames.actions[steps[idx]]
         if train and self.cfg.mirror:
             rgb, states, actions = mirror(rgb, states, actions, self.aug_gen)
@@ -166,7 +167,8 @@ class BCTrainer:
             self._epoch_batches = list(mine.split(self.cfg.batch_size))
             self.position = (self.epoch, -1)
         self.position = (self.epoch, self.position[1] + 1)
-        rgb, states, actions, mask = self._batch(self.train, self._epoch_batches.pop(0), True)
+        batch = self._epoch_batches.pop(0)
+        rgb, states, actions, mask = self._batch(self.train, self.train_chunks, batch, True)
         self.images += len(rgb) * self.world.size
         ends = not self._epoch_batches or self.step + 1 == self.total_steps
         if ends:
@@ -183,7 +185,7 @@ class BCTrainer:
         losses, correct, n = [], 0, 0
         for s in range(0, len(self.val), 256):
             idx = torch.arange(s, min(s + 256, len(self.val)))
-            rgb, states, actions, mask = self._batch(self.val, idx, train=False)
+            rgb, states, actions, mask = self._batch(self.val, self.val_chunks, idx, False)
             out = self.model(rgb, states)
             losses.append(self.model.loss(out, actions, self.cfg.loss, mask).item() * len(idx))
             if self.config.action_space == "discrete":  # of this step's move
