@@ -15,6 +15,8 @@ Render = Literal["fast", "visual"]
 CameraName = Literal["realsense", "sim"]
 TeleopName = Literal["keyboard", "replay", "script"]
 Runtime = Literal["auto", "onnx", "torch"]  # policy inference
+# how a chunked policy acts: ACT's temporal ensemble of its chunks, or each chunk's first action
+ChunkUse = Literal["ensemble", "first"]
 ExportFormat = Literal["robomimic", "lerobot"]  # eil export
 Until = Literal["collect", "embed", "align", "policy"]  # where eil run may stop (embed: + temporal)
 

@@ -1,6 +1,8 @@
 """Action chunks (ACT): targets of a frame's next steps within its demo, the masked loss, the
 agent's temporal ensemble, and a chunked policy trained and run end to end."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -114,4 +116,26 @@ def test_chunked_policy_trains_acts_and_matches_onnx(space, tmp_path, eil_cli):
     head = next(line for line in r.stdout.splitlines() if line.startswith("| evaluation |"))
     row = next(line for line in r.stdout.splitlines() if line.startswith("| `e` |"))
     cells = dict(zip(head.split("|"), row.split("|"), strict=True))
-    assert cells[" chunk "].strip() == "4"
+    assert cells[" chunk "].strip() == "4 (ensemble)"
+    # acting on each chunk's first action alone: this step's prediction, never an average
+    first = PolicyAgent.load(tmp_path / "p", runtime="torch", chunks="first")
+    with SimRobot("reach", action_space=first.action_space, image_size=32) as robot:
+        obs = robot.reset(seed=5)
+        first.reset()
+        for _ in range(3):
+            out = first.model(torch.from_numpy(obs.rgb)[None], _state(first, obs))[0]
+            now = out.view(4, -1)[0].detach().numpy()
+            action, _ = first(obs)
+            expected = now.argmax() if space == "discrete" else np.clip(now, -1, 1)
+            np.testing.assert_allclose(action, expected, atol=1e-5)
+            robot.act(action)
+            obs = robot.observe()
+    r = eil_cli("eval", "--task", "reach", "--policy", tmp_path / "p", "--episodes", "1",
+                "--seeds", "1", "--chunks", "first", "--out", tmp_path / "f")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "f" / "report.json").read_text())["chunks"] == "first"
+
+
+def _state(agent, obs):
+    state = torch.from_numpy(np.concatenate([obs.ee_pos, obs.ee_vel]).astype(np.float32))
+    return (state[None] - agent.mean) / agent.std

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from eil.choices import CameraName, Runtime
+from eil.choices import CameraName, ChunkUse, Runtime
 from eil.cli import LazyBar, app, refuse_unused
 from eil.config import validate_options
 
@@ -29,6 +29,9 @@ def deploy(
     action_space: str = typer.Option(None, help="for --policy random"),
     seed: int = typer.Option(0),
     runtime: Runtime = typer.Option("auto", help="policy inference"),
+    chunks: ChunkUse = typer.Option(
+        "ensemble", help="a chunked policy: ACT's ensemble, or each chunk's first action"
+    ),
     handshake_timeout_s: float = typer.Option(
         5.0, "--handshake-timeout", help="s to wait for the controller's libfranka reply"
     ),

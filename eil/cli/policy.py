@@ -7,7 +7,15 @@ from pathlib import Path
 import typer
 
 from eil import EilError
-from eil.choices import ActionKind, Backbone, Device, PolicyLoss, PolicyOptimizer, Runtime
+from eil.choices import (
+    ActionKind,
+    Backbone,
+    ChunkUse,
+    Device,
+    PolicyLoss,
+    PolicyOptimizer,
+    Runtime,
+)
 from eil.cli import LazyBar, app, given_options, refuse_unused
 from eil.config import validate_options
 
@@ -83,6 +91,9 @@ def eval_(
     action_space: ActionKind = typer.Option(None, help="for --policy random"),
     image_size: int = typer.Option(84, help="for --policy random"),
     runtime: Runtime = typer.Option("auto", help="policy inference"),
+    chunks: ChunkUse = typer.Option(
+        "ensemble", help="a chunked policy: ACT's ensemble, or each chunk's first action"
+    ),
     allow_incomplete: bool = typer.Option(
         False, "--allow-incomplete", help="a policy whose training did not finish: warn only"
     ),

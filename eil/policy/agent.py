@@ -56,9 +56,13 @@ class PolicyAgent:
     """A trained policy. ``runtime``: ``onnx`` runs the network in ONNX Runtime (the fastest
     correct CPU variant ``benchmarks/policy.py`` found; checked against torch at load time),
     ``torch`` under ``torch.inference_mode`` in channels-last layout, ``auto`` picks onnx on
-    CPU when it is installed and its export checks out, torch otherwise."""
+    CPU when it is installed and its export checks out, torch otherwise. A chunked policy
+    (``PolicyConfig.chunk``) acts by ACT's temporal ensemble (``chunks="ensemble"``) or on
+    each chunk's first action alone (``"first"``)."""
 
-    def __init__(self, model, blob: dict, device: str = "cpu", runtime: str = "auto"):
+    def __init__(
+        self, model, blob: dict, device: str = "cpu", runtime: str = "auto", chunks="ensemble"
+    ):
         if runtime not in RUNTIMES:
             raise EilError(f"--runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
         self.model = model.to(device).eval().to(memory_format=torch.channels_last)
@@ -75,12 +79,15 @@ class PolicyAgent:
         if runtime == "onnx" or (runtime == "auto" and device == "cpu"):
             self.onnx = _onnx_runner(model, required=runtime == "onnx")
         self.runtime = "torch" if self.onnx is None else "onnx"
-        self.ensemble = ChunkEnsemble(self.config.chunk)
+        # "first": each chunk's first action alone, which an ensemble of one chunk takes
+        self.ensemble = ChunkEnsemble(self.config.chunk if chunks == "ensemble" else 1)
 
     @classmethod
-    def load(cls, path: Path, device: str = "cpu", runtime: str = "auto") -> PolicyAgent:
+    def load(
+        cls, path: Path, device: str = "cpu", runtime: str = "auto", chunks: str = "ensemble"
+    ) -> PolicyAgent:
         model, blob = load_policy(path, device)
-        return cls(model, blob, device, runtime)
+        return cls(model, blob, device, runtime, chunks)
 
     @property
     def action_space(self) -> ActionSpace:
@@ -247,9 +254,11 @@ def make_agent(
     seed: int = 0,
     runtime: str = "auto",
     allow_incomplete: bool = False,
+    chunks: str = "ensemble",
 ):
     """``"random"`` (needs the action space) or a policy run folder / .pt file, whose
-    training must have finished (``allow_incomplete``: a warning instead)."""
+    training must have finished (``allow_incomplete``: a warning instead); ``chunks``: how
+    a chunked policy acts (``PolicyAgent``)."""
     if str(policy) == "random":
         if action_space is None:
             raise EilError("--policy random needs the action space")
@@ -257,7 +266,7 @@ def make_agent(
     if is_state_policy(policy):
         require_complete(Path(policy), "policy", allow_incomplete)
         return StateAgent(Path(policy))
-    agent = PolicyAgent.load(Path(policy), runtime=runtime)  # a corrupt file fails first
+    agent = PolicyAgent.load(Path(policy), runtime=runtime, chunks=chunks)  # corrupt: fails first
     require_complete(Path(policy), "policy", allow_incomplete)
     return agent
 

@@ -19,7 +19,7 @@ import numpy as np
 from pydantic import Field
 
 from eil import EilError
-from eil.choices import ActionKind, CameraName, Runtime
+from eil.choices import ActionKind, CameraName, ChunkUse, Runtime
 from eil.config import Strict, load_task_config
 from eil.policy.agent import task_agent
 from eil.robots.loop import Step, run_episode
@@ -50,6 +50,7 @@ class DeployConfig(Strict):
     franky_connect_timeout_s: float = Field(10.0, gt=0, le=60)
     camera_serial: str | None = None
     runtime: Runtime = "auto"  # policy inference (policy/agent.py)
+    chunks: ChunkUse = "ensemble"  # a chunked policy's (policy/agent.py)
     allow_incomplete: bool = False  # a policy whose training did not finish: warn, not refuse
 
     @property
@@ -74,6 +75,7 @@ def build(cfg: DeployConfig, command_log: Path | None = None):
         cfg.image_size,
         seed=cfg.seed,
         runtime=cfg.runtime,
+        chunks=cfg.chunks,
         allow_incomplete=cfg.allow_incomplete,
     )
     if cfg.robot == "sim":
@@ -173,6 +175,7 @@ def _deploy(cfg: DeployConfig, run: RunDir, agent, robot, task: str, on_step, be
         "camera": cfg.camera_name,
         "action_space": agent.action_space.kind,
         "runtime": agent.runtime,
+        "chunks": cfg.chunks,
         "training": agent.training,
         "dry_run": cfg.dry_run,
     }

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import Field
 
-from eil.choices import ActionKind, Render, Runtime, TaskName
+from eil.choices import ActionKind, ChunkUse, Render, Runtime, TaskName
 from eil.config import GoalTaskConfig, Strict, load_task_config
 from eil.data.video import write_episode_video
 from eil.policy.agent import task_agent
@@ -35,6 +35,7 @@ class EvalConfig(Strict):
     image_size: int = Field(84, ge=16)
     render: Render = "fast"
     runtime: Runtime = "auto"  # policy inference (agent.py)
+    chunks: ChunkUse = "ensemble"  # a chunked policy's (agent.py)
     allow_incomplete: bool = False  # a policy whose training did not finish: warn, not refuse
 
 
@@ -57,6 +58,7 @@ def evaluate(
         cfg.action_space,
         cfg.image_size,
         runtime=cfg.runtime,
+        chunks=cfg.chunks,
         allow_incomplete=cfg.allow_incomplete,
     )
     robot = make_robot(
@@ -109,6 +111,7 @@ def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) 
         "min_distance": _summary([np.mean([e["min_distance"] for e in eps]) for eps in per_seed]),
         "policy_ms": 1000 * float(np.median(latencies)) if latencies else None,
         "runtime": agent.runtime,
+        "chunks": cfg.chunks,
         "training": agent.training,
         "per_episode": [e for eps in per_seed for e in eps],
     }

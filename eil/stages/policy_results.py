@@ -24,6 +24,13 @@ def _augmentation(train: dict) -> str:
     return ", ".join(parts) or "none"
 
 
+def _chunk(train: dict, report: dict) -> str:
+    """A policy's chunk of actions per frame, and how it acted on them where it has several
+    (ACT's ensemble, or each chunk's first action)."""
+    chunk = train.get("chunk", 1)
+    return str(chunk) if chunk == 1 else f"{chunk} ({report.get('chunks', 'ensemble')})"
+
+
 def evaluations_table(folders: list[Path]) -> str:
     """One row per ``eil eval`` folder: what its policy was trained with and on (the
     training record of its report) and what it measured, the paper's Oracle beside (for an
@@ -55,7 +62,7 @@ def evaluations_table(folders: list[Path]) -> str:
             _augmentation(train) if train else "-",
             str(train.get("steps") or "-"),
             f"{train['lr']:g}" if "lr" in train else "-",
-            str(train.get("chunk", 1)) if train else "-",
+            _chunk(train, report) if train else "-",
             mean_std(report.get("success_rate"), 100, 1),
             paper_mean_std(
                 PAPER_SUCCESS.get(report["task"], {}).get(state_policy or "Oracle"), 1, 0
