@@ -8,6 +8,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from eil import EilError  # noqa: E402
 from eil.policy.agent import ChunkEnsemble, PolicyAgent  # noqa: E402
 from eil.policy.augment import mirror  # noqa: E402
 from eil.policy.data import chunk_steps  # noqa: E402
@@ -27,24 +28,32 @@ def test_chunk_steps_follow_each_demo_and_mask_past_its_end():
 @pytest.mark.parametrize("space", ["continuous", "discrete"])
 def test_chunk_loss_counts_only_steps_that_exist(space):
     cont = space == "continuous"
+    gen = torch.Generator().manual_seed(0)
     net = PolicyNet(PolicyConfig(backbone="conv", image_size=32, action_space=space, chunk=3))
-    out = torch.randn(4, 3 * (3 if cont else 6))
-    target = torch.randn(4, 3, 3) if cont else torch.randint(0, 6, (4, 3))
+    out = torch.randn(4, 3 * (3 if cont else 6), generator=gen)
+    target = (
+        torch.randn(4, 3, 3, generator=gen) if cont else torch.randint(0, 6, (4, 3), generator=gen)
+    )
     mask = torch.tensor([[1, 1, 1], [1, 1, 0], [1, 0, 0], [1, 1, 1]], dtype=torch.bool)
     other = target.clone()
-    other[~mask] = 5  # what lies past a demo's end does not count
+    other[~mask] = other[~mask] + 1 if cont else (other[~mask] + 1) % 6  # past a demo's end
     assert torch.allclose(net.loss(out, target, mask=mask), net.loss(out, other, mask=mask))
     assert not torch.allclose(net.loss(out, target), net.loss(out, other))
-    # chunk 1 is the single-step loss as before: mean over frames
+    # chunk 1, masked as training masks it, is the single-step loss: a mean over frames
     single = PolicyNet(PolicyConfig(backbone="conv", image_size=32, action_space=space))
-    out1 = out[:, : 3 if cont else 6]
-    t1 = target[:, 0]
-    expected = (
-        ((out1 - t1) / single.action_std).pow(2).sum(-1).mean()
-        if cont
-        else torch.nn.functional.cross_entropy(out1, t1)
-    )
-    assert torch.allclose(single.loss(out1, t1), expected)
+    single.set_action_stats(torch.randn(50, 3, generator=gen) * 0.3 + 0.1)
+    out1, t1 = out[:, : 3 if cont else 6], target[:, 0]
+    every = torch.ones(4, 1, dtype=torch.bool)
+    if cont:
+        err = (out1 - t1) / single.action_std
+        expected = {"l2": err.pow(2).sum(-1).mean()}
+        huber = torch.nn.functional.huber_loss(err, torch.zeros_like(err), reduction="none")
+        expected["huber"] = 2 * huber.sum(-1).mean()
+    else:
+        expected = {"l2": torch.nn.functional.cross_entropy(out1, t1)}
+    for kind, value in expected.items():
+        assert torch.allclose(single.loss(out1, t1, kind), value)
+        assert torch.allclose(single.loss(out1, t1[:, None], kind, mask=every), value)
 
 
 def test_ensemble_averages_every_prediction_made_for_a_step_and_forgets_on_reset():
@@ -134,6 +143,32 @@ def test_chunked_policy_trains_acts_and_matches_onnx(space, tmp_path, eil_cli):
                 "--seeds", "1", "--chunks", "first", "--out", tmp_path / "f")  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "f" / "report.json").read_text())["chunks"] == "first"
+    with pytest.raises(EilError, match="--chunks must be one of ensemble, first, got 'frist'"):
+        PolicyAgent.load(tmp_path / "p", chunks="frist")
+
+
+def test_evaluation_and_deployment_begin_every_episode_afresh(tmp_path, monkeypatch):
+    """An agent's memory of chunks (ChunkEnsemble) never runs on into the next episode:
+    eval and deploy reset the agent as each episode begins, before its first action."""
+    from eil.stages.deploy import DeployConfig, deploy
+    from eil.stages.evaluate import EvalConfig, evaluate
+
+    data = collect(make_config("reach", episodes=3, image_size=32), tmp_path / "d.h5")
+    cfg = BCTrainConfig(data=data, backbone="conv", epochs=1, batch_size=16, chunk=3)
+    train_policy(cfg, tmp_path / "p")
+    calls = []
+    act = PolicyAgent.__call__
+    monkeypatch.setattr(PolicyAgent, "reset", lambda self: calls.append("reset"))
+    monkeypatch.setattr(
+        PolicyAgent, "__call__", lambda self, obs: (calls.append("act"), act(self, obs))[1]
+    )
+    run = EvalConfig(task="reach", policy=str(tmp_path / "p"), episodes=2, seeds=1)
+    evaluate(run, tmp_path / "e")
+    starts = [i for i, c in enumerate(calls) if c == "reset"]
+    assert len(starts) == 2 and starts[0] == 0 and calls[starts[1] - 1] == "act"
+    calls.clear()
+    deploy(DeployConfig(policy=str(tmp_path / "p"), episodes=2, max_steps=3), tmp_path / "dep")
+    assert calls == ["reset", "act", "act", "act"] * 2
 
 
 def _state(agent, obs):

@@ -115,3 +115,17 @@ def test_attr_mismatches_name_the_attribute_and_both_values():
         "p.h5: attr image_size is 32, the run needs 84",
         "p.h5: attr perfect is True, this file holds demos with extraneous segments",
     ]
+
+
+def test_the_arms_demos_are_set_beside_the_papers_real_arm_shares():
+    """A run on the arm's demos, stopped after its alignment (no results.json), is known by
+    its align report; beside it the paper's real-arm shares (Table 4), not its sim's."""
+    from eil.stages.alignment_results import demos_robot
+    from eil.stages.paper import paper_extraneous
+
+    assert demos_robot({}, {"robot": "franka"}) == "franka"
+    assert demos_robot({"demos_robot": "franka"}, {"robot": "sim"}) == "franka"
+    assert demos_robot({}, {}) == "sim"  # an older run: the sim's
+    assert paper_extraneous("push", real=True) == "39.4 % → 4.1 % (Table 4)"
+    assert paper_extraneous("push") == "25.1 % → 2.8 %"
+    assert paper_extraneous("stir", real=True) == "-"  # Table 4 has no Stir

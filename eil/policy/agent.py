@@ -23,6 +23,7 @@ from eil.robots.task import low_level_state
 from eil.runs import read_json, require_complete
 
 RUNTIMES = ("auto", "onnx", "torch")
+CHUNK_USES = ("ensemble", "first")
 # ACT's temporal ensembling weights: w_i = exp(-m i), i = 0 the oldest prediction of a step
 ENSEMBLE_DECAY = 0.01
 
@@ -61,10 +62,17 @@ class PolicyAgent:
     each chunk's first action alone (``"first"``)."""
 
     def __init__(
-        self, model, blob: dict, device: str = "cpu", runtime: str = "auto", chunks="ensemble"
+        self,
+        model,
+        blob: dict,
+        device: str = "cpu",
+        runtime: str = "auto",
+        chunks: str = "ensemble",
     ):
         if runtime not in RUNTIMES:
             raise EilError(f"--runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
+        if chunks not in CHUNK_USES:
+            raise EilError(f"--chunks must be one of {', '.join(CHUNK_USES)}, got {chunks!r}")
         self.model = model.to(device).eval().to(memory_format=torch.channels_last)
         self.blob = blob
         self.device = device

@@ -49,8 +49,8 @@ def load_frames(path: Path, demos: list[int], selection: list[np.ndarray] | None
 
 def chunk_steps(demo: np.ndarray, chunk: int) -> tuple[torch.Tensor, torch.Tensor]:
     """For frames in demo order (``demo``: each frame's demo, as ``Frames.demo``): the index
-    of each frame's next ``chunk`` frames in the same demo, (N, chunk), and which of them
-    exist, (N, chunk) bool; past a demo's end the index repeats its last frame, masked out.
+    of each frame and of its next ``chunk - 1`` frames in the same demo, (N, chunk), and which
+    of them exist, (N, chunk) bool; past a demo's end the index repeats its last frame, masked out.
     In a selection the next frame is the next one kept: the demo as it is imitated."""
     n = len(demo)
     idx = np.arange(n)[:, None] + np.arange(chunk)[None, :]

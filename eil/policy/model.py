@@ -30,9 +30,9 @@ class PolicyConfig(Strict):
     state_velocity: bool = True
     hidden_dim: int = Field(256, ge=8)
     state_dim: int = Field(64, ge=1)
-    # actions predicted per frame: this step's and the next chunk - 1 (ACT's action chunks).
-    # A clone of one step blends the expert's phases where the images barely differ; a chunk
-    # commits to where the phase leads, and the agent averages the chunks over time
+    # actions predicted per frame: this step's and the next chunk - 1 (ACT's action chunks,
+    # which commit to where a phase leads; the agent ensembles them over time). On Push's
+    # Oracle they lowered success (docs/results.md), so the profiles keep 1
     chunk: int = Field(1, ge=1, le=64)
 
     @property
@@ -71,7 +71,7 @@ class PolicyNet(nn.Module):
             parts.append(self.state(states if self.config.state_velocity else states[:, :3]))
         out = self.head(torch.cat(parts, dim=-1))
         if self.config.action_space == "continuous":  # in action units
-            steps = out.view(len(out), self.config.chunk, 3)
+            steps = out.unflatten(1, (self.config.chunk, 3))
             return (steps * self.action_std + self.action_mean).flatten(1)
         return out
 

@@ -121,7 +121,7 @@ class BCTrainer:
         self.model = PolicyNet(self.config, cfg.backbone_weights)
         self.model.set_action_stats(self.train.actions.float())
         self.model = self.model.to(self.device)
-        # each frame's next `chunk` frames in its demo, and which exist
+        # each frame and its next `chunk - 1` frames in its demo, and which of them exist
         self.train_chunks = chunk_steps(self.train.demo, cfg.chunk)
         self.val_chunks = chunk_steps(self.val.demo, cfg.chunk) if self.val else None
         self.per_epoch = -(-len(self.train) // (cfg.batch_size * world.size))
@@ -182,18 +182,21 @@ class BCTrainer:
         if self.val is None:
             return {"epoch": self.epoch}
         self.model.eval()
-        losses, correct, n = [], 0, 0
+        # the loss: the mean over every (frame, step) that exists, as in training
+        losses, steps, correct, n = [], 0, 0, 0
         for s in range(0, len(self.val), 256):
             idx = torch.arange(s, min(s + 256, len(self.val)))
             rgb, states, actions, mask = self._batch(self.val, self.val_chunks, idx, False)
             out = self.model(rgb, states)
-            losses.append(self.model.loss(out, actions, self.cfg.loss, mask).item() * len(idx))
+            batch_steps = int(mask.sum())
+            losses.append(self.model.loss(out, actions, self.cfg.loss, mask).item() * batch_steps)
             if self.config.action_space == "discrete":  # of this step's move
                 now = out.view(len(idx), self.config.chunk, -1)[:, 0].argmax(-1)
                 correct += int((now == actions[:, 0]).sum())
+            steps += batch_steps
             n += len(idx)
         self.model.train()
-        res = {"epoch": self.epoch, "val_loss": sum(losses) / n}
+        res = {"epoch": self.epoch, "val_loss": sum(losses) / steps}
         if self.config.action_space == "discrete":
             res["val_accuracy"] = correct / n
         return res

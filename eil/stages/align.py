@@ -124,6 +124,7 @@ def align(
     encodings = [_embed(data, p, encoder, reference) for p in paths]
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
+        robot = ds.attrs.get("robot", "sim")  # where the demos were collected
     labels = labels if all(lab is not None for lab in labels) else None
     tried, warnings = [], []
     chosen = 0
@@ -141,6 +142,7 @@ def align(
         "method": method,
         "options": uva.model_dump() if method == "uva" else {},
         "data": str(data),
+        "robot": robot,
         "embeddings": str(paths[chosen]) if paths[chosen] else None,
         **(
             {"encoder_candidate": chosen, "encoder_embeddings": list(map(str, paths))}

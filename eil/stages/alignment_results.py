@@ -103,15 +103,16 @@ def run_info(folder: Path) -> tuple[dict, Profile]:
     return info, stored_profile(info.get("profile") or {}, str(path))
 
 
-def demos_robot(results: dict) -> str:
-    """The robot a run's training demos were collected on (older runs: the sim's)."""
-    return results.get("demos_robot", "sim")
-
-
 def results_of(folder: Path) -> dict:
     """A run's results.json, or nothing for one stopped before its table."""
     path = Path(folder) / "results.json"
     return read_json(path) if path.is_file() else {}
+
+
+def demos_robot(results: dict, align: dict | None = None) -> str:
+    """The robot a run's training demos were collected on, as its results.json or its
+    align stage's report.json records it (older runs: the sim's)."""
+    return results.get("demos_robot") or (align or {}).get("robot") or "sim"
 
 
 def is_aligned_run(folder: Path) -> bool:
@@ -186,8 +187,8 @@ def alignment_studies_table(folders: list[Path]) -> str:
     """One row per run's aligned dataset: the label metrics, the label-free figures and
     score beside them, the UVA options it ran with where they differ from ``UVAConfig``'s
     defaults and its encoder (chosen without labels where its profile offered candidates,
-    with the candidate the labels would have picked beside), and the paper's Table 5
-    share."""
+    with the candidate the labels would have picked beside), and the paper's share (its
+    Table 5, or Table 4's for a run on the arm's demos)."""
     lines = [
         "| run | task | actions | seed | extraneous, before → after | task kept | ≤ 5 % and ≥ 85 % "
         "| paper (ψ_I,A) | est. extraneous after | est. task kept | stability "
@@ -214,7 +215,7 @@ def alignment_studies_table(folders: list[Path]) -> str:
             f"{100 * m['extraneous_share_after']:.1f} %",
             f"{100 * m['task_kept']:.1f} %",
             "yes" if good else "no",
-            paper_extraneous(info["task"], demos_robot(results_of(f)) != "sim"),
+            paper_extraneous(info["task"], demos_robot(results_of(f), report) != "sim"),
             *_estimates(q),
             _choice(report),
             (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,

@@ -105,9 +105,14 @@ def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]
             "position and velocity (velocity lets a clone copy its last action)"
         )
     if p.chunk > 1:
+        acts = (
+            "ensembled over time (ACT)"
+            if profile.eval.chunks == "ensemble"
+            else "acting on each chunk's first action"
+        )
         out.append(
-            f"policy: chunks of {p.chunk} actions per frame, ensembled over time (ACT), which "
-            "the paper does not have (its policy predicts one action)"
+            f"policy: chunks of {p.chunk} actions per frame, {acts}, which the paper does not "
+            "have (its policy predicts one action)"
         )
     if c.action_space != "continuous":
         out.append(f"action space: {c.action_space} (the paper's sim tasks are continuous)")
