@@ -622,3 +622,21 @@ def test_ddp_two_cpu_processes(data, tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     m = json.loads((tmp_path / "e" / "metrics.json").read_text())
     assert m["world_size"] == 2 and Path(tmp_path / "e" / "encoder.pt").exists()
+
+
+def test_move_confusion_counts_every_held_out_move(data, tmp_path):
+    """scripts/move_confusion.py: every held-out frame lands in one cell of the confusion,
+    and the wrong moves at a phase switch are some of the wrong moves."""
+    import importlib.util
+
+    path = Path(__file__).parent.parent / "scripts" / "move_confusion.py"
+    spec = importlib.util.spec_from_file_location("move_confusion", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    train_policy(_cfg(data["disc"], epochs=1), tmp_path / "p")
+    found = script.confusion(tmp_path / "p", data["disc"], val_demos=1)
+    matrix = np.array(found["confusion (rows: expert, columns: policy)"])
+    assert matrix.shape == (6, 6) and matrix.sum() == found["frames"] > 0
+    assert found["wrong moves"] == matrix.sum() - np.trace(matrix)
+    assert 0 <= found["wrong moves at a switch"] <= found["wrong moves"]
+    assert found["frames at a switch"] <= found["frames"]
