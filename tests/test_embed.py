@@ -445,9 +445,10 @@ def test_tcc_learns_progress_from_the_action_length_only_with_action_norm_step(t
     tau = {}
     for norm in ("unit", "step"):
         cfg = _cfg(data, inputs="image-action", action_norm=norm, lr=3e-3, val_demos=4)
-        more = {"steps": 300, "batch_videos": 4, "frames": 10, "eval_every": 300}
-        cfg = cfg.model_copy(update={**more, "checkpoint_every": 300})
+        more = {"steps": 600, "batch_videos": 4, "frames": 10, "eval_every": 600}
+        cfg = cfg.model_copy(update={**more, "checkpoint_every": 600})
         tau[norm] = train(cfg, tmp_path / norm)["val"]["kendall_tau"]
     # unit vectors all alike: every frame of a video embeds the same (no order at all); with
-    # the length kept, tau 0.30-0.95 over training seeds 0-2 and 1 or 2 threads (measured)
+    # the length kept, after 600 steps tau 0.35 / 0.95 / 0.69 for training seeds 0 / 1 / 2
+    # (measured on 2026-12-19's machine, where 300 steps of seed 0 gave only 0.12)
     assert tau["step"] > 0.2 and abs(tau["unit"]) < 0.1, tau
