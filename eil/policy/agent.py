@@ -8,12 +8,14 @@ from __future__ import annotations
 import warnings
 from collections import deque
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 import torch
 from stable_baselines3 import PPO, SAC
 
 from eil import EilError
+from eil.choices import ChunkUse, Runtime
 from eil.config import load_task_config
 from eil.policy.runtime import OnnxPolicyRunner, onnx_available
 from eil.policy.train import load_policy
@@ -22,8 +24,8 @@ from eil.robots.base import Observation, Robot
 from eil.robots.task import low_level_state
 from eil.runs import read_json, require_complete
 
-RUNTIMES = ("auto", "onnx", "torch")
-CHUNK_USES = ("ensemble", "first")
+RUNTIMES = get_args(Runtime)  # the one list of each, eil.choices's
+CHUNK_USES = get_args(ChunkUse)
 # ACT's temporal ensembling weights: w_i = exp(-m i), i = 0 the oldest prediction of a step
 ENSEMBLE_DECAY = 0.01
 
