@@ -287,6 +287,14 @@ def _children(pid: int) -> list[int]:
     return [int(p) for p in out.split()]
 
 
+def _cmdline(pid: int) -> str:
+    """The process's command line; empty when it has exited since it was listed."""
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return ""
+
+
 def _collecting(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
     """``eil collect --workers 2 --episodes 400`` a few episodes in; (process, its workers)."""
     proc = subprocess.Popen(
@@ -298,9 +306,7 @@ def _collecting(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
-        workers = [
-            p for p in _children(proc.pid) if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()
-        ]
+        workers = [p for p in _children(proc.pid) if "spawn_main" in _cmdline(p)]
         if len(workers) >= 2 and writing_into(proc.pid, tmp_path):
             break
         assert proc.poll() is None, proc.communicate()[1]
