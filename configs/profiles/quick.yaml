@@ -1,5 +1,6 @@
-# quick: the whole pipeline on this 2-core CPU machine in about an hour (its three encoder
-# candidates take about 16 minutes of it, each of the three policies 11-14).
+# quick: the whole pipeline on this 2-core CPU machine in 25-40 minutes (seed 0: Stir 25,
+# Push 27, Reach 40; its three encoder candidates take 13-17 minutes of it, each of the three
+# policies 3-7).
 # The light conv backbone stands in for ResNet-18 (the paper profile uses ResNet-18).
 name: quick
 collect:
