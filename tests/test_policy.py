@@ -1,3 +1,6 @@
+"""Policies: the network and its losses, training (deterministic, resumable, exact update
+budget, selections), the agent and its runtimes, `eil eval`, DDP, the move confusion script."""
+
 import json
 import os
 import subprocess
@@ -10,13 +13,11 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from eil import EilError  # noqa: E402
-from eil.align.uva import PAPER_UVA  # noqa: E402
 from eil.policy.agent import PolicyAgent, RandomAgent, check_fits  # noqa: E402
 from eil.policy.model import PolicyConfig, PolicyNet  # noqa: E402
 from eil.policy.train import BCTrainConfig, _optimizer, train_policy  # noqa: E402
 from eil.robots.actions import ActionSpace  # noqa: E402
 from eil.stages.collect import collect, make_config  # noqa: E402
-from eil.stages.profile import load_profile  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -60,87 +61,6 @@ def test_huber_loss_matches_l2_on_small_errors_and_caps_large_ones():
     large.requires_grad_(True)
     net.loss(large, target, "huber").backward()
     assert large.grad.abs().max() <= 2 / 4 + 1e-6  # linear pull: 2 * delta / batch
-
-
-def test_profile_task_overrides():
-    from eil.stages.profile import Profile
-
-    p = Profile(
-        name="x",
-        embed={"aux": "hindsight", "steps": 5},
-        tasks={"reach": {"embed": {"aux": "remaining"}}},
-    )
-    reach, stir = p.for_task("reach").embed, p.for_task("stir").embed
-    assert (reach.aux, reach.steps, stir.aux, stir.steps) == ("remaining", 5, "hindsight", 5)
-    with pytest.raises(Exception, match="embedd"):
-        Profile(name="x", tasks={"reach": {"embedd": {}}})
-    with pytest.raises(Exception, match="unknown task"):
-        Profile(name="x", tasks={"reech": {"embed": {}}})
-    with pytest.raises(Exception, match="steps"):  # each section typed when it is read
-        Profile(name="x", embed={"steps": "many"})
-    with pytest.raises(Exception, match="gap_ratio"):
-        Profile(name="x", align={"gap_ratio": -1})
-    with pytest.raises(EilError, match=r"tasks.stir: unknown key 'embed.stepz'"):  # every task's
-        Profile(name="x", tasks={"stir": {"embed": {"stepz": 5}}})
-    # a run's pipeline.json from before an option was retired: dropped at its one value
-    from eil.stages.profile import stored_profile
-
-    old = {**Profile(name="x").model_dump(mode="json")}
-    old["policy"] = {**old["policy"], "weight_decay": 1e-4}
-    assert stored_profile(old, "pipeline.json") == Profile(name="x")
-    old["policy"]["weight_decay"] = 0.1
-    with pytest.raises(EilError, match="weight_decay 0.1 is no longer an option"):
-        stored_profile(old, "pipeline.json")
-    # and from before an option was added: the value it ran with then, not today's default
-    old["policy"]["weight_decay"] = 1e-4
-    del old["embed"]["action_norm"]
-    assert stored_profile(old, "pipeline.json").embed.action_norm == "unit"
-    assert Profile(name="x").embed.action_norm == "step"
-    assert Profile(name="x").temporal is None  # no temporal head unless a profile asks
-    assert (
-        Profile(name="x", tasks={"push": {"temporal": {"hidden": 8}}})
-        .for_task("push")
-        .temporal.hidden
-        == 8
-    )
-    from eil.embed.temporal import TemporalConfig
-
-    # settings per action space (eil run --action-space), then per task
-    p = Profile(
-        name="x",
-        spaces={"discrete": {"policy": {"use_state": True, "steps": 7}}},
-        tasks={"push": {"policy": {"steps": 9}}},
-    )
-    assert not p.for_task("reach").policy.use_state
-    d = p.with_action_space("discrete")
-    assert d.for_task("reach").collect.action_space == "discrete"
-    assert (d.for_task("reach").policy.use_state, d.for_task("reach").policy.steps) == (True, 7)
-    assert d.for_task("push").policy.steps == 9  # the task's setting wins
-    with pytest.raises(EilError, match=r"discrete actions, tasks.reach: unknown key 'policy.x'"):
-        Profile(name="x", spaces={"discrete": {"policy": {"x": 1}}})
-    for name in ("quick", "paper", "tiny"):  # every shipped profile resolves for every task
-        for task in ("reach", "push", "stir"):
-            prof = load_profile(name).for_task(task)
-            if prof.temporal is not None:  # its temporal stage's settings are valid
-                TemporalConfig(**prof.temporal.model_dump(), encoder=".", data=".")
-
-
-def test_the_paper_profile_is_the_papers_uva_and_bc():
-    """Where the paper (UVA, section 3.2.3) and its released code (BC) are explicit, the
-    paper profile is literal, on every task and in both action spaces."""
-    for kind in ("continuous", "discrete"):
-        for task in ("reach", "push", "stir"):
-            prof = load_profile("paper").with_action_space(kind).for_task(task)
-            assert prof.align == PAPER_UVA, (task, prof.align)
-            assert (prof.embed.aux, prof.temporal) == ("none", None), task
-            p = prof.policy
-            assert (p.optimizer, p.lr, p.batch_size, p.epochs, p.steps) == (
-                "adam",
-                3e-4,
-                10,
-                200,
-                None,
-            ), (task, p)
 
 
 @pytest.mark.parametrize("kind", ["adam", "adamw-cosine"])
@@ -375,183 +295,6 @@ def test_random_policy_eval(tmp_path, eil_cli):
     assert r.returncode == 0, r.stderr
     report = json.loads((tmp_path / "r" / "report.json").read_text())
     assert "deviation" in report and report["success_rate"]["mean"] == 0.0
-
-
-@pytest.mark.parametrize(
-    "stage, settings, message",
-    [
-        ("policy", {"stepz": 5}, "stepz"),
-        ("align", {"lookahed": 20}, "lookahed"),
-        ("temporal", {"target": "speed"}, "target"),
-        ("eval", {"episodes": 0}, "episodes"),
-    ],
-)
-def test_pipeline_refuses_bad_settings_before_any_stage(
-    tmp_path, stage, settings, message, eil_cli
-):
-    """A profile's bad setting for a late stage fails at once, naming it, before the data
-    are collected (not after the stages before it have run for minutes)."""
-    import yaml
-
-    from eil.config import CONFIG_DIR
-
-    raw = yaml.safe_load((CONFIG_DIR / "profiles" / "tiny.yaml").read_text())
-    raw["tasks"] = {"reach": {stage: settings}}
-    path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump(raw))
-    r = eil_cli("run", "--task", "reach", "--profile", path, "--out", tmp_path / "run")
-    assert r.returncode == 2, r.stderr[-2000:]
-    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
-    assert not (tmp_path / "run" / "data").exists()
-
-
-def _check_results_page(run, tmp_path, eil_cli, results):
-    """`eil results`: the page has our numbers from results.json beside the paper's, and the
-    README's marked block gets the summary; a README without the block is refused."""
-    readme = tmp_path / "README.md"
-    readme.write_text(
-        "intro\n<!-- results: generated by eil results -->\nold\n<!-- results: end -->\nrest\n"
-    )
-    page = run.parent / "results.md"  # beside the run: the figure's link is run/align/...
-    r = eil_cli("results", run, "--out", page, "--readme", readme)
-    assert r.returncode == 0, r.stderr[-2000:]
-    text = page.read_text()
-    eil = results["methods"]["EIL"]["success_rate"]
-    ours = f"{100 * eil['mean']:.1f} ± {100 * eil['std']:.1f}"
-    assert f"| EIL | {ours} | 85 ± 3 |" in text, text
-    assert "Generated by `eil results" in text and "differs from the paper" in text
-    assert "conv net, not the paper's ResNet-18" in text  # the tiny profile's backbones
-    assert "](run/align/alignment.png)" in text  # the figure, linked from the page's folder
-    quality = results["alignment_quality"]
-    assert f"| {100 * quality['supported_kept']:.1f} % | {quality['stability']:.2f} |" in text
-    # the two encoders and two sets of UVA options chosen between, each pair a row
-    assert "Encoders and UVA options chosen between without labels" in text
-    assert text.count("(chosen) |") == 1 and text.count("; normalize demo") == 2, text
-    assert text.count("TCC + hindsight (1, linear), action length kept; ") == 2, text
-    assert text.count("action length kept, GRU (contact); ") == 2, text
-    assert "the best of 2 candidates by the label-free score and the agreement" in text
-    summary = readme.read_text()
-    assert "old" not in summary and "intro" in summary and "rest" in summary
-    assert "| reach (tiny) | " in summary and "(85)" in summary
-    readme.write_text("no block\n")
-    r = eil_cli("results", run, "--readme", readme)
-    assert r.returncode == 2 and "no block to update" in r.stderr
-    # two runs: every alignment in one table, label metrics beside the label-free figures
-    r = eil_cli("results", run, run)
-    assert r.returncode == 0 and "## Every alignment" in r.stdout, r.stderr[-2000:]
-    row = next(line for line in r.stdout.splitlines() if line.startswith("| `run` | reach |"))
-    overall = json.loads((run / "align/report.json").read_text())["metrics"]["overall"]
-    assert f"| {100 * overall['task_kept']:.1f} % |" in row and "(chosen)" in row, row
-    # eil eval folders beside the run: one row each saying what its policy was trained on
-    r = eil_cli("results", run, run / "eval" / "oracle", run / "eval" / "eil")
-    assert r.returncode == 0, r.stderr[-2000:]
-    oracle = results["methods"]["Oracle"]["success_rate"]
-    row = next(line for line in r.stdout.splitlines() if line.startswith("| `oracle` |"))
-    assert "| reach | continuous | 2 × 2 | `perfect.h5`" in row and "| none |" in row, row
-    assert f"| {100 * oracle['mean']:.1f} ± {100 * oracle['std']:.1f} | 100 ± 0 |" in row, row
-    assert "kept by" not in row, row
-    row = next(line for line in r.stdout.splitlines() if line.startswith("| `eil` |"))
-    assert "frames kept by `selection.npz` |" in row, row
-    # an eil deploy folder: its trials' success beside the paper's Table 4 (the real arm)
-    deployed = tmp_path / "deployed"
-    r = eil_cli("deploy", "--robot", "sim", "--policy", run / "policies" / "eil", "--episodes",
-                "2", "--max-steps", "5", "--out", deployed)  # fmt: skip
-    assert r.returncode == 0, r.stderr[-2000:]
-    report = json.loads((deployed / "report.json").read_text())
-    r = eil_cli("results", run, deployed)
-    assert r.returncode == 0 and "## Deployments" in r.stdout, r.stderr[-2000:]
-    row = next(line for line in r.stdout.splitlines() if line.startswith("| `deployed` |"))
-    rate = f"{100 * report['success_rate']:.0f}"
-    assert "| reach | sim | sim | continuous | `extraneous.h5`" in row, row
-    assert f"kept by `selection.npz` | 2 | {rate} | 80 ± 9 |" in row, row
-
-
-def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
-    """Every stage on the tiny profile: artifacts, the table, and reuse on rerun."""
-    out = tiny_run
-    for rel in [
-        "data/extraneous.h5",
-        "data/perfect.h5",
-        "data/heldout.h5",
-        "embed/encoder.pt",
-        "temporal/temporal.pt",
-        "embeddings.npz",
-        "embed-c1/encoder.pt",
-        "embeddings-c1.npz",
-        "align/selection.npz",
-        "align/report.json",
-        "align/alignment.png",
-        "policies/eil/best.pt",
-        "policies/bc/best.pt",
-        "policies/oracle/best.pt",
-        "eval/eil/report.json",
-        "eval/bc/report.json",
-        "eval/oracle/report.json",
-        "eval/random/report.json",
-        "results.md",
-        "results.json",
-    ]:
-        assert (out / rel).exists(), rel
-    table = (out / "results.md").read_text()
-    for row in ("| Random |", "| BC |", "| EIL |", "| Oracle |"):
-        assert row in table
-    results = json.loads((out / "results.json").read_text())
-    assert set(results["methods"]) == {"Random", "BC", "EIL", "Oracle"}
-    assert all("final_success_rate" in m for m in results["methods"].values())  # Reach
-    assert "success at the end (%)" in table
-    assert not (out / "temporal-c1").exists()  # its second encoder has no temporal head
-    # the tiny profile's two encoders with each of its two sets of UVA options, scored
-    # without labels, the best pair kept
-    report = json.loads((out / "align/report.json").read_text())
-    tried = report["candidates"]
-    assert [(c["encoder"], c["options"]["normalize"]) for c in tried] == [
-        (0, "none"),
-        (0, "demo"),
-        (1, "none"),
-        (1, "demo"),
-    ]
-    best = max(tried, key=lambda c: c["score"] + c["agreement"])  # the first of equal ones
-    assert report["options"] == best["options"] and "metrics" in best, tried
-    assert report["encoder_candidate"] == best["encoder"]
-    suffix = "-c1" if best["encoder"] else ""
-    assert report["embeddings"] == str(out / f"embeddings{suffix}.npz")
-    # EIL trained on what UVA kept, BC on everything
-    eil = json.loads((out / "policies/eil/metrics.json").read_text())["train_frames"]
-    bc = json.loads((out / "policies/bc/metrics.json").read_text())["train_frames"]
-    assert eil <= bc
-    _check_results_page(out, tmp_path, eil_cli, results)
-    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--out", out)
-    assert r.returncode == 0 and r.stdout.count("reusing") >= 10
-    r = eil_cli("run", "--task", "push", "--profile", "tiny", "--out", out)
-    assert r.returncode == 2 and "another task or profile" in r.stderr
-    # a rerun that adds the TCN row trains its encoder, selection and policy, reusing the rest
-    methods = "random,bc,eil,oracle,tcn"
-    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", methods, "--out", out)
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert "[embed-tcn train] done" in r.stdout and "[train eil] reusing" in r.stdout
-    assert json.loads((out / "embed-tcn" / "config.json").read_text())["loss"] == "tcn"
-    tcn = json.loads((out / "policies/tcn/config.json").read_text())
-    assert tcn["selection"].endswith("align-tcn/selection.npz"), tcn
-    results = json.loads((out / "results.json").read_text())
-    assert set(results["methods"]) == {"Random", "BC", "EIL", "Oracle", "TCN"}
-    assert "| TCN |" in (out / "results.md").read_text()
-    # and the RL and RIL-Co rows: SB3 in the sim, evaluated as the others
-    more = f"{methods},rl,rilco"
-    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", more, "--out", out)
-    assert r.returncode == 0, r.stderr[-2000:]
-    for name in ("rl", "rilco"):
-        assert f"[train {name}] done" in r.stdout and f"[eval {name}] done" in r.stdout, r.stdout
-        assert (out / f"policies/{name}/returns.png").is_file()
-    results = json.loads((out / "results.json").read_text())
-    assert {"RL", "RIL-Co"} <= set(results["methods"])
-    assert "| RL |" in (out / "results.md").read_text()
-    # the results page shows how their returns went over training
-    r = eil_cli("results", out, "--out", tmp_path / "page.md")
-    page = (tmp_path / "page.md").read_text()
-    for name in ("rl", "rilco"):
-        assert f"![{name}: episode returns over training](" in page, page
-    r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", "bc,sac", "--out", out)
-    assert r.returncode == 2 and "--methods: unknown 'sac'" in r.stderr, r.stderr
 
 
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs torchrun")
