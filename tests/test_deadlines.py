@@ -196,9 +196,11 @@ def test_motion_deadline_and_call_deadline():
     released = []
     start = time.monotonic()
     with pytest.raises(TimeoutError):
-        call_with_deadline(lambda: time.sleep(0.5) or "late", 0.1, "test", released.append)
-    assert time.monotonic() - start < 0.4
-    time.sleep(0.8)
+        call_with_deadline(lambda: time.sleep(2.0) or "late", 0.1, "test", released.append)
+    assert time.monotonic() - start < 1.5  # at the deadline, not when the call ends
+    wait = time.monotonic() + 10  # a loaded machine may run the late call's thread late
+    while not released and time.monotonic() < wait:
+        time.sleep(0.05)
     assert released == ["late"]  # a result that came after the deadline is released
     assert call_with_deadline(lambda: 3, 1.0, "test") == 3
     with pytest.raises(ZeroDivisionError):
