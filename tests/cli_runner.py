@@ -36,6 +36,36 @@ def writing_into(pid: int, folder: Path) -> bool:
     return False
 
 
+def children(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split()]
+
+
+def _proc_text(pid: int, name: str) -> str:
+    """/proc/PID/NAME; empty when the process has exited since it was listed."""
+    try:
+        return Path(f"/proc/{pid}/{name}").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return ""
+
+
+def started_workers(pid: int) -> list[int]:
+    """The collection workers of ``pid`` that have run their initializer: they ignore SIGINT,
+    which the initializer sets after tying the worker to its parent's life. Before that a
+    signal to the group, or the parent's death, finds a worker not yet ready for it."""
+    ready = []
+    for child in children(pid):
+        if "spawn_main" not in _proc_text(child, "cmdline"):
+            continue
+        status = _proc_text(child, "status")
+        ignored = next(
+            (ln.split()[1] for ln in status.splitlines() if ln.startswith("SigIgn:")), "0"
+        )
+        if int(ignored, 16) & (1 << (signal.SIGINT - 1)):
+            ready.append(child)
+    return ready
+
+
 def run_in_process(monkeypatch, capsys, *args, cwd=None) -> SimpleNamespace:
     """``eil ARGS`` run in this process as the console script runs it (no interpreter start,
     no torch import: seconds cheaper than ``run_eil``); ``returncode``, ``stdout``,

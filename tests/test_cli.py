@@ -7,7 +7,7 @@ import weakref
 
 import h5py
 import pytest
-from cli_runner import EIL, run_eil, writing_into
+from cli_runner import EIL, run_eil, started_workers, writing_into
 
 
 def test_collect_info_video(tmp_path):
@@ -87,7 +87,9 @@ def test_ctrl_c_leaves_nothing_behind(tmp_path):
         preexec_fn=_terminal_like,
     )
     deadline = time.time() + 120
-    while time.time() < deadline and not writing_into(proc.pid, tmp_path):
+    while time.time() < deadline and not (
+        writing_into(proc.pid, tmp_path) and len(started_workers(proc.pid)) >= 2
+    ):
         assert proc.poll() is None, proc.communicate()[1]
         time.sleep(0.2)
     time.sleep(2.0)  # a few episodes into the (anonymous) output file

@@ -79,10 +79,10 @@ def test_ctrl_c_at_any_moment_of_a_write(tmp_path):
                          extraneous=np.zeros(40, bool))
         stopped = 0
         for i in range(300):
-            signal.setitimer(signal.ITIMER_REAL, 0.001 + (i % 50) * 0.0007)
-            try:
+            try:  # writes until the alarm stops it, however fast this machine writes
+                signal.setitimer(signal.ITIMER_REAL, 0.001 + (i % 50) * 0.0007)
                 with DatasetWriter({str(tmp_path / "d.h5")!r}, {{}}) as w:
-                    for _ in range(30):
+                    while True:
                         w.add(ep)
             except KeyboardInterrupt:
                 stopped += 1
@@ -94,7 +94,7 @@ def test_ctrl_c_at_any_moment_of_a_write(tmp_path):
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "Exception ignored" not in r.stderr, r.stderr[-2000:]
-    assert int(r.stdout.split()[-1]) > 250  # the writes were interrupted, not finished first
+    assert int(r.stdout.split()[-1]) == 300
     assert list(tmp_path.iterdir()) == []
 
 

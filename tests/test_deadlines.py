@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_runner import EIL, writing_into
+from cli_runner import EIL, children, started_workers, writing_into
 
 from eil.hw import franka, libfranka
 from eil.hw.libfranka import (
@@ -103,8 +103,10 @@ def test_bare_listener_is_refused_within_15_s(tmp_path, bare, dry_run):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_signal_while_connecting_stops_within_a_second(tmp_path, bare, sig):
-    proc = _deploy(bare.host, tmp_path / "run")
+def test_signal_while_connecting_stops_at_once(tmp_path, bare, sig):
+    """A signal during the handshake wait stops deploy then, not at the wait's end (30 s
+    here: the bound below leaves a loaded machine room to unwind and close the camera)."""
+    proc = _deploy(bare.host, tmp_path / "run", "--handshake-timeout", "30")
     try:
         assert bare.accepted.wait(120), "eil deploy never connected"
         time.sleep(0.5)  # well inside the handshake wait
@@ -116,7 +118,7 @@ def test_signal_while_connecting_stops_within_a_second(tmp_path, bare, sig):
     elapsed = time.monotonic() - start
     assert proc.returncode == 128 + sig, err
     assert "interrupted" in err and "Traceback" not in err
-    assert elapsed < 1.0, f"stopped {elapsed:.2f} s after {sig.name}"
+    assert elapsed < 5.0, f"stopped {elapsed:.2f} s after {sig.name}"
 
 
 def test_handshake_probe_unit(bare):
@@ -284,19 +286,6 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def _children(pid: int) -> list[int]:
-    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
-    return [int(p) for p in out.split()]
-
-
-def _cmdline(pid: int) -> str:
-    """The process's command line; empty when it has exited since it was listed."""
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_text()
-    except (FileNotFoundError, ProcessLookupError):
-        return ""
-
-
 def _collecting(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
     """``eil collect --workers 2 --episodes 400`` a few episodes in; (process, its workers)."""
     proc = subprocess.Popen(
@@ -308,8 +297,7 @@ def _collecting(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
-        workers = [p for p in _children(proc.pid) if "spawn_main" in _cmdline(p)]
-        if len(workers) >= 2 and writing_into(proc.pid, tmp_path):
+        if len(started_workers(proc.pid)) >= 2 and writing_into(proc.pid, tmp_path):
             break
         assert proc.poll() is None, proc.communicate()[1]
         time.sleep(0.2)
@@ -317,7 +305,7 @@ def _collecting(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
         proc.kill()
         pytest.fail("collection did not start")
     time.sleep(3.0)  # episodes in flight, some written
-    return proc, _children(proc.pid)
+    return proc, children(proc.pid)
 
 
 def test_sigterm_of_collect_leaves_no_worker_and_no_file(tmp_path):

@@ -42,6 +42,7 @@ def _cfg(path, **kw):
 @pytest.mark.parametrize("inputs", ["image", "image-action", "image-action-state"])
 @pytest.mark.parametrize("space", ["continuous", "discrete"])
 def test_gradients_reach_every_branch(inputs, space):
+    torch.manual_seed(0)  # the same weights whichever tests ran before
     cfg = EncoderConfig(inputs=inputs, action_space=space, image_size=32)
     model = Embedder(cfg)
     n = 5

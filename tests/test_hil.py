@@ -37,7 +37,12 @@ class FrankySim:
     """A franky-sim server on its own loopback address."""
 
     def __init__(self):
-        self.host = f"127.0.0.{random.randint(2, 250)}"
+        # a loopback address nothing listens on (another test's server may still run)
+        self.host = next(
+            h
+            for h in (f"127.0.0.{random.randint(2, 250)}" for _ in range(100))
+            if not _listening(h)
+        )
         self.proc = subprocess.Popen(
             [FRANKY_SIM, "-s", "mujoco", "--hostname", self.host],
             stdout=subprocess.DEVNULL,
@@ -237,6 +242,11 @@ def _jsonl(path):
     return [json.loads(line) for line in path.read_text().splitlines()]
 
 
+def _first_attempts(path):
+    """The motions sent.jsonl records, each once (a retry after a reflex is logged again)."""
+    return [m for m in _jsonl(path) if m.get("attempt", 0) == 0]
+
+
 @pytest.mark.parametrize("backend", ["franka", "sim"])
 def test_deploy_random_policy(backend, server, tmp_path):
     r = _deploy_random(backend, server, tmp_path / "run", "--task", "reach", "--max-steps", "8")
@@ -246,7 +256,7 @@ def test_deploy_random_policy(backend, server, tmp_path):
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["steps"] == 8 and "min_distance" in report["metrics"]
     if backend == "franka":
-        sent = (tmp_path / "run" / "sent.jsonl").read_text().splitlines()
+        sent = _first_attempts(tmp_path / "run" / "sent.jsonl")
         assert len(sent) == 9  # homing + 8 steps
 
 
@@ -269,7 +279,7 @@ def test_deploy_trials_from_successive_scene_seeds(backend, server, tmp_path):
     per_trial = [sum(s["episode"] == k for s in steps) for k in range(3)]
     assert per_trial == [t["steps"] for t in trials] and report["steps"] == len(steps)
     if backend == "franka":
-        sent = (tmp_path / "run" / "sent.jsonl").read_text().splitlines()
+        sent = _first_attempts(tmp_path / "run" / "sent.jsonl")
         assert len(sent) == 3 + len(steps)  # a homing before each trial, then its steps
 
 

@@ -39,6 +39,7 @@ def _cfg(path, **kw):
 @pytest.mark.parametrize("space", ["continuous", "discrete"])
 @pytest.mark.parametrize("use_state", [False, True])
 def test_policy_outputs_and_gradients(space, use_state):
+    torch.manual_seed(0)  # the same weights whichever tests ran before
     net = PolicyNet(
         PolicyConfig(backbone="conv", action_space=space, image_size=32, use_state=use_state)
     )
@@ -300,15 +301,15 @@ def test_random_policy_eval(tmp_path, eil_cli):
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs torchrun")
 def test_ddp_two_cpu_processes(data, tmp_path):
     """Both trainers run unchanged under torchrun with 2 CPU processes (gloo)."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    # a free port (--standalone), and gloo on loopback, not on the hostname's address
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "GLOO_SOCKET_IFNAME": "lo"}
     torchrun = [
         sys.executable,
         "-m",
         "torch.distributed.run",
+        "--standalone",
         "--nproc_per_node",
         "2",
-        "--master_port",
-        "29517",
         "-m",
         "eil.cli",
     ]

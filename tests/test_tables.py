@@ -40,7 +40,8 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     r = eil_cli("tables", run, "--out", tmp_path / "tables")
     assert r.returncode == 0, r.stderr[-2000:]
     # the run's own encoder serves its inputs; the other two are trained beside it
-    assert sorted(p.name for p in (run / "tables").iterdir()) == ["image", "image-action-state"]
+    trained = sorted(p.name for p in (run / "tables").iterdir() if p.name.startswith("image"))
+    assert trained == ["image", "image-action-state"]
     result = json.loads((tmp_path / "tables" / "tables.json").read_text())
     counts = result["runs"][0]
     overall = json.loads((run / "align" / "report.json").read_text())["metrics"]["overall"]

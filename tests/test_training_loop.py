@@ -114,10 +114,11 @@ def test_a_stored_config_with_a_removed_option(data, tmp_path):
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs torchrun")
 def test_temporal_head_under_torchrun(data, tmp_path):
     """The temporal head trains data-parallel (2 CPU processes, gloo) through the loop."""
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    # a free port (--standalone), and gloo on loopback, not on the hostname's address
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "GLOO_SOCKET_IFNAME": "lo"}
     cmd = [
-        *(sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2"),
-        *("--master_port", "29519", "-m", "eil.cli", "embed", "temporal"),
+        *(sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2"),
+        *("-m", "eil.cli", "embed", "temporal"),
         *("--encoder", str(data["encoder"]), "--data", str(data["demos"])),
         *("--steps", "3", "--hidden", "4", "--out", str(tmp_path / "t")),
     ]
