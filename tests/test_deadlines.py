@@ -177,7 +177,9 @@ def test_installed_libfranka_speaks_the_probed_version(bare):
         conn.settimeout(10)
         data = b""
         while len(data) < 16:
-            data += conn.recv(16 - len(data))
+            chunk = conn.recv(16 - len(data))
+            assert chunk, f"franky closed the connection after {len(data)} bytes"
+            data += chunk
     finally:
         proc.kill()
         proc.wait(10)

@@ -335,7 +335,7 @@ def test_realsense_through_the_sdk(tmp_path):
 
     path = str(tmp_path / "colour.db3")
     _record(rs, path, frames=10)
-    cam = RealSenseCamera(image_size=16, bag=path, timeout_s=0.5)
+    cam = RealSenseCamera(image_size=16, bag=path, timeout_s=2.0)  # the first frame too
     cam.start()
     frame = cam.read()
     assert frame.shape == (16, 16, 3) and frame.dtype == np.uint8

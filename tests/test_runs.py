@@ -100,7 +100,7 @@ def test_a_second_writer_of_a_run_folder_is_refused(data, tmp_path, eil_cli):
     holder = ctx.Process(target=_hold, args=(out, ready, done))
     holder.start()
     try:
-        assert ready.wait(30)
+        assert ready.wait(120)  # the child imports torch first
         r = eil_cli("train", "--data", data["cont"], "--out", out, "--force", *TRAIN)
         assert r.returncode == 2 and "already being written" in r.stderr, r.stderr
         assert f"pid {holder.pid}" in r.stderr
