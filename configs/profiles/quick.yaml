@@ -95,6 +95,13 @@ spaces:
       use_state: true
       state_velocity: false
 tasks:
+  stir:
+    policy:
+      # the gripper's position as an input: the camera shows the gripper's height poorly, and
+      # the Oracle from 40 perfect demos (seed 0's) without it stops short of the orbit and
+      # circles 2-3 cm off it: 72.7 % without, 100.0 % with (docs/results.md)
+      use_state: true
+      state_velocity: false
   push:
     policy:
       # the gripper's position as an input (the paper's Table 3 has policies with and
