@@ -99,7 +99,9 @@ tasks:
     policy:
       # the gripper's position as an input: the camera shows the gripper's height poorly, and
       # the Oracle from 40 perfect demos (seed 0's) without it stops short of the orbit and
-      # circles 2-3 cm off it: 72.7 % without, 100.0 % with (docs/results.md)
+      # circles 2-3 cm off it: 72.7 % without, 100.0 % with. Reach's does worse with it
+      # (99.3 % without, 92.0 % with, on seed 0's perfect demos), so it is set per task
+      # (docs/results.md)
       use_state: true
       state_velocity: false
   push:
