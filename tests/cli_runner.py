@@ -37,6 +37,7 @@ def writing_into(pid: int, folder: Path) -> bool:
 
 
 def children(pid: int) -> list[int]:
+    """The ids of the processes whose parent is ``pid``."""
     out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
     return [int(p) for p in out.split()]
 
