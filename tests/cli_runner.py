@@ -11,6 +11,11 @@ from pathlib import Path
 from types import SimpleNamespace
 
 EIL = [sys.executable, "-m", "eil.cli"]
+# ``eil`` under torchrun with 2 CPU processes: a free port (--standalone), and gloo on
+# loopback rather than the hostname's address (tests use 127.x only)
+EIL_TORCHRUN = [sys.executable, "-m", "torch.distributed.run", "--standalone"]
+EIL_TORCHRUN += ["--nproc_per_node", "2", "-m", "eil.cli"]
+TORCHRUN_ENV = {"OMP_NUM_THREADS": "1", "GLOO_SOCKET_IFNAME": "lo"}
 
 
 def run_eil(*args, env=None, cwd=None, timeout: float = 600) -> subprocess.CompletedProcess:
@@ -48,6 +53,12 @@ def _proc_text(pid: int, name: str) -> str:
         return Path(f"/proc/{pid}/{name}").read_text()
     except (FileNotFoundError, ProcessLookupError):
         return ""
+
+
+def alive(pid: int) -> bool:
+    """Running (a zombie waiting to be reaped is dead)."""
+    stat = _proc_text(pid, "stat")
+    return bool(stat) and stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
 def started_workers(pid: int) -> list[int]:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_runner import EIL, children, started_workers, writing_into
+from cli_runner import EIL, alive, children, started_workers, writing_into
 
 from eil.hw import franka, libfranka
 from eil.hw.libfranka import (
@@ -279,15 +279,6 @@ def test_probe_passes_franky_sim_and_motions_are_bounded(monkeypatch):
 # ---- collect workers ----------------------------------------------------------------------
 
 
-def _alive(pid: int) -> bool:
-    """Running (a zombie waiting to be reaped is dead)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 def _collecting(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
     """``eil collect --workers 2 --episodes 400`` a few episodes in; (process, its workers)."""
     proc = subprocess.Popen(
@@ -317,9 +308,9 @@ def test_sigterm_of_collect_leaves_no_worker_and_no_file(tmp_path):
     assert proc.returncode == 143, err
     assert "interrupted" in err and "Traceback" not in err
     deadline = time.monotonic() + 5
-    while any(_alive(p) for p in children) and time.monotonic() < deadline:
+    while any(alive(p) for p in children) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not any(_alive(p) for p in children), "a worker outlived its parent"
+    assert not any(alive(p) for p in children), "a worker outlived its parent"
     assert list(tmp_path.iterdir()) == []
 
 
@@ -328,7 +319,7 @@ def test_sigkill_of_collect_takes_its_workers_along(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait(10)
     deadline = time.monotonic() + 5
-    while any(_alive(p) for p in children) and time.monotonic() < deadline:
+    while any(alive(p) for p in children) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not any(_alive(p) for p in children), "a worker outlived its killed parent"
+    assert not any(alive(p) for p in children), "a worker outlived its killed parent"
     assert list(tmp_path.iterdir()) == []  # no hidden temporary file either

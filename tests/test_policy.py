@@ -4,13 +4,14 @@ budget, selections), the agent and its runtimes, `eil eval`, DDP, the move confu
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
+
+from cli_runner import EIL_TORCHRUN, TORCHRUN_ENV  # noqa: E402
 
 from eil import EilError  # noqa: E402
 from eil.policy.agent import PolicyAgent, RandomAgent, check_fits  # noqa: E402
@@ -301,18 +302,7 @@ def test_random_policy_eval(tmp_path, eil_cli):
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs torchrun")
 def test_ddp_two_cpu_processes(data, tmp_path):
     """Both trainers run unchanged under torchrun with 2 CPU processes (gloo)."""
-    # a free port (--standalone), and gloo on loopback, not on the hostname's address
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "GLOO_SOCKET_IFNAME": "lo"}
-    torchrun = [
-        sys.executable,
-        "-m",
-        "torch.distributed.run",
-        "--standalone",
-        "--nproc_per_node",
-        "2",
-        "-m",
-        "eil.cli",
-    ]
+    env, torchrun = {**os.environ, **TORCHRUN_ENV}, EIL_TORCHRUN
     r = subprocess.run(
         [
             *torchrun,

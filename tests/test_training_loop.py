@@ -4,11 +4,12 @@ head's resume and data-parallel runs through it, and stored configs of removed o
 import json
 import os
 import subprocess
-import sys
 
 import pytest
 
 torch = pytest.importorskip("torch")
+
+from cli_runner import EIL_TORCHRUN, TORCHRUN_ENV  # noqa: E402
 
 from eil import EilError  # noqa: E402
 from eil.embed import temporal  # noqa: E402
@@ -114,11 +115,10 @@ def test_a_stored_config_with_a_removed_option(data, tmp_path):
 @pytest.mark.skipif(not hasattr(os, "fork"), reason="needs torchrun")
 def test_temporal_head_under_torchrun(data, tmp_path):
     """The temporal head trains data-parallel (2 CPU processes, gloo) through the loop."""
-    # a free port (--standalone), and gloo on loopback, not on the hostname's address
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "GLOO_SOCKET_IFNAME": "lo"}
+    env = {**os.environ, **TORCHRUN_ENV}
     cmd = [
-        *(sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2"),
-        *("-m", "eil.cli", "embed", "temporal"),
+        *EIL_TORCHRUN,
+        *("embed", "temporal"),
         *("--encoder", str(data["encoder"]), "--data", str(data["demos"])),
         *("--steps", "3", "--hidden", "4", "--out", str(tmp_path / "t")),
     ]
