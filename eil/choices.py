@@ -19,6 +19,10 @@ Runtime = Literal["auto", "onnx", "torch"]  # policy inference
 ChunkUse = Literal["ensemble", "first"]
 ExportFormat = Literal["robomimic", "lerobot"]  # eil export
 Until = Literal["collect", "embed", "align", "policy"]  # where eil run may stop (embed: + temporal)
+# the rows eil run can compare (paper Table 1), in table order; by default all but tcn (which
+# trains a second encoder), rl and rilco (which act in the sim)
+MethodName = Literal["random", "bc", "eil", "oracle", "tcn", "rl", "rilco"]
+DEFAULT_METHODS: tuple[MethodName, ...] = ("random", "bc", "eil", "oracle")
 
 EmbedLoss = Literal["tcc", "tcn"]
 EncoderInputs = Literal["image", "image-action", "image-action-state"]

@@ -163,6 +163,10 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
     assert tcn["selection"].endswith("align-tcn/selection.npz"), tcn
     results = json.loads((out / "results.json").read_text())
     assert set(results["methods"]) == {"Random", "BC", "EIL", "Oracle", "TCN"}
+    # the stages the first run did keep their seconds beside the new ones
+    seconds = results["stage_seconds"]
+    assert {"collect extraneous", "train bc", "embed-tcn train", "train tcn"} <= set(seconds)
+    assert seconds == json.loads((out / "stage_seconds.json").read_text())
     assert "| TCN |" in (out / "results.md").read_text()
     # and the RL and RIL-Co rows: SB3 in the sim, evaluated as the others
     more = f"{methods},rl,rilco"

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import get_args
 
 import typer
 
 from eil import interrupts
-from eil.choices import ActionKind, Device, TaskName, Until
+from eil.choices import DEFAULT_METHODS, ActionKind, Device, MethodName, TaskName, Until
 from eil.cli import app
 
 
@@ -24,7 +25,9 @@ def run_pipeline(
     ),
     until: Until = typer.Option(None, help="stop after this stage (the run stays incomplete)"),
     methods: str = typer.Option(
-        "random,bc,eil,oracle", help="the table's rows, comma-separated: also tcn (a rerun may add)"
+        ",".join(DEFAULT_METHODS),
+        help=f"the table's rows, comma-separated, of {', '.join(get_args(MethodName))} "
+        "(a rerun may add)",
     ),
     train_seeds: int = typer.Option(
         1, min=1, help="policies per method, from successive seeds: mean +- std over them"

@@ -17,6 +17,7 @@
     policies/rl/         the RL baseline (method ``rl``: SB3 in the sim, embedding reward)
     policies/rilco/      the RIL-Co baseline (method ``rilco``: low-level states, the sim)
     results.md, results.json    the table in the paper's format
+    stage_seconds.json   how long each stage took (kept across reruns)
 
 A stage whose outputs exist is reused on a rerun (so an interrupted run continues where it
 stopped); ``force`` starts over. Profiles (``configs/profiles/*.yaml``) size every stage.
@@ -27,11 +28,11 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 from eil import EilError
 from eil.align.choose import candidate_options
-from eil.choices import Until
+from eil.choices import DEFAULT_METHODS, MethodName, Until
 from eil.config import validate
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode, save_embeddings
@@ -75,18 +76,10 @@ def collection_seeds(seed: int, eval_seeds: int) -> dict[str, int]:
     return seeds
 
 
-# the methods eil run can compare (paper Table 1), by name, with their table labels; the
-# default is all but tcn (which trains a second encoder), rl and rilco (which act in the sim)
-METHODS = {
-    "random": "Random",
-    "bc": "BC",
-    "eil": "EIL",
-    "oracle": "Oracle",
-    "tcn": "TCN",
-    "rl": "RL",
-    "rilco": "RIL-Co",
-}
-DEFAULT_METHODS = ("random", "bc", "eil", "oracle")
+# each method's label in the tables
+METHODS = dict(
+    zip(get_args(MethodName), ("Random", "BC", "EIL", "Oracle", "TCN", "RL", "RIL-Co"), strict=True)
+)
 
 
 def check_methods(methods: tuple[str, ...]) -> tuple[str, ...]:
@@ -136,6 +129,20 @@ def _check_same_run(
             f"{out} holds a {task} run of profile {name} with other settings (pipeline.json); "
             "use --force or another --out"
         )
+
+
+TIMINGS = "stage_seconds.json"  # the seconds of each stage done, by its name
+
+
+def _earlier_timings(out: Path) -> dict[str, float]:
+    """The stage seconds a run folder holds from its earlier runs (a run from before
+    stage_seconds.json has them in results.json), so that a rerun which reuses a stage or
+    adds a method keeps them; none when neither file is there."""
+    if (out / TIMINGS).is_file():
+        return dict(read_json(out / TIMINGS))
+    if (out / "results.json").is_file():
+        return dict(read_json(out / "results.json").get("stage_seconds") or {})
+    return {}
 
 
 def _train(cfg, out: Path, force: bool):
@@ -201,7 +208,7 @@ class Pipeline:
         inputs = (*inputs, *(self.given or {}).values())
         self.folder = RunDir(self.out, force=force, resume=again, inputs=inputs)
         self.folder.write_json("pipeline.json", info)
-        self.timings: dict[str, float] = {}
+        self.timings = _earlier_timings(self.out) if again else {}
 
     def path(self, *parts: str) -> Path:
         return self.out.joinpath(*parts)
@@ -326,6 +333,7 @@ class Pipeline:
         t0 = time.perf_counter()
         fn()
         self.timings[name] = time.perf_counter() - t0
+        self.folder.write_json(TIMINGS, self.timings)  # each as it ends: a kill loses none
         self.say(f"[{name}] done in {self.timings[name]:.0f} s")
 
     # ---- stages -------------------------------------------------------------------------
