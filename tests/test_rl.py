@@ -65,6 +65,32 @@ def test_rilco_pseudo_labels_what_the_other_discriminator_calls_not_expert():
     assert float(sigmoid_loss(z) + sigmoid_loss(-z)) == pytest.approx(1.0)  # symmetric
 
 
+def test_rilco_discriminators_tell_demos_from_an_agent_at_the_scale_of_centimetres():
+    """Reach-like pairs: a gripper a few centimetres from its goal, the demos stepping
+    towards it, the agent anywhere. The discriminators see them standardised, and learn the
+    difference under the gradient penalty (on raw centimetres its unit gradient could not
+    part them: the loss stayed at chance, 1.0)."""
+    import torch
+
+    from eil.stages.rilco import CoDiscriminators, RILCoConfig
+
+    rng = np.random.default_rng(0)
+    ee = rng.uniform(-0.05, 0.05, (2000, 3))
+    goal = rng.uniform(-0.05, 0.05, (2000, 3))
+    expert = np.concatenate([ee, goal, np.zeros((2000, 3)), 5 * (goal - ee)], 1)
+    agent = expert.copy()
+    agent[:, 9:] = rng.uniform(-0.5, 0.5, (2000, 3))
+    torch.manual_seed(0)
+    cfg = RILCoConfig(data="demos.h5")  # the shipped knobs
+    co = CoDiscriminators(expert.astype(np.float32), cfg, np.random.default_rng(0))
+    loss = co.update(agent[:1024].astype(np.float32), epochs=cfg.warmup_epochs)
+    held_expert, held_agent = expert[1024:1500], agent[1500:]
+    gap = np.mean([co.reward(p) for p in held_expert.astype(np.float32)]) - np.mean(
+        [co.reward(p) for p in held_agent.astype(np.float32)]
+    )
+    assert loss < 0.9 and gap > 0.2, (loss, gap)
+
+
 def test_rilco_demo_pairs_are_the_recorded_states_and_actions(tmp_path):
     from eil.data.dataset import Dataset
     from eil.stages.collect import collect, make_config

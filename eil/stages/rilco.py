@@ -11,7 +11,10 @@ discriminator scores lowest (below 0, at most a batch of them) as not expert eit
 (l(z) + l(-z) = 1), which the method's robustness rests on; a gradient penalty keeps the
 discriminators smooth. The agent, Stable-Baselines3's PPO (on-policy: each rollout is
 rewarded by the discriminator of its time, then the discriminators learn from it), is
-rewarded -l(g_1(s, a)).
+rewarded -l(g_1(s, a)). As the released code (after pytorch-a2c-ppo-acktr-gail) trains them,
+the discriminators see the pairs standardised (here by the demos' mean and spread: raw
+positions span centimetres, under which the penalty's unit gradient cannot separate
+anything) and make several passes over each rollout, many over the first few.
 
 What we wrote ourselves: the discriminators and their update (a few lines of torch, after
 the paper); SB3 runs the policy and the environment (``eil.sim.env``). The ``imitation``
@@ -44,6 +47,8 @@ from eil.runs import RunDir
 from eil.sim.env import SimEnv
 from eil.stages.rl import finish_state_policy
 
+TITLE = "RIL-Co: discriminator reward"  # of its returns figure
+
 
 class RILCoConfig(Strict):
     """What ``train_rilco`` trains: the task, the demos, the budget and the method's knobs."""
@@ -61,9 +66,14 @@ class RILCoConfig(Strict):
     prior: float = Field(0.5, ge=0, le=1)  # weight of the pseudo-labelled pairs (lambda)
     batch: int = Field(128, ge=2)  # discriminator batch (and pseudo-label budget)
     pool: int = Field(5, ge=1)  # x batch: the other half's pairs a pseudo-label is chosen from
-    grad_penalty: float = Field(10.0, ge=0)
-    lr: float = Field(3e-4, gt=0)
+    # the released code's 10 holds the discriminators near chance on standardised Reach-like
+    # pairs (reward 0.10 apart for demos and a random agent, against 0.32 with 1: tests)
+    grad_penalty: float = Field(1.0, ge=0)
+    lr: float = Field(1e-3, gt=0)  # the released code's
     rollout: int = Field(1024, ge=8)  # PPO's steps per update
+    epochs: int = Field(5, ge=1)  # discriminator passes over each rollout
+    warmup_rollouts: int = Field(10, ge=0)  # the first rollouts, which get warmup_epochs
+    warmup_epochs: int = Field(100, ge=1)
 
 
 def sigmoid_loss(z: torch.Tensor) -> torch.Tensor:
@@ -105,12 +115,20 @@ class CoDiscriminators:
     def __init__(self, pairs: np.ndarray, cfg: RILCoConfig, rng: np.random.Generator):
         if len(pairs) < 4:
             raise EilError(f"RIL-Co needs demos to learn from: {len(pairs)} (state, action) pairs")
+        # the demos' spread, floored where a column barely varies (the zeros of a task
+        # without an object, or the goal's height)
+        self.mean = torch.from_numpy(pairs.mean(0))
+        self.scale = torch.from_numpy(np.maximum(pairs.std(0), 1e-2))
+        pairs = self._standard(torch.from_numpy(pairs)).numpy()
         order = rng.permutation(len(pairs))
         half = len(pairs) // 2
         self.halves = [torch.from_numpy(pairs[order[:half]]), torch.from_numpy(pairs[order[half:]])]
         self.nets = [discriminator(pairs.shape[1]) for _ in range(2)]
         self.opts = [torch.optim.Adam(n.parameters(), lr=cfg.lr) for n in self.nets]
         self.cfg, self.rng = cfg, rng
+
+    def _standard(self, pairs: torch.Tensor) -> torch.Tensor:
+        return (pairs - self.mean) / self.scale
 
     def _sample(self, pool: torch.Tensor, n: int) -> torch.Tensor:
         return pool[torch.from_numpy(self.rng.integers(len(pool), size=n))]
@@ -128,23 +146,28 @@ class CoDiscriminators:
             loss_agent = (1 - cfg.prior) * loss_agent + cfg.prior * sigmoid_loss(-net(low))
         return loss_expert + loss_agent + cfg.grad_penalty * _grad_penalty(net, expert, agent)
 
-    def update(self, agent_pairs: np.ndarray) -> float:
-        """One pass over the agent's pairs of a rollout, in batches; the mean loss."""
-        agent_pairs = torch.from_numpy(agent_pairs)
+    def update(self, agent_pairs: np.ndarray, epochs: int = 1) -> float:
+        """``epochs`` passes over the agent's pairs of a rollout, in shuffled batches; the
+        mean loss."""
+        agent_pairs = self._standard(torch.from_numpy(agent_pairs))
         losses = []
-        for start in range(0, len(agent_pairs) - 1, self.cfg.batch):
-            batch = agent_pairs[start : start + self.cfg.batch]
-            for i in range(2):
-                loss = self.loss(i, batch)
-                self.opts[i].zero_grad()
-                loss.backward()
-                self.opts[i].step()
-                losses.append(float(loss.detach()))
+        for _ in range(epochs):
+            order = torch.from_numpy(self.rng.permutation(len(agent_pairs)))
+            for start in range(0, len(agent_pairs) - 1, self.cfg.batch):
+                batch = agent_pairs[order[start : start + self.cfg.batch]]
+                for i in range(2):
+                    loss = self.loss(i, batch)
+                    self.opts[i].zero_grad()
+                    loss.backward()
+                    self.opts[i].step()
+                    losses.append(float(loss.detach()))
         return float(np.mean(losses)) if losses else 0.0
 
     @torch.no_grad()
     def reward(self, pair: np.ndarray) -> float:
-        return -float(sigmoid_loss(self.nets[0](torch.from_numpy(pair[None]))))
+        """-l(g_1(s, a)) of one (state, action) pair."""
+        pair = self._standard(torch.from_numpy(pair[None]))
+        return -float(sigmoid_loss(self.nets[0](pair)))
 
 
 @torch.no_grad()
@@ -170,6 +193,7 @@ class _Adversarial(BaseCallback):
     def __init__(self, co: CoDiscriminators, kind: str, progress, losses: list):
         super().__init__()
         self.co, self.kind, self.progress, self.losses = co, kind, progress, losses
+        self.rollouts = 0
 
     def _on_step(self) -> bool:
         interrupts.raise_if_interrupted()
@@ -184,7 +208,11 @@ class _Adversarial(BaseCallback):
         if self.kind == "continuous":  # SB3 keeps the sampled actions; the env took them clipped
             actions = np.clip(actions, -1.0, 1.0)
         actions = encode_actions(actions, self.kind)
-        self.losses.append(self.co.update(np.concatenate([states, actions], 1).astype(np.float32)))
+        cfg = self.co.cfg
+        epochs = cfg.warmup_epochs if self.rollouts < cfg.warmup_rollouts else cfg.epochs
+        pairs = np.concatenate([states, actions], 1).astype(np.float32)
+        self.losses.append(self.co.update(pairs, epochs))
+        self.rollouts += 1
 
 
 def train_rilco(
@@ -220,5 +248,4 @@ def train_rilco(
             env.close()
         metrics = {"seconds": time.perf_counter() - t0, "discriminator_loss": losses}
         info = {"algo": "ppo", "method": "rilco", "demos": str(cfg.data)}
-        title = "RIL-Co: discriminator reward"
-        return finish_state_policy(run, cfg, model, env, info, metrics, title)
+        return finish_state_policy(run, cfg, model, env, info, metrics, TITLE)
