@@ -185,3 +185,17 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
         assert f"![{name}: episode returns over training](" in page, page
     r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", "bc,sac", "--out", out)
     assert r.returncode == 2 and "--methods: unknown 'sac'" in r.stderr, r.stderr
+    # a second training seed of each: their returns in one figure a method, on the page
+    # in place of each policy's own
+    two = ("--methods", "rl,rilco", "--train-seeds", "2")
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", *two, "--out", out)
+    assert r.returncode == 0 and "[train rl-s1] done" in r.stdout, r.stderr[-2000:]
+    r = eil_cli("results", out, "--out", tmp_path / "page.md")
+    page = (tmp_path / "page.md").read_text()
+    for name in ("rl", "rilco"):
+        assert (out / f"policies/returns-{name}.png").is_file()
+        assert f"![{name}: episode returns over training, each seed](" in page, page
+        assert (
+            f"![{name}-s1: episode" not in page
+            and f"![{name}: episode returns over training](" not in page
+        )

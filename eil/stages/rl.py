@@ -34,6 +34,8 @@ from eil.robots import Observation
 from eil.runs import RunDir
 from eil.sim.env import SimEnv
 
+TITLE = "RL: embedding reward"  # of its returns figure
+
 
 class RLConfig(Strict):
     """What ``train_rl`` trains: the task, the encoder and demos of the reward, the budget."""
@@ -113,8 +115,7 @@ def train_rl(
             "encoder": str(cfg.encoder),
             "goal_demos": str(cfg.data),
         }
-        title = "RL: embedding reward"
-        return finish_state_policy(run, cfg, model, env, info, {"seconds": seconds}, title)
+        return finish_state_policy(run, cfg, model, env, info, {"seconds": seconds}, TITLE)
 
 
 def finish_state_policy(run: RunDir, cfg, model, env, info: dict, metrics: dict, title: str):
@@ -131,25 +132,30 @@ def finish_state_policy(run: RunDir, cfg, model, env, info: dict, metrics: dict,
         "image_size": cfg.image_size,
         **info,
     }
-    metrics = {"env_steps": cfg.steps, **metrics, "episode_returns": returns}
+    length = math.ceil(cfg.length_factor * task_cfg.episode_steps)
+    metrics = {"env_steps": cfg.steps, **metrics, "episode_steps": length}
+    metrics["episode_returns"] = returns
     run.write_json("config.json", cfg.model_dump())
     run.write_json("metrics.json", metrics)
     run.write_json(STATE_POLICY, info)
-    length = math.ceil(cfg.length_factor * task_cfg.episode_steps)
-    plot_returns(returns, length, run.file("returns.png"), title)
+    plot_returns({"": returns}, length, run.file("returns.png"), title)
     run.mark_complete()
     return metrics
 
 
-def plot_returns(returns: list[float], length: int, out: Path, title: str) -> None:
-    """Each episode's return against the environment steps taken by its end."""
+def plot_returns(curves: dict[str, list[float]], length: int, out: Path, title: str) -> None:
+    """Each episode's return against the environment steps taken by its end, one line per
+    curve (a legend of their names when there are several: a method's training seeds)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(5, 3.2))
-    ax.plot(np.arange(1, len(returns) + 1) * length, returns, lw=0.8)
+    for name, returns in curves.items():
+        ax.plot(np.arange(1, len(returns) + 1) * length, returns, lw=0.8, label=name)
+    if len(curves) > 1:
+        ax.legend(fontsize=8)
     ax.set(xlabel="environment step", ylabel="episode return", title=title)
     fig.tight_layout()
     fig.savefig(out, dpi=100)

@@ -16,6 +16,8 @@
     policies/{eil,bc,oracle,tcn}/   policy runs       eval/{...,random}/  reports
     policies/rl/         the RL baseline (method ``rl``: SB3 in the sim, embedding reward)
     policies/rilco/      the RIL-Co baseline (method ``rilco``: low-level states, the sim)
+    policies/NAME-s1/, returns-rl.png, ...   further training seeds (--train-seeds), and the
+                         returns of each seed of rl and rilco in one figure
     results.md, results.json    the table in the paper's format
     stage_seconds.json   how long each stage took (kept across reruns)
 
@@ -56,8 +58,10 @@ from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.stages.given import DATA_FILES, check_given, copy_dataset, expected_attrs
 from eil.stages.layout import chosen_encoder, encoder_suffix, policy_name
 from eil.stages.profile import Profile, stored_profile
+from eil.stages.rilco import TITLE as RILCO_TITLE
 from eil.stages.rilco import RILCoConfig, train_rilco
-from eil.stages.rl import RLConfig, train_rl
+from eil.stages.rl import TITLE as RL_TITLE
+from eil.stages.rl import RLConfig, plot_returns, train_rl
 
 SEED_STRIDE = 3000  # run seed S collects from S * 3000 + (0, 1000, 2000)
 
@@ -430,7 +434,21 @@ class Pipeline:
     def evaluate(self) -> None:
         self._each("eval", "eval", self._evaluated(), self._eval_config, evaluate_policy)
 
+    def _returns_figures(self) -> None:
+        """With several training seeds, one figure of each acting method's episode returns,
+        a line a seed (policies/returns-rl.png, ...), beside each policy's own."""
+        titles = {"rl": RL_TITLE, "rilco": RILCO_TITLE}
+        for method in (m for m in titles if m in self.methods and self.train_seeds > 1):
+            metrics = [
+                read_json(self.path("policies", policy_name(method, k), "metrics.json"))
+                for k in range(self.train_seeds)
+            ]
+            curves = {f"seed {k}": m["episode_returns"] for k, m in enumerate(metrics)}
+            out = self.path("policies", f"returns-{method}.png")
+            plot_returns(curves, metrics[0]["episode_steps"], out, titles[method])
+
     def results(self) -> dict:
+        self._returns_figures()
         seeds = {m: 1 if m == "random" else self.train_seeds for m in self.methods}
         reports = {
             METHODS[m]: over_training_seeds(
