@@ -22,7 +22,8 @@ def _acting_differences(profile: Profile, methods) -> list[str]:
         out.append(
             f"RIL-Co: SB3's PPO for {profile.rilco.steps} environment steps, rewarded by "
             "co-pseudo-labelled discriminators on low-level states and actions (RIL-Co's own "
-            "code trains ACKTR; the paper gives no budget)"
+            "code trains ACKTR for 20 million steps; the paper gives no budget), their "
+            f"gradient penalty of weight {profile.rilco.grad_penalty:g} (the released code's: 10)"
         )
     return out
 
