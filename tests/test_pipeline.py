@@ -2,6 +2,7 @@
 page and README block, every method."""
 
 import json
+import shutil
 
 import pytest
 
@@ -186,14 +187,15 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
     r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", "bc,sac", "--out", out)
     assert r.returncode == 2 and "--methods: unknown 'sac'" in r.stderr, r.stderr
     # a second training seed of each: their returns in one figure a method, on the page
-    # in place of each policy's own
+    # in place of each policy's own (on a copy: other tests read the run as it was)
     two = ("--methods", "rl,rilco", "--train-seeds", "2")
-    r = eil_cli("run", "--task", "reach", "--profile", "tiny", *two, "--out", out)
+    copy = shutil.copytree(out, tmp_path / "two-seeds")
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", *two, "--out", copy)
     assert r.returncode == 0 and "[train rl-s1] done" in r.stdout, r.stderr[-2000:]
-    r = eil_cli("results", out, "--out", tmp_path / "page.md")
+    r = eil_cli("results", copy, "--out", tmp_path / "page.md")
     page = (tmp_path / "page.md").read_text()
     for name in ("rl", "rilco"):
-        assert (out / f"policies/returns-{name}.png").is_file()
+        assert (copy / f"policies/returns-{name}.png").is_file()
         assert f"![{name}: episode returns over training, each seed](" in page, page
         assert (
             f"![{name}-s1: episode" not in page

@@ -79,12 +79,12 @@ def _pictures(folder: Path, page_dir: Path | None) -> str:
     alignment = folder / "align" / "alignment.png"
     out = _figure(alignment, "UVA alignment, extraneous frames shaded", page_dir)
     policies = folder / "policies"
-    seeds = {png.stem.removeprefix("returns-") for png in policies.glob("returns-*.png")}
+    together = {png.stem.removeprefix("returns-") for png in policies.glob("returns-*.png")}
     for png in sorted(policies.glob("returns-*.png")):  # a method's training seeds together
         method = png.stem.removeprefix("returns-")
         out += _figure(png, f"{method}: episode returns over training, each seed", page_dir)
     for png in sorted(policies.glob("*/returns.png")):
-        if png.parent.name.partition("-s")[0] not in seeds:
+        if png.parent.name.partition("-s")[0] not in together:
             out += _figure(png, f"{png.parent.name}: episode returns over training", page_dir)
     return out
 

@@ -27,6 +27,7 @@ stopped); ``force`` starts over. Profiles (``configs/profiles/*.yaml``) size eve
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -35,7 +36,7 @@ from typing import Any, get_args
 from eil import EilError
 from eil.align.choose import candidate_options
 from eil.choices import DEFAULT_METHODS, MethodName, Until
-from eil.config import validate
+from eil.config import load_task_config, validate
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode, save_embeddings
 from eil.embed.temporal import TemporalConfig, train_temporal
@@ -444,8 +445,12 @@ class Pipeline:
                 for k in range(self.train_seeds)
             ]
             curves = {f"seed {k}": m["episode_returns"] for k, m in enumerate(metrics)}
+            length = math.ceil(
+                self._policy_config(method).length_factor
+                * load_task_config(self.task).episode_steps
+            )
             out = self.path("policies", f"returns-{method}.png")
-            plot_returns(curves, metrics[0]["episode_steps"], out, titles[method])
+            plot_returns(curves, length, out, titles[method])
 
     def results(self) -> dict:
         self._returns_figures()
