@@ -77,8 +77,10 @@ rl:
   steps: 20000
 rilco:
   # environment steps of RIL-Co (eil run --methods ...,rilco; SB3's PPO with the
-  # co-pseudo-labelled discriminators' reward), as many as RL's
-  steps: 20000
+  # co-pseudo-labelled discriminators' reward): with no images to embed they are cheap
+  # (6.4 minutes here), and PPO needs them: on seed 0's Reach demos 5.3 % after 20 000,
+  # 68.7 % after 100 000 (docs/results.md)
+  steps: 100000
 eval:
   episodes: 50
   seeds: 3
