@@ -88,6 +88,11 @@ class TaskConfig(Strict):
     # symmetric in y, no turning sense), so a policy may train on mirrored frames too
     mirror_symmetric: bool = False
 
+    def episode_length(self, factor: float) -> int:
+        """The steps of an episode ``factor`` times the task's (evaluation and the baselines
+        that act in the sim run theirs this long)."""
+        return math.ceil(factor * self.episode_steps)
+
 
 class GoalTaskConfig(TaskConfig):
     """A task whose success is a distance to a goal under ``success_threshold_m`` (Reach,

@@ -4,7 +4,6 @@ seeds (Stir: orbit deviation and success), JSON and a markdown table, rollout vi
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -77,7 +76,7 @@ def evaluate(
 
 
 def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) -> dict:
-    steps = math.ceil(cfg.length_factor * task_cfg.episode_steps)
+    steps = task_cfg.episode_length(cfg.length_factor)
     per_seed: list[list[dict]] = []
     latencies = []
     trace = TaskTrace(robot.task)  # no render: cheap to record at every step

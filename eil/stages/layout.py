@@ -32,3 +32,9 @@ def policy_name(method: str, k: int) -> str:
     """The folder name of ``method``'s policy from its k-th training seed (k = 0: the
     method's own name, as a run of one seed has it)."""
     return method if k == 0 else f"{method}-s{k}"
+
+
+def split_policy_name(name: str) -> tuple[str, int]:
+    """``policy_name``'s inverse: the method and the training seed of a policy folder."""
+    method, _, k = name.partition("-s")
+    return method, int(k or 0)

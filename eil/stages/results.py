@@ -28,6 +28,7 @@ from eil.stages.alignment_results import (
     run_info,
 )
 from eil.stages.differences import differences, encoder_differences
+from eil.stages.layout import split_policy_name
 from eil.stages.paper import (
     PAPER_MIN_DISTANCE,
     PAPER_SUCCESS,
@@ -84,7 +85,7 @@ def _pictures(folder: Path, page_dir: Path | None) -> str:
         method = png.stem.removeprefix("returns-")
         out += _figure(png, f"{method}: episode returns over training, each seed", page_dir)
     for png in sorted(policies.glob("*/returns.png")):
-        if png.parent.name.partition("-s")[0] not in together:
+        if split_policy_name(png.parent.name)[0] not in together:
             out += _figure(png, f"{png.parent.name}: episode returns over training", page_dir)
     return out
 

@@ -25,7 +25,6 @@ Push cube's privileged trace); a policy sees that low-level state, never images.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -221,7 +220,7 @@ def train_rilco(
     """Train RIL-Co into the run folder ``out`` (model.zip, state_policy.json, metrics.json
     with the episode returns and discriminator losses, returns.png)."""
     task_cfg = load_task_config(cfg.task)
-    max_steps = math.ceil(cfg.length_factor * task_cfg.episode_steps)
+    max_steps = task_cfg.episode_length(cfg.length_factor)
     torch.manual_seed(cfg.seed)
     with RunDir(out, force=force, inputs=(cfg.data,)) as run:
         co = CoDiscriminators(

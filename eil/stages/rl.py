@@ -14,7 +14,6 @@ seed produces.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -94,7 +93,7 @@ def train_rl(
     """Train the RL baseline into the run folder ``out``: model.zip, state_policy.json (what
     ``eil eval`` runs it by), metrics.json with the episode returns, returns.png."""
     task_cfg = load_task_config(cfg.task)
-    max_steps = math.ceil(cfg.length_factor * task_cfg.episode_steps)
+    max_steps = task_cfg.episode_length(cfg.length_factor)
     with RunDir(out, force=force, inputs=(cfg.encoder, cfg.data)) as run:
         goal = goal_embedding(encode(cfg.encoder, cfg.data))
         reward = EmbeddingReward(FrameEncoder(cfg.encoder, cfg.data), goal)
@@ -132,7 +131,7 @@ def finish_state_policy(run: RunDir, cfg, model, env, info: dict, metrics: dict,
         "image_size": cfg.image_size,
         **info,
     }
-    length = math.ceil(cfg.length_factor * task_cfg.episode_steps)
+    length = task_cfg.episode_length(cfg.length_factor)
     metrics = {"env_steps": cfg.steps, **metrics, "episode_steps": length}
     metrics["episode_returns"] = returns
     run.write_json("config.json", cfg.model_dump())

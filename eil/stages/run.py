@@ -27,7 +27,6 @@ stopped); ``force`` starts over. Profiles (``configs/profiles/*.yaml``) size eve
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -57,7 +56,7 @@ from eil.stages.evaluate import (
 )
 from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.stages.given import DATA_FILES, check_given, copy_dataset, expected_attrs
-from eil.stages.layout import chosen_encoder, encoder_suffix, policy_name
+from eil.stages.layout import chosen_encoder, encoder_suffix, policy_name, split_policy_name
 from eil.stages.profile import Profile, stored_profile
 from eil.stages.rilco import TITLE as RILCO_TITLE
 from eil.stages.rilco import RILCoConfig, train_rilco
@@ -268,7 +267,7 @@ class Pipeline:
         )
 
     def _policy_config(self, name: str):
-        method, k = name.partition("-s")[0], int(name.partition("-s")[2] or 0)
+        method, k = split_policy_name(name)
         if method == "rl":
             return self._rl_config(k)
         if method == "rilco":
@@ -445,10 +444,8 @@ class Pipeline:
                 for k in range(self.train_seeds)
             ]
             curves = {f"seed {k}": m["episode_returns"] for k, m in enumerate(metrics)}
-            length = math.ceil(
-                self._policy_config(method).length_factor
-                * load_task_config(self.task).episode_steps
-            )
+            task = load_task_config(self.task)
+            length = task.episode_length(self._policy_config(method).length_factor)
             out = self.path("policies", f"returns-{method}.png")
             plot_returns(curves, length, out, titles[method])
 
