@@ -6,6 +6,8 @@ import shutil
 
 import pytest
 
+from eil.config import CONFIG_DIR
+
 
 @pytest.mark.parametrize(
     "stage, settings, message",
@@ -186,6 +188,14 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
         assert f"![{name}: episode returns over training](" in page, page
     r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", "bc,sac", "--out", out)
     assert r.returncode == 2 and "--methods: unknown 'sac'" in r.stderr, r.stderr
+    # settings changed since: refused where their outputs are, before anything is touched
+    rilco = "steps: 64  # environment steps (method rilco)"
+    longer = (CONFIG_DIR / "profiles/tiny.yaml").read_text().replace(rilco, "steps: 128")
+    (tmp_path / "tiny.yaml").write_text(longer)
+    r = eil_cli("run", "--task", "reach", "--profile", tmp_path / "tiny.yaml", "--out", out)
+    assert r.returncode == 2, r.stdout[-2000:]
+    assert "policies/rilco was made with other rilco settings" in r.stderr, r.stderr
+    assert "rilco.steps 64 -> 128" in r.stderr, r.stderr
     # a second training seed of each: their returns in one figure a method, on the page
     # in place of each policy's own (on a copy: other tests read the run as it was)
     two = ("--methods", "rl,rilco", "--train-seeds", "2")

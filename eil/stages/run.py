@@ -22,7 +22,8 @@
     stage_seconds.json   how long each stage took (kept across reruns)
 
 A stage whose outputs exist is reused on a rerun (so an interrupted run continues where it
-stopped); ``force`` starts over. Profiles (``configs/profiles/*.yaml``) size every stage.
+stopped), unless settings that shaped it changed since (eil/stages/rerun.py); ``force``
+starts over. Profiles (``configs/profiles/*.yaml``) size every stage.
 """
 
 from __future__ import annotations
@@ -57,7 +58,8 @@ from eil.stages.evaluate import (
 from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.stages.given import DATA_FILES, check_given, copy_dataset, expected_attrs
 from eil.stages.layout import chosen_encoder, encoder_suffix, policy_name, split_policy_name
-from eil.stages.profile import Profile, stored_profile
+from eil.stages.profile import Profile
+from eil.stages.rerun import TIMINGS, check_same_run, earlier_timings
 from eil.stages.rilco import TITLE as RILCO_TITLE
 from eil.stages.rilco import RILCoConfig, train_rilco
 from eil.stages.rl import TITLE as RL_TITLE
@@ -101,52 +103,6 @@ def _done(output: Path) -> bool:
     """A stage's file output exists (files are written atomically), or its run folder is
     complete (a stage killed halfway is done again)."""
     return output.exists() if output.suffix else is_complete(output)
-
-
-def _check_same_run(
-    previous: dict, task: str, profile: Profile, out: Path, seed: int, data: str | None
-) -> None:
-    """A rerun continues only the run it was: the same task, settings (compared as
-    validated profiles, so how they were written down does not matter) and demos."""
-    name = (previous.get("profile") or {}).get("name")
-    if previous.get("task") != task or name != profile.name:
-        raise EilError(
-            f"{out} holds a run of another task or profile ({previous.get('task')}, {name}); "
-            "use --force or another --out"
-        )
-    if previous.get("seed", 0) != seed:
-        raise EilError(
-            f"{out} holds a run of seed {previous.get('seed', 0)}, not {seed} (pipeline.json); "
-            "use --force or another --out"
-        )
-    if previous.get("data") != data:
-        raise EilError(
-            f"{out} holds a run of the demos of {previous.get('data') or 'its own collection'}, "
-            f"not {data or 'its own collection'} (pipeline.json); use --force or another --out"
-        )
-    try:
-        same = stored_profile(previous.get("profile") or {}, str(out)) == profile
-    except EilError:
-        same = False  # settings this version no longer has
-    if not same:
-        raise EilError(
-            f"{out} holds a {task} run of profile {name} with other settings (pipeline.json); "
-            "use --force or another --out"
-        )
-
-
-TIMINGS = "stage_seconds.json"  # the seconds of each stage done, by its name
-
-
-def _earlier_timings(out: Path) -> dict[str, float]:
-    """The stage seconds a run folder holds from its earlier runs (a run from before
-    stage_seconds.json has them in results.json), so that a rerun which reuses a stage or
-    adds a method keeps them; none when neither file is there."""
-    if (out / TIMINGS).is_file():
-        return dict(read_json(out / TIMINGS))
-    if (out / "results.json").is_file():
-        return dict(read_json(out / "results.json").get("stage_seconds") or {})
-    return {}
 
 
 def _train(cfg, out: Path, force: bool):
@@ -208,11 +164,14 @@ class Pipeline:
                     f"{self.out} already exists and holds no eil run (no pipeline.json); "
                     "choose another --out"
                 )
-            _check_same_run(read_json(marker), task, profile, self.out, seed, info["data"])
+            changed = check_same_run(read_json(marker), task, profile, self.out, seed, info["data"])
+            if changed:
+                said = ", ".join(changed)
+                self.say(f"[run] settings changed since this run, none used yet: {said}")
         inputs = (*inputs, *(self.given or {}).values())
         self.folder = RunDir(self.out, force=force, resume=again, inputs=inputs)
         self.folder.write_json("pipeline.json", info)
-        self.timings = _earlier_timings(self.out) if again else {}
+        self.timings = earlier_timings(self.out) if again else {}
 
     def path(self, *parts: str) -> Path:
         return self.out.joinpath(*parts)
