@@ -9,7 +9,7 @@ from eil.data.dataset import Dataset
 from eil.stages.alignment_results import encoder_recipe
 from eil.stages.paper import INPUTS
 from eil.stages.profile import Profile
-from eil.stages.tables import paper_count
+from eil.stages.tables import paper_count, row_labels
 
 
 def test_paper_count_counts_every_reference_frames_match():
@@ -33,6 +33,15 @@ def test_encoder_recipe_names_the_action_length_only_where_there_is_one():
     assert encoder_recipe(Profile(name="x").with_action_space("discrete")) == "ψ_I,A, TCC"
     unit = Profile(name="x", embed={"action_norm": "unit", "lr": 3e-4})
     assert encoder_recipe(unit) == "ψ_I,A, TCC, lr 0.0003"
+
+
+def test_runs_of_one_task_are_told_apart_by_their_folder():
+    runs = [
+        {"task": "stir", "run": "/a/stir-pure"},
+        {"task": "stir", "run": "/b/stir-quick"},
+        {"task": "reach", "run": "/c/reach-pure"},
+    ]
+    assert row_labels(runs) == ["stir (`stir-pure`)", "stir (`stir-quick`)", "reach"]
 
 
 def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):

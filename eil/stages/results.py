@@ -38,7 +38,7 @@ from eil.stages.paper import (
 )
 from eil.stages.policy_results import deployments_table, evaluations_table, is_deploy_folder
 from eil.stages.profile import Profile, stored_profile
-from eil.stages.tables import tables_markdown
+from eil.stages.tables import row_labels, tables_markdown
 
 
 def method_table(task: str, methods: dict[str, dict]) -> str:
@@ -160,11 +160,11 @@ def tables_section(folders: list[Path]) -> str:
     runs = [r for f in folders for r in read_json(Path(f) / "tables.json")["runs"]]
     names = ", ".join(f"`{Path(f).name}`" for f in folders)
     notes = []
-    for r in runs:
+    for r, label in zip(runs, row_labels(runs), strict=True):
         if r.get("profile"):  # tables.json of an earlier eil has none
             profile = stored_profile(r["profile"], f"{r['run']}/pipeline.json")
             found = encoder_differences(profile, inputs=False)
-            notes.append(f"{r['task']}: " + "; ".join(found) if found else f"{r['task']}: none")
+            notes.append(f"{label}: " + ("; ".join(found) if found else "none"))
     where = "".join(f"- {n}\n" for n in notes)
     return (
         "## Tables 5 and 6: extraneous content after filtering\n\n"

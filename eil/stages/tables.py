@@ -214,6 +214,16 @@ def write_tables(results: list[dict], out: Path) -> tuple[Path, Path]:
     return out / "tables.md", out / "tables.json"
 
 
+def row_labels(results: list[dict]) -> list[str]:
+    """Each run's label in the tables: its task, and its run folder's name where another
+    run of the same task is in them."""
+    tasks = [r["task"] for r in results]
+    return [
+        f"{r['task']} (`{Path(r['run']).name}`)" if tasks.count(r["task"]) > 1 else r["task"]
+        for r in results
+    ]
+
+
 def table3_markdown(results: list[dict]) -> str:
     """Table 3 of the runs that have one: success (%) mean +- std over evaluation seeds,
     the paper's in brackets."""
@@ -225,7 +235,7 @@ def table3_markdown(results: list[dict]) -> str:
         "| task | IL trained | " + " | ".join(heads) + " |",
         "|---|---|" + "---|" * len(heads),
     ]
-    for r in results:
+    for r, run in zip(results, row_labels(results), strict=True):
         if "table3" not in r:
             continue
         for variant, label in (("state", "w/ state"), ("image", "w/o state")):
@@ -235,7 +245,7 @@ def table3_markdown(results: list[dict]) -> str:
                 s = r["table3"][variant][c]
                 ours = f"{100 * s['mean']:.1f} ± {100 * s['std']:.1f}"
                 cells.append(f"{ours} ({paper[c]})" if c in paper else ours)
-            lines.append(f"| {r['task']} | {label} | " + " | ".join(cells) + " |")
+            lines.append(f"| {run} | {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -255,11 +265,11 @@ def tables_markdown(results: list[dict]) -> str:
             "| task | quantity | " + " | ".join(heads) + " |",
             "|---|---|" + "---|" * len(heads),
         ]
-        for r in results:
+        for r, run in zip(results, row_labels(results), strict=True):
             rows = _cells(r[name], paper_of.get(r["task"]), keys)
             if number == 5:  # UVA keeps each frame once: what share of the task it kept
                 rows.append(["task frames kept"] + [_task_kept(r[name], k) for k in keys])
             for row in rows:
-                lines.append(f"| {r['task']} | " + " | ".join(row) + " |")
+                lines.append(f"| {run} | " + " | ".join(row) + " |")
         parts.append("\n".join(lines))
     return "\n\n".join(parts) + "\n"
