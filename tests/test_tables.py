@@ -91,3 +91,6 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     assert not oracle["use_state"] and oracle["data"].endswith("perfect.h5")
     md = (tmp_path / "tables3" / "tables.md").read_text()
     assert "### Table 3" in md and "| reach | w/o state |" in md and "(78)" in md
+    assert "(the paper's: over 3 training seeds)" in md  # what its ± is not
+    r = eil_cli("results", tmp_path / "tables3")  # the page's section names Table 3 too
+    assert r.returncode == 0 and "## Tables 3, 5 and 6: success by encoder inputs" in r.stdout

@@ -156,7 +156,8 @@ def is_tables_folder(folder: Path) -> bool:
 
 
 def tables_section(folders: list[Path]) -> str:
-    """The paper's Tables 5 and 6 from ``eil tables`` folders (their tables.json)."""
+    """The paper's Tables 5 and 6 (and 3, where measured) from ``eil tables`` folders
+    (their tables.json)."""
     runs = [r for f in folders for r in read_json(Path(f) / "tables.json")["runs"]]
     names = ", ".join(f"`{Path(f).name}`" for f in folders)
     notes = []
@@ -166,8 +167,10 @@ def tables_section(folders: list[Path]) -> str:
             found = encoder_differences(profile, inputs=False)
             notes.append(f"{label}: " + ("; ".join(found) if found else "none"))
     where = "".join(f"- {n}\n" for n in notes)
+    table3 = any("table3" in r for r in runs)
+    title = "Tables 3, 5 and 6: success by encoder inputs, and" if table3 else "Tables 5 and 6:"
     return (
-        "## Tables 5 and 6: extraneous content after filtering\n\n"
+        f"## {title} extraneous content after filtering\n\n"
         f"By `eil tables` ({names}), counted as the paper counts (NN and DTW: one match per "
         "reference frame, repeats included, against the first perfect demo); each encoder "
         "trained as its run's profile trains its own, only its inputs changed.\n\n"

@@ -246,6 +246,11 @@ def table3_markdown(results: list[dict]) -> str:
                 ours = f"{100 * s['mean']:.1f} ± {100 * s['std']:.1f}"
                 cells.append(f"{ours} ({paper[c]})" if c in paper else ours)
             lines.append(f"| {run} | {label} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Each cell one policy, trained as its run's profile trains its policies, ± over its "
+        "evaluation seeds (the paper's: over 3 training seeds).",
+    ]
     return "\n".join(lines)
 
 
