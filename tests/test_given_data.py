@@ -29,7 +29,8 @@ def test_run_uses_the_given_demos(given, tmp_path, eil_cli):
     r = _run(eil_cli, out, "--task", "reach", "--data", given)  # a rerun reuses the copies
     assert r.returncode == 0 and r.stdout.count("reusing") == 3, r.stdout
     # the rest of the pipeline as on the sim's demos, and the page says whose they were
-    more = ["--methods", "random,bc", "--out", out]  # the fewest policies that make a table
+    # the fewest policies that make a table with an alignment
+    more = ["--methods", "random,eil", "--out", out]
     r = eil_cli("run", "--profile", "tiny", "--task", "reach", "--data", given, *more)
     assert r.returncode == 0, r.stderr[-2000:]
     results = json.loads((out / "results.json").read_text())

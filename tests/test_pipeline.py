@@ -211,3 +211,34 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
             f"![{name}-s1: episode" not in page
             and f"![{name}: episode returns over training](" not in page
         )
+
+
+def test_a_run_of_baselines_that_read_no_encoder_trains_none(tiny_run, tmp_path, eil_cli):
+    """Random, BC, the Oracle (and RIL-Co) read no embedding: such a run trains no encoder
+    and aligns nothing, and its table, page and report say so (BC's extraneous share from
+    the labels); adding EIL later trains the encoder and the alignment it needs."""
+    out = tmp_path / "baselines"
+    given = ("--data", tiny_run / "data")
+    r = eil_cli(
+        "run", "--task", "reach", "--profile", "tiny", *given, "--methods", "random,bc,oracle",
+        "--out", out,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "embed" not in r.stdout and "[align" not in r.stdout, r.stdout
+    assert not list(out.glob("embed*")) and not list(out.glob("align*"))
+    results = json.loads((out / "results.json").read_text())
+    assert results["alignment"] is None and set(results["methods"]) == {"Random", "BC", "Oracle"}
+    with_eil = json.loads((tiny_run / "results.json").read_text())["alignment"]
+    before = f"| {100 * with_eil['extraneous_share_before']:.1f} % |"
+    assert before in next(row for row in (out / "results.md").open() if row.startswith("| BC"))
+    r = eil_cli("results", out, "--out", tmp_path / "page.md")
+    assert r.returncode == 0, r.stderr[-2000:]
+    page = (tmp_path / "page.md").read_text()
+    assert "No alignment: none of this run's methods reads an encoder" in page
+    assert "UVA options not in the paper" not in page
+    r = eil_cli("report", out)
+    assert r.returncode == 0 and (out / "report.html").is_file(), r.stderr[-2000:]
+    r = eil_cli("run", "--task", "reach", "--profile", "tiny", *given, "--out", out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "[embed train] done" in r.stdout and "[train bc] reusing" in r.stdout, r.stdout
+    assert json.loads((out / "results.json").read_text())["alignment"] is not None

@@ -87,11 +87,15 @@ def encoder_differences(profile: Profile, inputs: bool = True) -> list[str]:
     return out
 
 
-def differences(profile: Profile, train_seeds: int = 1, methods=()) -> list[str]:
+def differences(
+    profile: Profile, train_seeds: int = 1, methods=(), encoder: bool = True
+) -> list[str]:
     """Where this run's setting differs from the paper's, and why, read from its settings
-    (and the number of policies it trained per method, and which methods it ran)."""
+    (and the number of policies it trained per method, which methods it ran, and whether
+    it trained an encoder)."""
     p, c = profile.policy, profile.collect
-    out = _acting_differences(profile, methods) + encoder_differences(profile)
+    out = _acting_differences(profile, methods)
+    out += encoder_differences(profile) if encoder else []
     out += _backbone_difference("policy", p.backbone, p.backbone_weights)
     paper_bc = (p.optimizer, p.lr, p.batch_size, p.steps, p.epochs) == ("adam", 3e-4, 10, None, 200)
     if not paper_bc:

@@ -7,6 +7,10 @@ from pathlib import Path
 
 from eil.runs import read_json
 
+# the encoder objective each method reads ("": TCC's folders, "-tcn": TCN's): EIL and TCN
+# through their alignments, RL through its reward; Random, BC, the Oracle and RIL-Co read none
+READS_ENCODER = {"eil": "", "rl": "", "tcn": "-tcn"}
+
 
 def encoder_suffix(k: int, loss: str = "") -> str:
     """The folder suffix of a run's k-th encoder candidate (``loss``: "" for TCC, "-tcn"):

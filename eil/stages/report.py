@@ -130,10 +130,14 @@ def _sections(folder: Path) -> tuple[str, list[tuple[str, str]]]:
     if (align / "alignment.png").is_file():
         figure = _img(align / "alignment.png", "alignment")
         sections.append(("Alignment figure", f'<div class="figure">{figure}</div>'))
-    keep = load_selection(align / "selection.npz", data)
-    sections.append(
-        ("Each demo: dropped frames washed out, extraneous labels in red", demo_strips(data, keep))
-    )
+    if (align / "selection.npz").is_file():
+        keep = load_selection(align / "selection.npz", data)
+        title = "Each demo: dropped frames washed out, extraneous labels in red"
+    else:  # a run of methods that read no encoder aligns nothing
+        with Dataset(data) as ds:
+            keep = [np.ones(len(ep), dtype=bool) for ep in ds]
+        title = "Each demo (not aligned): extraneous labels in red"
+    sections.append((title, demo_strips(data, keep)))
     videos, curves = _videos(folder), _curves(folder)
     sections += [("Rollouts", videos)] if videos else []
     sections += [("Training curves", curves)] if curves else []

@@ -105,8 +105,9 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     ]
     profile = profile.as_aligned(align)  # the encoder and UVA options the alignment kept
     real = demos_robot(results) != "sim"
-    found = differences(profile, results.get("train_seeds", 1), results["methods"])
-    if len(encoders) > 1:
+    aligned = results.get("alignment") is not None
+    found = differences(profile, results.get("train_seeds", 1), results["methods"], aligned)
+    if len(encoders) > 1 and aligned:
         found.insert(
             0,
             f"encoder: the best of {len(encoders)} candidates by the label-free score and "
@@ -119,12 +120,20 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"Run folder `{folder.name}`, made {made}, {_demos(info, results, profile)}, "
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
         f"{method_table(task, results['methods'])}\n\n"
-        f"{alignment_table(task, results['alignment'], results.get('alignment_quality'), real)}"
-        "\n\n"
+        f"{_alignment(task, results, real)}"
         f"{candidates_table(align, encoders)}"
         f"{_pictures(folder, page_dir)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
     )
+
+
+def _alignment(task: str, results: dict, real: bool) -> str:
+    """The run's alignment table, or a line saying it aligned nothing (its methods read no
+    encoder)."""
+    if results.get("alignment") is None:
+        return "No alignment: none of this run's methods reads an encoder.\n\n"
+    quality = results.get("alignment_quality")
+    return f"{alignment_table(task, results['alignment'], quality, real)}\n\n"
 
 
 def _demos(info: dict, results: dict, profile: Profile) -> str:

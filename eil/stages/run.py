@@ -5,6 +5,8 @@
     data/heldout.h5      perfect demos the encoder is validated on
                          (collected in the sim, or copied from ``--data``: eil/stages/given.py)
     embed/               encoder run (TCC)            embeddings.npz: every frame embedded
+                         (the encoder and alignment folders only where a method reads
+                         them: eil, tcn, rl)
     temporal/            temporal head over the encoder (profiles with a ``temporal`` stage;
                          embeddings.npz is then the head's outputs)
     embed-c1/, temporal-c1/, embeddings-c1.npz, ...
@@ -57,7 +59,13 @@ from eil.stages.evaluate import (
 )
 from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.stages.given import DATA_FILES, check_given, copy_dataset, expected_attrs
-from eil.stages.layout import chosen_encoder, encoder_suffix, policy_name, split_policy_name
+from eil.stages.layout import (
+    READS_ENCODER,
+    chosen_encoder,
+    encoder_suffix,
+    policy_name,
+    split_policy_name,
+)
 from eil.stages.profile import Profile
 from eil.stages.rerun import TIMINGS, check_same_run, earlier_timings
 from eil.stages.rilco import TITLE as RILCO_TITLE
@@ -178,9 +186,10 @@ class Pipeline:
 
     # ---- each stage's settings, built (and so checked) in one place -----------------------
     def _losses(self) -> list[str]:
-        """The suffix of each objective's folders: "" (TCC, embed/ ...) and, with the tcn
-        method, "-tcn" (embed-tcn/ ...)."""
-        return ["", "-tcn"] if "tcn" in self.methods else [""]
+        """The suffix of the folders of each objective a method of the run reads: "" (TCC,
+        embed/ ...), "-tcn" (embed-tcn/ ...); none for a run of baselines that read no
+        encoder, which so trains none."""
+        return sorted({READS_ENCODER[m] for m in self.methods if m in READS_ENCODER})
 
     def _candidates(self) -> range:
         return range(max(1, len(self.profile.embed_candidates)))
@@ -417,24 +426,26 @@ class Pipeline:
             )
             for m, n in seeds.items()
         }
-        align = read_json(self.path("align", "report.json"))
-        overall = align["metrics"]["overall"]
-        before = f"{100 * overall['extraneous_share_before']:.1f} %"
-        after = f"{100 * overall['extraneous_share_after']:.1f} %"
-        shares = {"BC": before, "EIL": after, "Oracle": "0.0 %"}
-        alignments = {"alignment": overall}
-        if "tcn" in self.methods:
-            tcn = read_json(self.path("align-tcn", "report.json"))["metrics"]["overall"]
-            shares["TCN"] = f"{100 * tcn['extraneous_share_after']:.1f} %"
-            alignments["alignment_tcn"] = tcn
-        table = format_results(reports, shares)
-        kept = 100 * overall["task_kept"]
-        head = f"{self.task} ({self.profile.name} profile); UVA kept {kept:.1f} % of task frames"
-        text = f"{head}\n\n{table}\n"
-        with atomic_output(self.path("results.md"), replace=True) as f:
-            f.write(text.encode())
         with Dataset(self.path("data", "extraneous.h5")) as ds:
             demos = {"training_demos": len(ds), "demos_robot": ds.attrs.get("robot", "sim")}
+            labelled = all(ep.has("extraneous") for ep in ds)
+            before = ds.summary()["extraneous_share"] if labelled else None
+        shares = {"BC": "-" if before is None else f"{100 * before:.1f} %", "Oracle": "0.0 %"}
+        head = f"{self.task} ({self.profile.name} profile)"
+        alignments, align = {}, {}
+        for loss, method in (("", "EIL"), ("-tcn", "TCN")):
+            if loss not in self._losses():
+                continue
+            report = read_json(self.path(f"align{loss}", "report.json"))
+            overall = report["metrics"]["overall"]
+            shares[method] = f"{100 * overall['extraneous_share_after']:.1f} %"
+            alignments[f"alignment{loss.replace('-', '_')}"] = overall
+            if not loss:
+                align = report
+                head += f"; UVA kept {100 * overall['task_kept']:.1f} % of task frames"
+        text = f"{head}\n\n{format_results(reports, shares)}\n"
+        with atomic_output(self.path("results.md"), replace=True) as f:
+            f.write(text.encode())
         summary = {
             "task": self.task,
             "profile": self.profile.name,
@@ -445,6 +456,7 @@ class Pipeline:
                 k: {key: v[key] for key in (*SUMMARIES, "training_seeds") if key in v}
                 for k, v in reports.items()
             },
+            "alignment": None,  # a run whose methods read no encoder aligns nothing
             **alignments,
             "alignment_quality": (align.get("quality") or {}).get("overall"),  # older runs: none
             "stage_seconds": self.timings,
