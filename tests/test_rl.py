@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from eil.robots.safety import SafetyLimits
 from eil.robots.task import STATE_DIM, TaskState, low_level_state
 from eil.sim.env import SimEnv
 from eil.stages.rl import EmbeddingReward, embedding_reward, goal_embedding
@@ -23,6 +24,25 @@ def test_the_env_passes_gymnasiums_checker(task, space):
         for t in range(5):
             _, reward, terminated, truncated, _ = env.step(env.action_space.sample())
             assert reward <= 0 and not terminated and truncated == (t == 4)
+    finally:
+        env.close()
+
+
+def test_a_step_the_safety_layer_refuses_leaves_the_gripper_and_the_episode_going():
+    """Exploration reaches corners where a joint would jump: the env sends nothing there,
+    as the arm would, and training goes on (it stopped a Push run's RL seed before)."""
+    env = SimEnv("reach", "continuous", image_size=16, max_steps=3)
+    try:
+        before, _ = env.reset(seed=3)
+        env.robot.safety = SafetyLimits(max_joint_step_rad=1e-6)  # every move a jump
+        after, reward, terminated, truncated, info = env.step(np.ones(3, np.float32))
+        assert "would move" in info["refused"] and env.refused == 1
+        np.testing.assert_allclose(after, before, atol=1e-4)  # the gripper did not move
+        assert reward <= 0 and not terminated and not truncated
+        env.robot.safety = SafetyLimits()
+        moved, _, _, _, info = env.step(np.ones(3, np.float32))
+        assert "refused" not in info and env.refused == 1
+        assert np.abs(moved - after).max() > 1e-3
     finally:
         env.close()
 

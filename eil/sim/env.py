@@ -8,6 +8,12 @@ taken from (the image there for an embedding reward, the state for a state-based
 default the negative distance of the gripper (Reach, Stir) or the object (Push) to the
 goal, in metres. An episode is truncated after ``max_steps`` actions; it never terminates
 early (as the evaluation runs each episode for its whole length).
+
+A step the safety layer refuses (a joint would jump, IK finds no pose: exploration reaches
+such corners of the workspace) sends nothing, as on the arm: the gripper stays where it was,
+the step counts and earns its reward, ``info["refused"]`` says why and ``refused`` counts
+them; the episode goes on (ending it would spare the agent the rest of its negative
+rewards, and so teach it to be refused).
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from eil.config import load_task_config
-from eil.robots import Observation, make_robot
+from eil.robots import IKError, Observation, UnsafeCommand, make_robot
 from eil.robots.actions import ActionSpace
 from eil.robots.task import STATE_DIM, low_level_state
 from eil.seeding import episode_seeds
@@ -58,6 +64,7 @@ class SimEnv(gym.Env):
             self.action_space = gym.spaces.Discrete(6)
         self.obs: Observation | None = None
         self.steps = 0
+        self.refused = 0  # steps the safety layer refused, over the env's life
 
     def _state(self) -> np.ndarray:
         return low_level_state(self.obs.ee_pos, self.task.state())
@@ -74,10 +81,15 @@ class SimEnv(gym.Env):
     def step(self, action):
         action = np.asarray(action, np.float32) if self.action_space.shape else int(action)
         reward = float(self.reward_fn(self.obs, action, self._state()))
-        self.robot.act(action)
+        info = {}
+        try:
+            self.robot.act(action)
+        except (UnsafeCommand, IKError) as refused:  # nothing was sent (module docstring)
+            self.refused += 1
+            info["refused"] = str(refused)
         self.obs = self.robot.observe()
         self.steps += 1
-        return self._state(), reward, False, self.steps >= self.max_steps, {}
+        return self._state(), reward, False, self.steps >= self.max_steps, info
 
     def _distance_reward(self, obs: Observation, action, state) -> float:
         state = self.task.state()

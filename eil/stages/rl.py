@@ -134,6 +134,7 @@ def finish_state_policy(run: RunDir, cfg, model, env, info: dict, metrics: dict,
     length = task_cfg.episode_length(cfg.length_factor)
     metrics = {"env_steps": cfg.steps, **metrics, "episode_steps": length}
     metrics["episode_returns"] = returns
+    metrics["refused_steps"] = env.unwrapped.refused  # by the safety layer (eil/sim/env.py)
     run.write_json("config.json", cfg.model_dump())
     run.write_json("metrics.json", metrics)
     run.write_json(STATE_POLICY, info)
