@@ -5,10 +5,12 @@ from eil.robots import (
     ActionError,
     ActionSpace,
     NotConnected,
+    SafetyLimits,
     UnsafeCommand,
     available_robots,
     make_robot,
 )
+from eil.robots.loop import run_episode
 from eil.robots.registry import UnknownRobot
 
 
@@ -87,6 +89,26 @@ def test_joint_jump_refused(sim_robot):
         sim_robot.safety.check_joint_target(
             q, q + 1.0, sim_robot.kinematics.lower - 9, sim_robot.kinematics.upper + 9
         )
+
+
+def test_a_refused_command_stops_the_loop_or_with_hold_leaves_the_arm_where_it_is(sim_robot):
+    """Collection and deployment stop at a command the safety layer refuses; an evaluation
+    in the sim holds the arm there, records why, and goes on."""
+    obs, saved = sim_robot.reset(seed=0), sim_robot.safety
+    sim_robot.safety = SafetyLimits(max_joint_step_rad=1e-6)  # every move a jump
+    try:
+
+        def policy(o):
+            return [1.0, 0.0, 0.0], {}
+
+        with pytest.raises(UnsafeCommand, match="in one step"):
+            run_episode(sim_robot, policy, obs, 3)
+        log = run_episode(sim_robot, policy, obs, 3, hold=True)
+        assert len(log) == 3 and all(st.applied is None for st in log.steps)
+        assert all("in one step" in st.info["refused"] for st in log.steps)
+        np.testing.assert_allclose(log.final_obs.ee_pos, obs.ee_pos, atol=1e-4)
+    finally:
+        sim_robot.safety = saved
 
 
 def test_two_sims_side_by_side_are_independent():

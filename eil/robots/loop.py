@@ -1,5 +1,12 @@
 """The one control loop (observe -> policy -> act), shared by collection, evaluation and
-deployment. It speaks only to the ``Robot`` interface."""
+deployment. It speaks only to the ``Robot`` interface.
+
+A command the safety layer refuses (a joint would jump, IK finds no pose) is never sent.
+Collection and deployment stop there (an expert never asks for one; on the arm a person
+looks before it goes on); in the sim, an evaluation and the env the acting baselines learn
+in (``eil/sim/env.py``) hold: the arm stays where it is and the episode goes on, the
+refusal counted (``act_or_hold``).
+"""
 
 from __future__ import annotations
 
@@ -8,16 +15,27 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from eil.robots.base import Applied, Observation, Robot
+from eil.robots.kinematics import IKError
+from eil.robots.safety import UnsafeCommand
 
 # A policy maps an observation to (action, info); action None ends the episode.
 Policy = Callable[[Observation], tuple[object, dict]]
+
+
+def act_or_hold(robot: Robot, action) -> tuple[Applied | None, str | None]:
+    """``robot.act(action)`` and no refusal, or, where the safety layer refuses the command,
+    nothing sent (the arm holds where it is) and why."""
+    try:
+        return robot.act(action), None
+    except (UnsafeCommand, IKError) as refused:
+        return None, str(refused)
 
 
 @dataclass
 class Step:
     obs: Observation
     action: object
-    applied: Applied
+    applied: Applied | None  # None: refused, nothing sent (``hold``)
     info: dict
     policy_s: float
     act_s: float
@@ -38,11 +56,14 @@ def run_episode(
     first_obs: Observation,
     max_steps: int,
     on_step: Callable[[Step], None] | None = None,
+    hold: bool = False,
 ) -> EpisodeLog:
     """Run ``policy`` from ``first_obs`` for at most ``max_steps`` actions.
 
     Records every observation with the action taken from it and what the robot applied, and
-    the observation after the last action (``final_obs``) for metrics.
+    the observation after the last action (``final_obs``) for metrics. A refused command
+    raises, or with ``hold`` is recorded (``applied`` None, ``info["refused"]``) and the
+    episode goes on.
     """
     log = EpisodeLog()
     obs = first_obs
@@ -52,7 +73,11 @@ def run_episode(
         t1 = time.perf_counter()
         if action is None:
             break
-        applied = robot.act(action)
+        if hold:
+            applied, refused = act_or_hold(robot, action)
+            info = info if refused is None else {**info, "refused": refused}
+        else:
+            applied = robot.act(action)
         t2 = time.perf_counter()
         step = Step(obs, action, applied, info, t1 - t0, t2 - t1)
         log.steps.append(step)

@@ -10,10 +10,10 @@ goal, in metres. An episode is truncated after ``max_steps`` actions; it never t
 early (as the evaluation runs each episode for its whole length).
 
 A step the safety layer refuses (a joint would jump, IK finds no pose: exploration reaches
-such corners of the workspace) sends nothing, as on the arm: the gripper stays where it was,
-the step counts and earns its reward, ``info["refused"]`` says why and ``refused`` counts
-them; the episode goes on (ending it would spare the agent the rest of its negative
-rewards, and so teach it to be refused).
+such corners of the workspace) sends nothing and the episode goes on, as in an evaluation
+(``eil.robots.loop.act_or_hold``): the step counts and earns its reward, ``info["refused"]``
+says why and ``refused`` counts them (ending the episode would spare the agent the rest of
+its negative rewards, and so teach it to be refused).
 """
 
 from __future__ import annotations
@@ -24,8 +24,9 @@ import gymnasium as gym
 import numpy as np
 
 from eil.config import load_task_config
-from eil.robots import IKError, Observation, UnsafeCommand, make_robot
+from eil.robots import Observation, make_robot
 from eil.robots.actions import ActionSpace
+from eil.robots.loop import act_or_hold
 from eil.robots.task import STATE_DIM, low_level_state
 from eil.seeding import episode_seeds
 
@@ -81,12 +82,9 @@ class SimEnv(gym.Env):
     def step(self, action):
         action = np.asarray(action, np.float32) if self.action_space.shape else int(action)
         reward = float(self.reward_fn(self.obs, action, self._state()))
-        info = {}
-        try:
-            self.robot.act(action)
-        except (UnsafeCommand, IKError) as refused:  # nothing was sent (module docstring)
-            self.refused += 1
-            info["refused"] = str(refused)
+        _, refused = act_or_hold(self.robot, action)
+        info = {} if refused is None else {"refused": refused}
+        self.refused += refused is not None
         self.obs = self.robot.observe()
         self.steps += 1
         return self._state(), reward, False, self.steps >= self.max_steps, info

@@ -88,9 +88,11 @@ def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) 
                 obs = robot.reset(seed=scene_seed)
                 agent.reset()
                 trace.start()
-                log = run_episode(robot, agent, obs, steps, on_step=trace.record)
+                # in the sim a refused command holds the arm, as in RL's training env
+                log = run_episode(robot, agent, obs, steps, on_step=trace.record, hold=True)
                 m = trace.metrics(log)
-                m.update(seed=s, episode=i, scene_seed=scene_seed, steps=len(log))
+                refused = sum("refused" in st.info for st in log.steps)
+                m.update(seed=s, episode=i, scene_seed=scene_seed, steps=len(log), refused=refused)
                 episodes.append(m)
                 latencies += [st.policy_s for st in log.steps]
                 if s == 0 and i < cfg.videos:
@@ -109,6 +111,7 @@ def _rollouts(cfg: EvalConfig, run: RunDir, robot, agent, task_cfg, on_episode) 
         "success_rate": _summary([np.mean([e["success"] for e in eps]) for eps in per_seed]),
         "min_distance": _summary([np.mean([e["min_distance"] for e in eps]) for eps in per_seed]),
         "policy_ms": 1000 * float(np.median(latencies)) if latencies else None,
+        "refused_steps": sum(e["refused"] for eps in per_seed for e in eps),
         "runtime": agent.runtime,
         "chunks": cfg.chunks,
         "training": agent.training,
