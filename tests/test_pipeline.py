@@ -186,6 +186,12 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
     page = (tmp_path / "page.md").read_text()
     for name in ("rl", "rilco"):
         assert f"![{name}: episode returns over training](" in page, page
+    for name in ("RL", "RIL-Co"):  # the curves in numbers, from the policies' own returns
+        returns = json.loads((out / f"policies/{name.lower().replace('-', '')}/metrics.json")
+                             .read_text())["episode_returns"]  # fmt: skip
+        tenth = max(1, len(returns) // 10)
+        first, last = sum(returns[:tenth]) / tenth, sum(returns[-tenth:]) / tenth
+        assert f"- {name}: {first:.1f} → {last:.1f}\n" in page, page
     r = eil_cli("run", "--task", "reach", "--profile", "tiny", "--methods", "bc,sac", "--out", out)
     assert r.returncode == 2 and "--methods: unknown 'sac'" in r.stderr, r.stderr
     # settings changed since: refused where their outputs are, before anything is touched

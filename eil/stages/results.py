@@ -90,6 +90,23 @@ def _pictures(folder: Path, page_dir: Path | None) -> str:
     return out
 
 
+def _return_ends(results: dict) -> str:
+    """The curves of the methods that acted in the sim to learn, in numbers: each training
+    seed's episode return at the start and the end of its training ("" for a run without
+    them, or made before eil recorded them)."""
+    ends = results.get("return_ends") or {}
+    if not ends:
+        return ""
+    lines = "".join(
+        f"- {name}: {', '.join(f'{a:.1f} → {b:.1f}' for a, b in pairs)}\n"
+        for name, pairs in ends.items()
+    )
+    return (
+        "Episode return over training, the mean of the first tenth of its episodes → of the "
+        f"last tenth, a pair a training seed:\n\n{lines}\n"
+    )
+
+
 def run_section(folder: Path, page_dir: Path | None = None) -> str:
     """One run folder's section of the page (``page_dir``: where the page is written, for
     the link to the alignment figure)."""
@@ -123,6 +140,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"{_alignment(task, results, real)}"
         f"{candidates_table(align, encoders)}"
         f"{_pictures(folder, page_dir)}"
+        f"{_return_ends(results)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
     )
 

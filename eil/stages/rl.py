@@ -143,6 +143,13 @@ def finish_state_policy(run: RunDir, cfg, model, env, info: dict, metrics: dict,
     return metrics
 
 
+def return_ends(returns: list[float]) -> tuple[float, float]:
+    """Where a policy's episode returns started and ended over its training: the mean of
+    the first and of the last tenth of its episodes."""
+    tenth = max(1, len(returns) // 10)
+    return float(np.mean(returns[:tenth])), float(np.mean(returns[-tenth:]))
+
+
 def plot_returns(curves: dict[str, list[float]], length: int, out: Path, title: str) -> None:
     """Each episode's return against the environment steps taken by its end, one line per
     curve (a legend of their names when there are several: a method's training seeds)."""

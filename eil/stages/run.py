@@ -71,7 +71,7 @@ from eil.stages.rerun import TIMINGS, check_same_run, earlier_timings
 from eil.stages.rilco import TITLE as RILCO_TITLE
 from eil.stages.rilco import RILCoConfig, train_rilco
 from eil.stages.rl import TITLE as RL_TITLE
-from eil.stages.rl import RLConfig, plot_returns, train_rl
+from eil.stages.rl import RLConfig, plot_returns, return_ends, train_rl
 
 SEED_STRIDE = 3000  # run seed S collects from S * 3000 + (0, 1000, 2000)
 
@@ -402,6 +402,22 @@ class Pipeline:
     def evaluate(self) -> None:
         self._each("eval", "eval", self._evaluated(), self._eval_config, evaluate_policy)
 
+    def _return_ends(self) -> dict[str, list[tuple[float, float]]]:
+        """Each acting method's episode return at the start and the end of its training
+        (``return_ends``), a pair a training seed: its curve in numbers."""
+        return {
+            method: [
+                return_ends(
+                    read_json(self.path("policies", policy_name(method, k), "metrics.json"))[
+                        "episode_returns"
+                    ]
+                )
+                for k in range(self.train_seeds)
+            ]
+            for method in ("rl", "rilco")
+            if method in self.methods
+        }
+
     def _returns_figures(self) -> None:
         """With several training seeds, one figure of each acting method's episode returns,
         a line a seed (policies/returns-rl.png, ...), beside each policy's own."""
@@ -459,6 +475,7 @@ class Pipeline:
             "alignment": None,  # a run whose methods read no encoder aligns nothing
             **alignments,
             "alignment_quality": (align.get("quality") or {}).get("overall"),  # older runs: none
+            "return_ends": {METHODS[m]: ends for m, ends in self._return_ends().items()},
             "stage_seconds": self.timings,
         }
         self.folder.write_json("results.json", summary)
