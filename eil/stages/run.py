@@ -402,39 +402,35 @@ class Pipeline:
     def evaluate(self) -> None:
         self._each("eval", "eval", self._evaluated(), self._eval_config, evaluate_policy)
 
-    def _return_ends(self) -> dict[str, list[tuple[float, float]]]:
-        """Each acting method's episode return at the start and the end of its training
-        (``return_ends``), a pair a training seed: its curve in numbers."""
+    def _acting_returns(self) -> dict[str, list[list[float]]]:
+        """Each acting method's (RL, RIL-Co) episode returns over training, a list a seed."""
         return {
             method: [
-                return_ends(
-                    read_json(self.path("policies", policy_name(method, k), "metrics.json"))[
-                        "episode_returns"
-                    ]
-                )
+                read_json(self.path("policies", policy_name(method, k), "metrics.json"))[
+                    "episode_returns"
+                ]
                 for k in range(self.train_seeds)
             ]
             for method in ("rl", "rilco")
             if method in self.methods
         }
 
-    def _returns_figures(self) -> None:
-        """With several training seeds, one figure of each acting method's episode returns,
-        a line a seed (policies/returns-rl.png, ...), beside each policy's own."""
+    def _returns_figures(self, returns: dict[str, list[list[float]]]) -> None:
+        """With several training seeds, one figure of each acting method's episode returns
+        (``returns``), a line a seed (policies/returns-rl.png, ...), beside each policy's own."""
         titles = {"rl": RL_TITLE, "rilco": RILCO_TITLE}
-        for method in (m for m in titles if m in self.methods and self.train_seeds > 1):
-            metrics = [
-                read_json(self.path("policies", policy_name(method, k), "metrics.json"))
-                for k in range(self.train_seeds)
-            ]
-            curves = {f"seed {k}": m["episode_returns"] for k, m in enumerate(metrics)}
+        for method, seeds in returns.items():
+            if self.train_seeds < 2:
+                continue
+            curves = {f"seed {k}": r for k, r in enumerate(seeds)}
             task = load_task_config(self.task)
             length = task.episode_length(self._policy_config(method).length_factor)
             out = self.path("policies", f"returns-{method}.png")
             plot_returns(curves, length, out, titles[method])
 
     def results(self) -> dict:
-        self._returns_figures()
+        returns = self._acting_returns()
+        self._returns_figures(returns)
         seeds = {m: 1 if m == "random" else self.train_seeds for m in self.methods}
         reports = {
             METHODS[m]: over_training_seeds(
@@ -475,7 +471,8 @@ class Pipeline:
             "alignment": None,  # a run whose methods read no encoder aligns nothing
             **alignments,
             "alignment_quality": (align.get("quality") or {}).get("overall"),  # older runs: none
-            "return_ends": {METHODS[m]: ends for m, ends in self._return_ends().items()},
+            # each curve in numbers, a (start, end) pair a training seed
+            "return_ends": {METHODS[m]: [return_ends(r) for r in rs] for m, rs in returns.items()},
             "stage_seconds": self.timings,
         }
         self.folder.write_json("results.json", summary)
