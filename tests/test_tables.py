@@ -87,8 +87,21 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     assert set(counts["table3"]["image"]) == {"BC", "Oracle", *INPUTS}
     with_state = json.loads((run / "tables/policies/eil-image-state/config.json").read_text())
     assert with_state["use_state"] and with_state["selection"].endswith("image/selection.npz")
-    oracle = json.loads((run / "tables/policies/oracle-image/config.json").read_text())
-    assert not oracle["use_state"] and oracle["data"].endswith("perfect.h5")
+    oracle = json.loads((run / "tables/policies/oracle-state/config.json").read_text())
+    assert oracle["use_state"] and oracle["data"].endswith("perfect.h5")
+    # the cells the run trained alike (the tiny profile's policies see no state) are its own
+    for method in ("bc", "oracle"):
+        assert f"[tables policy {method}-image] the run's own {method} policy" in r.stdout
+        assert not (run / "tables" / "policies" / f"{method}-image").exists()
+        own = json.loads((run / "eval" / method / "report.json").read_text())
+        assert (
+            counts["table3"]["image"][method.upper() if method == "bc" else "Oracle"]
+            == (own["success_rate"])
+        )
+    own = json.loads((run / "pipeline.json").read_text())["profile"]["embed"]["inputs"]
+    assert f"[tables policy eil-{own}-image] the run's own eil policy" in r.stdout
+    # EIL on another encoder's selection is not the run's EIL: trained for the table
+    assert (run / "tables" / "policies" / "eil-image-image").is_dir()
     md = (tmp_path / "tables3" / "tables.md").read_text()
     assert "### Table 3" in md and "| reach | w/o state |" in md and "(78)" in md
     assert "(the paper's: over 3 training seeds)" in md  # what its ± is not

@@ -7,7 +7,8 @@
 - Table 3 (``with_policies``): success of BC, of EIL on each input set's UVA selection and
   of the Oracle, each policy trained with the gripper state and without (the profile's
   policy settings otherwise; "with" gives what the profile's ``state_velocity`` says),
-  evaluated as the run evaluates, in ``RUN/tables/policies/`` and ``RUN/tables/eval/``.
+  evaluated as the run evaluates, in ``RUN/tables/policies/`` and ``RUN/tables/eval/``
+  (a cell the run trained and evaluated alike, such as its BC, is read from the run's own).
 
 Each input set's encoder is trained as the run trained the encoder its alignment kept (of
 the profile's ``embed_candidates``, where it has several; its temporal head, where it has
@@ -32,7 +33,7 @@ import numpy as np
 
 from eil import EilError
 from eil.align.choose import candidate_options, choose
-from eil.align.files import save_selection
+from eil.align.files import load_selection, save_selection
 from eil.align.reference import dtw_alignment, nn_alignment
 from eil.align.uva import Alignment
 from eil.config import validate
@@ -57,6 +58,9 @@ from eil.stages.paper import (
 from eil.stages.profile import Profile, stored_profile
 
 METHODS = ("uva", "dtw", "nn")
+# the policy folder of a run (policies/NAME, eval/NAME) that a Table 3 column may reuse: BC,
+# the Oracle, and EIL on the encoder inputs the run's alignment read (any other: "eil")
+RUN_POLICY = {"BC": "bc", "Oracle": "oracle"}
 
 
 def paper_count(alignment: Alignment, labels: list[np.ndarray], method: str) -> tuple[int, int]:
@@ -144,7 +148,9 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
 
 def _table3(run: Path, profile: Profile, task: str, selections: dict, say) -> dict:
     """Table 3's success rates: BC, EIL on each selection, the Oracle, each trained with the
-    gripper state and without, trained and evaluated in RUN/tables/ (reused when done)."""
+    gripper state and without, trained and evaluated in RUN/tables/ (reused when done). A
+    cell the run itself trained and evaluated alike (its first training seed) is read from
+    the run's policies/ and eval/, not trained again."""
     extraneous, perfect = run / "data" / "extraneous.h5", run / "data" / "perfect.h5"
     trained_on = {"BC": (extraneous, None), "Oracle": (perfect, None)}
     trained_on |= {inputs: (extraneous, sel) for inputs, sel in selections.items()}
@@ -155,27 +161,62 @@ def _table3(run: Path, profile: Profile, task: str, selections: dict, say) -> di
             method = column.lower() if column in ("BC", "Oracle") else f"eil-{column}"
             name = f"{method}-{variant}"
             policy, evaluation = run / "tables" / "policies" / name, run / "tables" / "eval" / name
-            if not is_complete(policy):
+            settings = {
+                **profile.policy.model_dump(),
+                "use_state": variant == "state",
+                "data": data,
+                "selection": selection,
+            }
+            cfg = validate(BCTrainConfig, settings, "profile policy")
+            settings = {
+                **profile.eval.model_dump(),
+                "task": task,
+                "policy": str(policy),
+                "image_size": profile.collect.image_size,
+            }
+            eval_cfg = validate(EvalConfig, settings, "profile eval")
+            own = RUN_POLICY.get(column, "eil")
+            if _same_policy(run / "policies" / own, cfg) and _same_run(
+                run / "eval" / own, eval_cfg, ("policy", "action_space")
+            ):
+                say(f"[tables policy {name}] the run's own {own} policy, trained alike")
+                evaluation = run / "eval" / own
+            if not is_complete(evaluation) and not is_complete(policy):
                 say(f"[tables policy {name}] training ...")
-                settings = {
-                    **profile.policy.model_dump(),
-                    "use_state": variant == "state",
-                    "data": data,
-                    "selection": selection,
-                }
-                cfg = validate(BCTrainConfig, settings, "profile policy")
                 train_policy(cfg, policy, force=True)
             if not is_complete(evaluation):
                 say(f"[tables policy {name}] evaluating ...")
-                settings = {
-                    **profile.eval.model_dump(),
-                    "task": task,
-                    "policy": str(policy),
-                    "image_size": profile.collect.image_size,
-                }
-                evaluate(validate(EvalConfig, settings, "profile eval"), evaluation, force=True)
+                evaluate(eval_cfg, evaluation, force=True)
             table[variant][column] = read_json(evaluation / "report.json")["success_rate"]
     return table
+
+
+def _same_run(folder: Path, cfg, paths: tuple[str, ...]) -> bool:
+    """Whether ``folder`` is a complete run whose config.json is ``cfg``'s but for the keys
+    ``paths`` (where its files lie, the device it ran on)."""
+    if not is_complete(folder):
+        return False
+    theirs, ours = read_json(folder / "config.json"), cfg.model_dump(mode="json")
+    return {k: v for k, v in theirs.items() if k not in paths} == {
+        k: v for k, v in ours.items() if k not in paths
+    }
+
+
+def _same_policy(folder: Path, cfg: BCTrainConfig) -> bool:
+    """Whether the policy run ``folder`` was trained as ``cfg`` asks: the same settings and
+    demos, and the same frames selected (whichever file holds the selection)."""
+    if not _same_run(folder, cfg, ("data", "selection", "device")):
+        return False
+    theirs = read_json(folder / "config.json")
+    if Path(theirs["data"]).resolve() != Path(cfg.data).resolve():
+        return False
+    if theirs["selection"] is None or cfg.selection is None:
+        return theirs["selection"] is None and cfg.selection is None
+    if not Path(theirs["selection"]).is_file():  # named relative to another directory
+        return False
+    mine = load_selection(cfg.selection, cfg.data)
+    other = load_selection(Path(theirs["selection"]), cfg.data)
+    return len(mine) == len(other) and all(map(np.array_equal, mine, other))
 
 
 def _cells(ours: dict, paper: dict | None, keys) -> list[list[str]]:
