@@ -12,6 +12,7 @@ mkdir -p "$dst"
 cd "$src"
 find . \( -name .eil-run -o -name pipeline.json -o -name results.json -o -name results.md \
     -o -name report.json -o -name alignment.png -o -name table.md -o -name 'returns*.png' \
+    -o -name reward.png \
     -o \( -name config.json -path './config.json' \) \
     -o \( -name metrics.json -path './embed*/metrics.json' \) \) -type f -print0 |
     while IFS= read -r -d '' f; do mkdir -p "$dst/$(dirname "$f")" && cp "$f" "$dst/$f"; done

@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 from eil.robots.safety import SafetyLimits
 from eil.robots.task import STATE_DIM, TaskState, low_level_state
 from eil.sim.env import SimEnv
-from eil.stages.rl import EmbeddingReward, embedding_reward, goal_embedding
+from eil.stages.rl import EmbeddingReward, embedding_reward, goal_embedding, reward_check
 
 
 @pytest.mark.parametrize("task,space", [("reach", "continuous"), ("push", "discrete")])
@@ -63,6 +63,36 @@ def test_the_reward_is_the_negative_distance_to_the_mean_last_frame_embedding():
     reward = EmbeddingReward(Encoder(), goal)
     assert reward(obs, np.array([0.0, 0.0])) == 0.0
     assert reward(obs, np.array([0.6, 0.8])) == pytest.approx(-1.0)
+
+
+def test_the_reward_check_tells_a_reward_that_leads_to_the_goal_from_one_that_does_not():
+    distances = np.linspace(0.30, 0.01, 200)  # metres, one a visited frame
+    good = reward_check(-distances, distances, success_m=0.05)
+    assert good["rank_correlation"] == pytest.approx(1.0)
+    assert good["distance_at_best_reward_m"] == pytest.approx(distances[-2:].mean())
+    assert good["closest_m"] == pytest.approx(0.01) and good["frames"] == 200
+    assert good["success_share"] == pytest.approx(np.mean(distances <= 0.05))
+    # a reward highest far from the goal (what a goal embedding that does not tell the
+    # goal's place from others gives): maximising it leads away
+    bad = reward_check(distances, distances, success_m=0.05)
+    assert bad["rank_correlation"] == pytest.approx(-1.0)
+    assert bad["distance_at_best_reward_m"] == pytest.approx(distances[:2].mean())
+    flat = reward_check(np.zeros(200), distances, success_m=0.05)
+    assert flat["rank_correlation"] == 0.0  # no order at all (Spearman's is undefined)
+    with pytest.raises(ValueError, match="3 rewards, 2 distances"):
+        reward_check(np.zeros(3), np.zeros(2), success_m=0.05)
+
+
+def test_the_env_tells_each_steps_task_distance_whatever_its_reward():
+    env = SimEnv("reach", "continuous", image_size=16, max_steps=2, reward=lambda *a: 0.0)
+    try:
+        state, _ = env.reset(seed=3)
+        _, reward, _, _, info = env.step(np.zeros(3, np.float32))
+        # the low-level state: gripper, goal, object (eil.robots.task.low_level_state)
+        assert reward == 0.0
+        assert info["task_distance"] == pytest.approx(np.linalg.norm(state[:3] - state[3:6]))
+    finally:
+        env.close()
 
 
 def test_low_level_state():

@@ -14,6 +14,9 @@ such corners of the workspace) sends nothing and the episode goes on, as in an e
 (``eil.robots.loop.act_or_hold``): the step counts and earns its reward, ``info["refused"]``
 says why and ``refused`` counts them (ending the episode would spare the agent the rest of
 its negative rewards, and so teach it to be refused).
+
+``info["task_distance"]`` is the default reward's distance of the frame the action was taken
+from, whatever the reward: privileged, for scoring a learned reward, never an observation.
 """
 
 from __future__ import annotations
@@ -82,8 +85,12 @@ class SimEnv(gym.Env):
     def step(self, action):
         action = np.asarray(action, np.float32) if self.action_space.shape else int(action)
         reward = float(self.reward_fn(self.obs, action, self._state()))
+        # the task's own distance of the same frame, to score a learned reward by (never
+        # seen by the agent)
+        info = {"task_distance": -self._distance_reward(self.obs, action, None)}
         _, refused = act_or_hold(self.robot, action)
-        info = {} if refused is None else {"refused": refused}
+        if refused is not None:
+            info["refused"] = refused
         self.refused += refused is not None
         self.obs = self.robot.observe()
         self.steps += 1

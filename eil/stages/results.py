@@ -75,8 +75,9 @@ def _figure(png: Path, caption: str, page_dir: Path | None) -> str:
 
 
 def _pictures(folder: Path, page_dir: Path | None) -> str:
-    """The run's alignment figure, and the learning curve of each policy that acted in the
-    sim to learn (RL, RIL-Co: their episode returns over training)."""
+    """The run's alignment figure, the learning curve of each policy that acted in the sim
+    to learn (RL, RIL-Co: their episode returns over training), and RL's reward against the
+    distance to the goal of the frames it visited."""
     alignment = folder / "align" / "alignment.png"
     out = _figure(alignment, "UVA alignment, extraneous frames shaded", page_dir)
     policies = folder / "policies"
@@ -87,6 +88,10 @@ def _pictures(folder: Path, page_dir: Path | None) -> str:
     for png in sorted(policies.glob("*/returns.png")):
         if split_policy_name(png.parent.name)[0] not in together:
             out += _figure(png, f"{png.parent.name}: episode returns over training", page_dir)
+    for png in sorted(policies.glob("*/reward.png")):
+        out += _figure(
+            png, f"{png.parent.name}: its reward against the distance to the goal", page_dir
+        )
     return out
 
 
@@ -104,6 +109,28 @@ def _return_ends(results: dict) -> str:
     return (
         "Episode return over training, the mean of the first tenth of its episodes → of the "
         f"last tenth, a pair a training seed:\n\n{lines}\n"
+    )
+
+
+def _reward_checks(results: dict) -> str:
+    """How each learned reward leads to the task, over the frames its agent visited, a line
+    a training seed ("" for a run without them)."""
+    checks = results.get("reward_check") or {}
+    lines = "".join(
+        f"- {name}, seed {k}: rank correlation {c['rank_correlation']:.2f}; the 1 % "
+        f"best-rewarded frames {100 * c['distance_at_best_reward_m']:.1f} cm from the goal, "
+        f"the closest {100 * c['closest_m']:.1f} cm; {100 * c['success_share']:.1f} % of "
+        f"{c['frames']} frames within the success distance\n"
+        for name, seeds in checks.items()
+        for k, c in enumerate(seeds)
+    )
+    if not lines:
+        return ""
+    return (
+        "The learned reward against the gripper's (Push: the cube's) distance to the goal, "
+        "over the frames the agent visited in training (the distance is the sim's, for "
+        "scoring only; rank correlation 1: the reward orders frames as nearness to the goal "
+        f"does):\n\n{lines}\n"
     )
 
 
@@ -141,6 +168,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"{candidates_table(align, encoders)}"
         f"{_pictures(folder, page_dir)}"
         f"{_return_ends(results)}"
+        f"{_reward_checks(results)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
     )
 

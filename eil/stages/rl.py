@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 from pydantic import ConfigDict, Field
+from scipy.stats import spearmanr
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
@@ -73,15 +74,64 @@ class EmbeddingReward:
         return embedding_reward(self.encoder(obs.rgb, action, obs.ee_pos, obs.ee_vel), self.goal)
 
 
+def reward_check(rewards: np.ndarray, distances: np.ndarray, success_m: float) -> dict:
+    """How well a learned reward leads to the task, over the frames the agent visited
+    (``distances``: the env's privileged ``task_distance`` of each, which only scores):
+
+    - ``rank_correlation``: Spearman's, of the reward with the negated distance (1: the
+      reward orders the frames as nearness to the goal does; 0: not at all);
+    - ``distance_at_best_reward_m``: the mean distance of the 1 % of frames with the highest
+      rewards: where maximising the reward leads;
+    - ``closest_m`` and ``success_share``: the nearest frame visited, and the share of frames
+      within the task's success distance ``success_m``."""
+    rewards, distances = np.asarray(rewards, float), np.asarray(distances, float)
+    if len(rewards) != len(distances) or len(rewards) < 2:
+        raise ValueError(f"reward_check: {len(rewards)} rewards, {len(distances)} distances")
+    best = np.argsort(-rewards, kind="stable")[: max(1, len(rewards) // 100)]
+    # a constant reward (or distance) orders nothing: Spearman's is undefined there
+    flat = np.ptp(rewards) == 0 or np.ptp(distances) == 0
+    rho = 0.0 if flat else float(spearmanr(rewards, -distances).statistic)
+    return {
+        "frames": len(rewards),
+        "rank_correlation": rho,
+        "distance_at_best_reward_m": float(distances[best].mean()),
+        "closest_m": float(distances.min()),
+        "success_share": float(np.mean(distances <= success_m)),
+    }
+
+
+def plot_reward_check(rewards, distances, success_m: float, out: Path, title: str) -> None:
+    """The learned reward of each visited frame against its distance to the goal."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.scatter(100 * np.asarray(distances), rewards, s=2, alpha=0.25, lw=0)
+    ax.axvline(100 * success_m, color="k", lw=0.8, ls="--", label="success distance")
+    ax.legend(fontsize=8)
+    ax.set(xlabel="distance to the goal (cm)", ylabel="reward", title=title)
+    fig.tight_layout()
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+
+
 class _Progress(BaseCallback):
-    """Environment steps to ``progress``; a Ctrl-C that Python swallowed stops here."""
+    """Environment steps to ``progress``; a Ctrl-C that Python swallowed stops here. Keeps
+    each step's reward and the env's ``task_distance`` of it, for ``reward_check``."""
 
     def __init__(self, progress: Callable[[int], None] | None):
         super().__init__()
         self.progress = progress
+        self.rewards: list[float] = []
+        self.distances: list[float] = []
 
     def _on_step(self) -> bool:
         interrupts.raise_if_interrupted()
+        for reward, info in zip(self.locals["rewards"], self.locals["infos"], strict=True):
+            self.rewards.append(float(reward))
+            self.distances.append(float(info["task_distance"]))
         if self.progress is not None:
             self.progress(self.num_timesteps)
         return True
@@ -102,9 +152,10 @@ def train_rl(
         )
         algo = SAC if cfg.action_space == "continuous" else PPO
         model = algo("MlpPolicy", env, seed=cfg.seed, device="cpu", verbose=0)
+        seen = _Progress(progress)
         t0 = time.perf_counter()
         try:
-            model.learn(total_timesteps=cfg.steps, callback=_Progress(progress))
+            model.learn(total_timesteps=cfg.steps, callback=seen)
         finally:
             env.close()
         seconds = time.perf_counter() - t0
@@ -114,7 +165,13 @@ def train_rl(
             "encoder": str(cfg.encoder),
             "goal_demos": str(cfg.data),
         }
-        return finish_state_policy(run, cfg, model, env, info, {"seconds": seconds}, TITLE)
+        success_m = task_cfg.success_threshold_m
+        check = reward_check(seen.rewards, seen.distances, success_m)
+        plot_reward_check(
+            seen.rewards, seen.distances, success_m, run.file("reward.png"), "RL: embedding reward"
+        )
+        metrics = {"seconds": seconds, "reward_check": check}
+        return finish_state_policy(run, cfg, model, env, info, metrics, TITLE)
 
 
 def finish_state_policy(run: RunDir, cfg, model, env, info: dict, metrics: dict, title: str):

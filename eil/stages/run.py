@@ -402,13 +402,11 @@ class Pipeline:
     def evaluate(self) -> None:
         self._each("eval", "eval", self._evaluated(), self._eval_config, evaluate_policy)
 
-    def _acting_returns(self) -> dict[str, list[list[float]]]:
-        """Each acting method's (RL, RIL-Co) episode returns over training, a list a seed."""
+    def _acting_metrics(self) -> dict[str, list[dict]]:
+        """Each acting method's (RL, RIL-Co) metrics.json, one a training seed."""
         return {
             method: [
-                read_json(self.path("policies", policy_name(method, k), "metrics.json"))[
-                    "episode_returns"
-                ]
+                read_json(self.path("policies", policy_name(method, k), "metrics.json"))
                 for k in range(self.train_seeds)
             ]
             for method in ("rl", "rilco")
@@ -429,7 +427,8 @@ class Pipeline:
             plot_returns(curves, length, out, titles[method])
 
     def results(self) -> dict:
-        returns = self._acting_returns()
+        acting = self._acting_metrics()
+        returns = {m: [seed["episode_returns"] for seed in seeds] for m, seeds in acting.items()}
         self._returns_figures(returns)
         seeds = {m: 1 if m == "random" else self.train_seeds for m in self.methods}
         reports = {
@@ -473,6 +472,12 @@ class Pipeline:
             "alignment_quality": (align.get("quality") or {}).get("overall"),  # older runs: none
             # each curve in numbers, a (start, end) pair a training seed
             "return_ends": {METHODS[m]: [return_ends(r) for r in rs] for m, rs in returns.items()},
+            # how a learned reward leads to the task (eil/stages/rl.py), a dict a training seed
+            "reward_check": {
+                METHODS[m]: [seed["reward_check"] for seed in seeds]
+                for m, seeds in acting.items()
+                if all("reward_check" in seed for seed in seeds)
+            },
             "stage_seconds": self.timings,
         }
         self.folder.write_json("results.json", summary)
