@@ -77,6 +77,12 @@ def test_the_reward_check_tells_a_reward_that_leads_to_the_goal_from_one_that_do
     bad = reward_check(distances, distances, success_m=0.05)
     assert bad["rank_correlation"] == pytest.approx(-1.0)
     assert bad["distance_at_best_reward_m"] == pytest.approx(distances[:2].mean())
+    assert "action_rank_correlation" not in good  # six moves: all of one length
+    # a reward that pays for holding still, wherever the gripper is
+    lengths = np.random.default_rng(0).uniform(0, 1, 200)
+    still = reward_check(-lengths, distances, success_m=0.05, action_lengths=lengths)
+    assert still["action_rank_correlation"] == pytest.approx(1.0)
+    assert abs(still["rank_correlation"]) < 0.2
     flat = reward_check(np.zeros(200), distances, success_m=0.05)
     assert flat["rank_correlation"] == 0.0  # no order at all (Spearman's is undefined)
     with pytest.raises(ValueError, match="3 rewards, 2 distances"):

@@ -112,15 +112,25 @@ def _return_ends(results: dict) -> str:
     )
 
 
+def _reward_check_line(c: dict) -> str:
+    """One training seed's ``reward_check`` (eil/stages/rl.py) in words."""
+    line = (
+        f"rank correlation {c['rank_correlation']:.2f}; the 1 % best-rewarded frames "
+        f"{100 * c['distance_at_best_reward_m']:.1f} cm from the goal, the closest "
+        f"{100 * c['closest_m']:.1f} cm; {100 * c['success_share']:.1f} % of {c['frames']} "
+        "frames within the success distance"
+    )
+    if "action_rank_correlation" in c:
+        line += f"; rank correlation with the action's shortness {c['action_rank_correlation']:.2f}"
+    return line
+
+
 def _reward_checks(results: dict) -> str:
     """How each learned reward leads to the task, over the frames its agent visited, a line
     a training seed ("" for a run without them)."""
     checks = results.get("reward_check") or {}
     lines = "".join(
-        f"- {name}, seed {k}: rank correlation {c['rank_correlation']:.2f}; the 1 % "
-        f"best-rewarded frames {100 * c['distance_at_best_reward_m']:.1f} cm from the goal, "
-        f"the closest {100 * c['closest_m']:.1f} cm; {100 * c['success_share']:.1f} % of "
-        f"{c['frames']} frames within the success distance\n"
+        f"- {name}, seed {k}: {_reward_check_line(c)}\n"
         for name, seeds in checks.items()
         for k, c in enumerate(seeds)
     )

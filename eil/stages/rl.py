@@ -74,7 +74,17 @@ class EmbeddingReward:
         return embedding_reward(self.encoder(obs.rgb, action, obs.ee_pos, obs.ee_vel), self.goal)
 
 
-def reward_check(rewards: np.ndarray, distances: np.ndarray, success_m: float) -> dict:
+def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Spearman's; 0 where either is constant (it orders nothing, Spearman's is undefined)."""
+    return 0.0 if np.ptp(a) == 0 or np.ptp(b) == 0 else float(spearmanr(a, b).statistic)
+
+
+def reward_check(
+    rewards: np.ndarray,
+    distances: np.ndarray,
+    success_m: float,
+    action_lengths: np.ndarray | None = None,
+) -> dict:
     """How well a learned reward leads to the task, over the frames the agent visited
     (``distances``: the env's privileged ``task_distance`` of each, which only scores):
 
@@ -83,21 +93,26 @@ def reward_check(rewards: np.ndarray, distances: np.ndarray, success_m: float) -
     - ``distance_at_best_reward_m``: the mean distance of the 1 % of frames with the highest
       rewards: where maximising the reward leads;
     - ``closest_m`` and ``success_share``: the nearest frame visited, and the share of frames
-      within the task's success distance ``success_m``."""
+      within the task's success distance ``success_m``;
+    - ``action_rank_correlation`` (continuous actions: ``action_lengths``): Spearman's, of
+      the reward with the negated length of the action taken. The reward embeds the action
+      too, and the demos end holding still: near 1, a short action earns the reward
+      wherever the gripper is."""
     rewards, distances = np.asarray(rewards, float), np.asarray(distances, float)
     if len(rewards) != len(distances) or len(rewards) < 2:
         raise ValueError(f"reward_check: {len(rewards)} rewards, {len(distances)} distances")
     best = np.argsort(-rewards, kind="stable")[: max(1, len(rewards) // 100)]
-    # a constant reward (or distance) orders nothing: Spearman's is undefined there
-    flat = np.ptp(rewards) == 0 or np.ptp(distances) == 0
-    rho = 0.0 if flat else float(spearmanr(rewards, -distances).statistic)
-    return {
+    check = {
         "frames": len(rewards),
-        "rank_correlation": rho,
+        "rank_correlation": _rank_correlation(rewards, -distances),
         "distance_at_best_reward_m": float(distances[best].mean()),
         "closest_m": float(distances.min()),
         "success_share": float(np.mean(distances <= success_m)),
     }
+    if action_lengths is not None:
+        lengths = np.asarray(action_lengths, float)
+        check["action_rank_correlation"] = _rank_correlation(rewards, -lengths)
+    return check
 
 
 def plot_reward_check(rewards, distances, success_m: float, out: Path, title: str) -> None:
@@ -126,12 +141,17 @@ class _Progress(BaseCallback):
         self.progress = progress
         self.rewards: list[float] = []
         self.distances: list[float] = []
+        self.action_lengths: list[float] = []
 
     def _on_step(self) -> bool:
         interrupts.raise_if_interrupted()
-        for reward, info in zip(self.locals["rewards"], self.locals["infos"], strict=True):
+        steps = zip(
+            self.locals["rewards"], self.locals["infos"], self.locals["actions"], strict=True
+        )
+        for reward, info, action in steps:
             self.rewards.append(float(reward))
             self.distances.append(float(info["task_distance"]))
+            self.action_lengths.append(float(np.linalg.norm(action)))
         if self.progress is not None:
             self.progress(self.num_timesteps)
         return True
@@ -166,7 +186,8 @@ def train_rl(
             "goal_demos": str(cfg.data),
         }
         success_m = task_cfg.success_threshold_m
-        check = reward_check(seen.rewards, seen.distances, success_m)
+        lengths = seen.action_lengths if cfg.action_space == "continuous" else None
+        check = reward_check(seen.rewards, seen.distances, success_m, lengths)
         plot_reward_check(
             seen.rewards, seen.distances, success_m, run.file("reward.png"), "RL: embedding reward"
         )
