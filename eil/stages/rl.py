@@ -188,9 +188,7 @@ def train_rl(
         success_m = task_cfg.success_threshold_m
         lengths = seen.action_lengths if cfg.action_space == "continuous" else None
         check = reward_check(seen.rewards, seen.distances, success_m, lengths)
-        plot_reward_check(
-            seen.rewards, seen.distances, success_m, run.file("reward.png"), "RL: embedding reward"
-        )
+        plot_reward_check(seen.rewards, seen.distances, success_m, run.file("reward.png"), TITLE)
         metrics = {"seconds": seconds, "reward_check": check}
         return finish_state_policy(run, cfg, model, env, info, metrics, TITLE)
 
