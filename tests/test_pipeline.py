@@ -186,12 +186,12 @@ def test_pipeline_end_to_end_tiny(tiny_run, tmp_path, eil_cli):
     page = (tmp_path / "page.md").read_text()
     for name in ("rl", "rilco"):
         assert f"![{name}: episode returns over training](" in page, page
-    # RL's reward against the sim's distance to the goal over the frames it visited
+    # RL's reward against the task's distance of the frames it visited
     check = json.loads((out / "policies/rl/metrics.json").read_text())["reward_check"]
     assert results["reward_check"] == {"RL": [check]}
     assert (out / "policies/rl/reward.png").is_file()
     assert f"- RL, seed 0: rank correlation {check['rank_correlation']:.2f};" in page, page
-    assert "![rl: its reward against the distance to the goal](" in page, page
+    assert "![rl: its reward against the task's distance](" in page, page
     for name in ("RL", "RIL-Co"):  # the curves in numbers, from the policies' own returns
         returns = json.loads((out / f"policies/{name.lower().replace('-', '')}/metrics.json")
                              .read_text())["episode_returns"]  # fmt: skip

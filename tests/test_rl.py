@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from eil.config import load_task_config
 from eil.robots.safety import SafetyLimits
 from eil.robots.task import STATE_DIM, TaskState, low_level_state
 from eil.sim.env import SimEnv
@@ -71,13 +72,13 @@ def test_the_reward_check_tells_a_reward_that_leads_to_the_goal_from_one_that_do
     assert good["rank_correlation"] == pytest.approx(1.0)
     assert good["distance_at_best_reward_m"] == pytest.approx(distances[-2:].mean())
     assert good["closest_m"] == pytest.approx(0.01) and good["frames"] == 200
-    assert good["success_share"] == pytest.approx(np.mean(distances <= 0.05))
+    assert good["success_share"] == pytest.approx(np.mean(distances < 0.05))
     # a reward highest far from the goal (what a goal embedding that does not tell the
     # goal's place from others gives): maximising it leads away
     bad = reward_check(distances, distances, success_m=0.05)
     assert bad["rank_correlation"] == pytest.approx(-1.0)
     assert bad["distance_at_best_reward_m"] == pytest.approx(distances[:2].mean())
-    assert "action_rank_correlation" not in good  # six moves: all of one length
+    assert "action_rank_correlation" not in good  # given no action lengths
     # a reward that pays for holding still, wherever the gripper is
     lengths = np.random.default_rng(0).uniform(0, 1, 200)
     still = reward_check(-lengths, distances, success_m=0.05, action_lengths=lengths)
@@ -85,18 +86,34 @@ def test_the_reward_check_tells_a_reward_that_leads_to_the_goal_from_one_that_do
     assert abs(still["rank_correlation"]) < 0.2
     flat = reward_check(np.zeros(200), distances, success_m=0.05)
     assert flat["rank_correlation"] == 0.0  # no order at all (Spearman's is undefined)
-    with pytest.raises(ValueError, match="3 rewards, 2 distances"):
+    with pytest.raises(ValueError, match="3 rewards, 2 distances: needs one distance"):
         reward_check(np.zeros(3), np.zeros(2), success_m=0.05)
+    with pytest.raises(ValueError, match="3 action lengths"):
+        reward_check(np.zeros(2), np.zeros(2), success_m=0.05, action_lengths=np.zeros(3))
+    with pytest.raises(ValueError, match="at least 2 frames"):
+        reward_check(np.zeros(1), np.zeros(1), success_m=0.05)
 
 
-def test_the_env_tells_each_steps_task_distance_whatever_its_reward():
-    env = SimEnv("reach", "continuous", image_size=16, max_steps=2, reward=lambda *a: 0.0)
+def _judged_distance(task: str, state: np.ndarray) -> float:
+    """The distance each task's success is judged by, from the low-level state (gripper,
+    goal, object: eil.robots.task.low_level_state), written out by hand."""
+    ee, goal, cube = state[:3], state[3:6], state[6:9]
+    if task == "reach":
+        return float(np.linalg.norm(ee - goal))
+    if task == "push":  # on the table plane
+        return float(np.linalg.norm(cube[:2] - goal[:2]))
+    radial = np.linalg.norm(ee[:2] - goal[:2]) - load_task_config("stir").orbit_radius_m
+    return float(np.hypot(radial, ee[2] - goal[2]))
+
+
+@pytest.mark.parametrize("task", ["reach", "push", "stir"])
+def test_the_env_tells_each_steps_task_distance_whatever_its_reward(task):
+    env = SimEnv(task, "continuous", image_size=16, max_steps=2, reward=lambda *a: 0.0)
     try:
         state, _ = env.reset(seed=3)
         _, reward, _, _, info = env.step(np.zeros(3, np.float32))
-        # the low-level state: gripper, goal, object (eil.robots.task.low_level_state)
         assert reward == 0.0
-        assert info["task_distance"] == pytest.approx(np.linalg.norm(state[:3] - state[3:6]))
+        assert info["task_distance"] == pytest.approx(_judged_distance(task, state), abs=1e-6)
     finally:
         env.close()
 

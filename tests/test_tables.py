@@ -90,14 +90,13 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     oracle = json.loads((run / "tables/policies/oracle-state/config.json").read_text())
     assert oracle["use_state"] and oracle["data"].endswith("perfect.h5")
     # the cells the run trained alike (the tiny profile's policies see no state) are its own
-    for method in ("bc", "oracle"):
+    for method, column in {"bc": "BC", "oracle": "Oracle"}.items():
         assert f"[tables policy {method}-image] the run's own {method} policy" in r.stdout
         assert not (run / "tables" / "policies" / f"{method}-image").exists()
         own = json.loads((run / "eval" / method / "report.json").read_text())
-        assert (
-            counts["table3"]["image"][method.upper() if method == "bc" else "Oracle"]
-            == (own["success_rate"])
-        )
+        assert counts["table3"]["image"][column] == own["success_rate"]
+    # and its EIL: the tables' alignment of the run's own encoder selects the very frames
+    # the run's did (the masks are compared, not the files)
     own = json.loads((run / "pipeline.json").read_text())["profile"]["embed"]["inputs"]
     assert f"[tables policy eil-{own}-image] the run's own eil policy" in r.stdout
     # EIL on another encoder's selection is not the run's EIL: trained for the table

@@ -5,9 +5,11 @@ Observations are the low-level state (``eil.robots.task.low_level_state``: gripp
 object), actions those of the robot's action space (a Box in [-1, 1]^3, or the six discrete
 moves). The reward is ``reward(observation, action, state)`` of the frame the action was
 taken from (the image there for an embedding reward, the state for a state-based one), by
-default the negative distance of the gripper (Reach, Stir) or the object (Push) to the
-goal, in metres. An episode is truncated after ``max_steps`` actions; it never terminates
-early (as the evaluation runs each episode for its whole length).
+default the negative of the task's distance of that frame (``SimTask.distances``: the
+gripper's to the goal for Reach, the cube's to the goal on the table for Push, the
+gripper's to the orbit for Stir), in metres. An episode is truncated after ``max_steps``
+actions; it never terminates early (as the evaluation runs each episode for its whole
+length).
 
 A step the safety layer refuses (a joint would jump, IK finds no pose: exploration reaches
 such corners of the workspace) sends nothing and the episode goes on, as in an evaluation
@@ -15,8 +17,8 @@ such corners of the workspace) sends nothing and the episode goes on, as in an e
 says why and ``refused`` counts them (ending the episode would spare the agent the rest of
 its negative rewards, and so teach it to be refused).
 
-``info["task_distance"]`` is the default reward's distance of the frame the action was taken
-from, whatever the reward: privileged, for scoring a learned reward, never an observation.
+``info["task_distance"]`` is that distance of the frame the action was taken from, whatever
+the reward: privileged, for scoring a learned reward, never an observation.
 """
 
 from __future__ import annotations
@@ -87,7 +89,7 @@ class SimEnv(gym.Env):
         reward = float(self.reward_fn(self.obs, action, self._state()))
         # the task's own distance of the same frame, to score a learned reward by (never
         # seen by the agent)
-        info = {"task_distance": -self._distance_reward(self.obs, action, None)}
+        info = {"task_distance": self._distance(self.obs)}
         _, refused = act_or_hold(self.robot, action)
         if refused is not None:
             info["refused"] = refused
@@ -96,10 +98,13 @@ class SimEnv(gym.Env):
         self.steps += 1
         return self._state(), reward, False, self.steps >= self.max_steps, info
 
+    def _distance(self, obs: Observation) -> float:
+        where = self.task.state().object_pos
+        where = None if where is None else np.asarray(where, np.float64)[None]
+        return float(self.task.distances(np.asarray(obs.ee_pos, np.float64)[None], where)[0])
+
     def _distance_reward(self, obs: Observation, action, state) -> float:
-        state = self.task.state()
-        where = obs.ee_pos if state.object_pos is None else state.object_pos
-        return -float(np.linalg.norm(np.asarray(where) - state.goal))
+        return -self._distance(obs)
 
     def close(self) -> None:
         self.robot.close()

@@ -75,6 +75,11 @@ class SimTask(Task):
     def state(self) -> TaskState:
         return TaskState(goal=self.goal.copy())
 
+    @abstractmethod
+    def distances(self, ee_pos: np.ndarray, object_pos: np.ndarray | None) -> np.ndarray:
+        """The distance (T,) each frame is judged by, in metres: what ``min_distance`` of
+        ``metrics`` is the least of (arguments as ``metrics`` takes them)."""
+
     def object_position(self) -> np.ndarray | None:
         return None
 
@@ -107,8 +112,11 @@ class Reach(SimTask):
             self.client.resetBasePositionAndOrientation(self.footprint, below, [0, 0, 0, 1])
         return {"goal": self.goal.copy()}
 
+    def distances(self, ee_pos, object_pos):
+        return np.linalg.norm(ee_pos - self.goal, axis=1)
+
     def metrics(self, ee_pos, object_pos):
-        return goal_metrics(np.linalg.norm(ee_pos - self.goal, axis=1), self.config)
+        return goal_metrics(self.distances(ee_pos, object_pos), self.config)
 
 
 class Push(SimTask):
@@ -153,9 +161,12 @@ class Push(SimTask):
     def state(self):
         return TaskState(goal=self.goal.copy(), object_pos=self.object_position())
 
+    def distances(self, ee_pos, object_pos):
+        # on the table plane: the goal marker lies flat, the cube's centre stands above it
+        return np.linalg.norm(object_pos[:, :2] - self.goal[:2], axis=1)
+
     def metrics(self, ee_pos, object_pos):
-        d = np.linalg.norm(object_pos[:, :2] - self.goal[:2], axis=1)
-        return goal_metrics(d, self.config)
+        return goal_metrics(self.distances(ee_pos, object_pos), self.config)
 
 
 class Stir(SimTask):
@@ -205,6 +216,9 @@ class Stir(SimTask):
         rel = ee_pos - self.goal
         radial = np.linalg.norm(rel[:, :2], axis=1) - self.config.orbit_radius_m
         return np.hypot(radial, rel[:, 2])
+
+    def distances(self, ee_pos, object_pos):
+        return self.orbit_deviation(ee_pos)
 
     def metrics(self, ee_pos, object_pos):
         cfg = self.config

@@ -89,9 +89,7 @@ def _pictures(folder: Path, page_dir: Path | None) -> str:
         if split_policy_name(png.parent.name)[0] not in together:
             out += _figure(png, f"{png.parent.name}: episode returns over training", page_dir)
     for png in sorted(policies.glob("*/reward.png")):
-        out += _figure(
-            png, f"{png.parent.name}: its reward against the distance to the goal", page_dir
-        )
+        out += _figure(png, f"{png.parent.name}: its reward against the task's distance", page_dir)
     return out
 
 
@@ -112,16 +110,22 @@ def _return_ends(results: dict) -> str:
     )
 
 
+def _number(x: float | None, scale: float = 1.0, digits: int = 2) -> str:
+    """``x * scale`` to ``digits`` places; "-" for a value JSON stored as null (a NaN)."""
+    return "-" if x is None else f"{scale * x:.{digits}f}"
+
+
 def _reward_check_line(c: dict) -> str:
     """One training seed's ``reward_check`` (eil/stages/rl.py) in words."""
     line = (
-        f"rank correlation {c['rank_correlation']:.2f}; the 1 % best-rewarded frames "
-        f"{100 * c['distance_at_best_reward_m']:.1f} cm from the goal, the closest "
-        f"{100 * c['closest_m']:.1f} cm; {100 * c['success_share']:.1f} % of {c['frames']} "
-        "frames within the success distance"
+        f"rank correlation {_number(c['rank_correlation'])}; the 1 % best-rewarded frames at "
+        f"{_number(c['distance_at_best_reward_m'], 100, 1)} cm, the closest at "
+        f"{_number(c['closest_m'], 100, 1)} cm; {_number(c['success_share'], 100, 1)} % of "
+        f"{c['frames']} frames under the success distance"
     )
     if "action_rank_correlation" in c:
-        line += f"; rank correlation with the action's shortness {c['action_rank_correlation']:.2f}"
+        shortness = _number(c["action_rank_correlation"])
+        line += f"; rank correlation with the action's shortness {shortness}"
     return line
 
 
@@ -137,10 +141,10 @@ def _reward_checks(results: dict) -> str:
     if not lines:
         return ""
     return (
-        "The learned reward against the gripper's (Push: the cube's) distance to the goal, "
-        "over the frames the agent visited in training (the distance is the sim's, for "
-        "scoring only; rank correlation 1: the reward orders frames as nearness to the goal "
-        f"does):\n\n{lines}\n"
+        "The learned reward against the task's distance of each frame the agent visited in "
+        "training (Reach: the gripper's to the goal; Push: the cube's to the goal, on the "
+        "table; Stir: the gripper's to the orbit; the sim's, for scoring only; rank "
+        f"correlation 1: the reward orders frames as nearness does):\n\n{lines}\n"
     )
 
 

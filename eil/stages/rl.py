@@ -47,7 +47,7 @@ class RLConfig(Strict):
     image_size: int = Field(84, ge=16)
     encoder: Path  # the embed run whose frame encoder gives the reward
     data: Path  # the demos whose last frames give the goal embedding
-    steps: int = Field(20_000, ge=1)  # environment steps
+    steps: int = Field(20_000, ge=2)  # environment steps (reward_check ranks 2 or more)
     seed: int = 0
     scene_seed: int = Field(500_000, ge=0)  # training scenes (episode i from (seed, i))
     length_factor: float = Field(1.2, gt=0)  # episode length x the task's, as eil eval's
@@ -86,37 +86,43 @@ def reward_check(
     action_lengths: np.ndarray | None = None,
 ) -> dict:
     """How well a learned reward leads to the task, over the frames the agent visited
-    (``distances``: the env's privileged ``task_distance`` of each, which only scores):
+    (``distances``: the env's privileged ``task_distance`` of each, the task's own distance
+    of the frame, which only scores):
 
     - ``rank_correlation``: Spearman's, of the reward with the negated distance (1: the
-      reward orders the frames as nearness to the goal does; 0: not at all);
+      reward orders the frames as the task's nearness does; 0: not at all);
     - ``distance_at_best_reward_m``: the mean distance of the 1 % of frames with the highest
       rewards: where maximising the reward leads;
     - ``closest_m`` and ``success_share``: the nearest frame visited, and the share of frames
-      within the task's success distance ``success_m``;
+      under the task's success distance ``success_m``;
     - ``action_rank_correlation`` (continuous actions: ``action_lengths``): Spearman's, of
       the reward with the negated length of the action taken. The reward embeds the action
       too, and the demos end holding still: near 1, a short action earns the reward
       wherever the gripper is."""
     rewards, distances = np.asarray(rewards, float), np.asarray(distances, float)
-    if len(rewards) != len(distances) or len(rewards) < 2:
-        raise ValueError(f"reward_check: {len(rewards)} rewards, {len(distances)} distances")
+    lengths = None if action_lengths is None else np.asarray(action_lengths, float)
+    sizes = {len(distances)} | ({len(lengths)} if lengths is not None else set())
+    if sizes != {len(rewards)} or len(rewards) < 2:
+        raise ValueError(
+            f"reward_check: {len(rewards)} rewards, {len(distances)} distances"
+            + ("" if lengths is None else f", {len(lengths)} action lengths")
+            + ": needs one distance (and action length) a reward, and at least 2 frames"
+        )
     best = np.argsort(-rewards, kind="stable")[: max(1, len(rewards) // 100)]
     check = {
         "frames": len(rewards),
         "rank_correlation": _rank_correlation(rewards, -distances),
         "distance_at_best_reward_m": float(distances[best].mean()),
         "closest_m": float(distances.min()),
-        "success_share": float(np.mean(distances <= success_m)),
+        "success_share": float(np.mean(distances < success_m)),
     }
-    if action_lengths is not None:
-        lengths = np.asarray(action_lengths, float)
+    if lengths is not None:
         check["action_rank_correlation"] = _rank_correlation(rewards, -lengths)
     return check
 
 
 def plot_reward_check(rewards, distances, success_m: float, out: Path, title: str) -> None:
-    """The learned reward of each visited frame against its distance to the goal."""
+    """The learned reward of each visited frame against the task's distance of it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -126,7 +132,7 @@ def plot_reward_check(rewards, distances, success_m: float, out: Path, title: st
     ax.scatter(100 * np.asarray(distances), rewards, s=2, alpha=0.25, lw=0)
     ax.axvline(100 * success_m, color="k", lw=0.8, ls="--", label="success distance")
     ax.legend(fontsize=8)
-    ax.set(xlabel="distance to the goal (cm)", ylabel="reward", title=title)
+    ax.set(xlabel="task distance (cm)", ylabel="reward", title=title)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
     plt.close(fig)
@@ -134,11 +140,12 @@ def plot_reward_check(rewards, distances, success_m: float, out: Path, title: st
 
 class _Progress(BaseCallback):
     """Environment steps to ``progress``; a Ctrl-C that Python swallowed stops here. Keeps
-    each step's reward and the env's ``task_distance`` of it, for ``reward_check``."""
+    each step's reward and the env's ``task_distance`` of it, and the length of each
+    continuous action (``lengths``), for ``reward_check``."""
 
-    def __init__(self, progress: Callable[[int], None] | None):
+    def __init__(self, progress: Callable[[int], None] | None, lengths: bool):
         super().__init__()
-        self.progress = progress
+        self.progress, self.lengths = progress, lengths
         self.rewards: list[float] = []
         self.distances: list[float] = []
         self.action_lengths: list[float] = []
@@ -151,7 +158,8 @@ class _Progress(BaseCallback):
         for reward, info, action in steps:
             self.rewards.append(float(reward))
             self.distances.append(float(info["task_distance"]))
-            self.action_lengths.append(float(np.linalg.norm(action)))
+            if self.lengths:
+                self.action_lengths.append(float(np.linalg.norm(action)))
         if self.progress is not None:
             self.progress(self.num_timesteps)
         return True
@@ -161,7 +169,8 @@ def train_rl(
     cfg: RLConfig, out: Path, force: bool = False, progress: Callable[[int], None] | None = None
 ) -> dict:
     """Train the RL baseline into the run folder ``out``: model.zip, state_policy.json (what
-    ``eil eval`` runs it by), metrics.json with the episode returns, returns.png."""
+    ``eil eval`` runs it by), metrics.json (the episode returns, ``reward_check`` of the
+    frames it visited), returns.png and reward.png."""
     task_cfg = load_task_config(cfg.task)
     max_steps = task_cfg.episode_length(cfg.length_factor)
     with RunDir(out, force=force, inputs=(cfg.encoder, cfg.data)) as run:
@@ -172,7 +181,8 @@ def train_rl(
         )
         algo = SAC if cfg.action_space == "continuous" else PPO
         model = algo("MlpPolicy", env, seed=cfg.seed, device="cpu", verbose=0)
-        seen = _Progress(progress)
+        continuous = cfg.action_space == "continuous"
+        seen = _Progress(progress, lengths=continuous)
         t0 = time.perf_counter()
         try:
             model.learn(total_timesteps=cfg.steps, callback=seen)
@@ -186,7 +196,7 @@ def train_rl(
             "goal_demos": str(cfg.data),
         }
         success_m = task_cfg.success_threshold_m
-        lengths = seen.action_lengths if cfg.action_space == "continuous" else None
+        lengths = seen.action_lengths if continuous else None
         check = reward_check(seen.rewards, seen.distances, success_m, lengths)
         plot_reward_check(seen.rewards, seen.distances, success_m, run.file("reward.png"), TITLE)
         metrics = {"seconds": seconds, "reward_check": check}

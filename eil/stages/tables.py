@@ -56,6 +56,7 @@ from eil.stages.paper import (
     TABLE3_COLUMNS,
 )
 from eil.stages.profile import Profile, stored_profile
+from eil.training import as_options_now
 
 METHODS = ("uva", "dtw", "nn")
 # the policy folder of a run (policies/NAME, eval/NAME) that a Table 3 column may reuse: BC,
@@ -176,8 +177,8 @@ def _table3(run: Path, profile: Profile, task: str, selections: dict, say) -> di
             }
             eval_cfg = validate(EvalConfig, settings, "profile eval")
             own = RUN_POLICY.get(column, "eil")
-            if _same_policy(run / "policies" / own, cfg) and _same_run(
-                run / "eval" / own, eval_cfg, ("policy", "action_space")
+            if _same_policy(run / "policies" / own, cfg) and _same_eval(
+                run / "eval" / own, eval_cfg, own
             ):
                 say(f"[tables policy {name}] the run's own {own} policy, trained alike")
                 evaluation = run / "eval" / own
@@ -192,30 +193,47 @@ def _table3(run: Path, profile: Profile, task: str, selections: dict, say) -> di
 
 
 def _same_run(folder: Path, cfg, paths: tuple[str, ...]) -> bool:
-    """Whether ``folder`` is a complete run whose config.json is ``cfg``'s but for the keys
-    ``paths`` (where its files lie, the device it ran on)."""
+    """Whether ``folder`` is a complete run whose config.json, read in today's options
+    (``as_options_now``), is ``cfg``'s but for the keys ``paths``; a config no longer
+    runnable is not the same."""
     if not is_complete(folder):
         return False
-    theirs, ours = read_json(folder / "config.json"), cfg.model_dump(mode="json")
+    try:
+        theirs = as_options_now(type(cfg), read_json(folder / "config.json"), str(folder))
+    except EilError:
+        return False
+    ours = cfg.model_dump(mode="json")
     return {k: v for k, v in theirs.items() if k not in paths} == {
         k: v for k, v in ours.items() if k not in paths
     }
 
 
+def _same_eval(folder: Path, cfg: EvalConfig, policy: str) -> bool:
+    """Whether the evaluation ``folder`` ran the policy named ``policy`` as ``cfg`` asks
+    (the policy compared by name, as a run folder may have moved; the action space is
+    read for ``--policy random`` only)."""
+    if not _same_run(folder, cfg, ("policy", "action_space")):
+        return False
+    return Path(read_json(folder / "config.json")["policy"]).name == policy
+
+
 def _same_policy(folder: Path, cfg: BCTrainConfig) -> bool:
     """Whether the policy run ``folder`` was trained as ``cfg`` asks: the same settings and
     demos, and the same frames selected (whichever file holds the selection)."""
-    if not _same_run(folder, cfg, ("data", "selection", "device")):
+    if not _same_run(folder, cfg, ("data", "selection", "device")):  # device: where it ran
         return False
     theirs = read_json(folder / "config.json")
     if Path(theirs["data"]).resolve() != Path(cfg.data).resolve():
         return False
     if theirs["selection"] is None or cfg.selection is None:
         return theirs["selection"] is None and cfg.selection is None
-    if not Path(theirs["selection"]).is_file():  # named relative to another directory
+    if not Path(theirs["selection"]).is_file():  # the run folder has moved since
         return False
-    mine = load_selection(cfg.selection, cfg.data)
-    other = load_selection(Path(theirs["selection"]), cfg.data)
+    try:
+        mine = load_selection(cfg.selection, cfg.data)
+        other = load_selection(Path(theirs["selection"]), cfg.data)
+    except EilError:  # a selection of demos changed since: the policy is not of these
+        return False
     return len(mine) == len(other) and all(map(np.array_equal, mine, other))
 
 
