@@ -77,7 +77,7 @@ def _figure(png: Path, caption: str, page_dir: Path | None) -> str:
 def _pictures(folder: Path, page_dir: Path | None) -> str:
     """The run's alignment figure, the learning curve of each policy that acted in the sim
     to learn (RL, RIL-Co: their episode returns over training), and RL's reward against the
-    distance to the goal of the frames it visited."""
+    task's distance of the frames it visited."""
     alignment = folder / "align" / "alignment.png"
     out = _figure(alignment, "UVA alignment, extraneous frames shaded", page_dir)
     policies = folder / "policies"

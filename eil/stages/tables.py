@@ -59,8 +59,9 @@ from eil.stages.profile import Profile, stored_profile
 from eil.training import as_options_now
 
 METHODS = ("uva", "dtw", "nn")
-# the policy folder of a run (policies/NAME, eval/NAME) that a Table 3 column may reuse: BC,
-# the Oracle, and EIL on the encoder inputs the run's alignment read (any other: "eil")
+# the policy folder of a run (policies/NAME, eval/NAME) that a Table 3 column may reuse: BC's,
+# the Oracle's, and for every encoder-input column the run's EIL, reused only where its
+# selection holds the very frames the column's does
 RUN_POLICY = {"BC": "bc", "Oracle": "oracle"}
 
 
