@@ -104,5 +104,10 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     md = (tmp_path / "tables3" / "tables.md").read_text()
     assert "### Table 3" in md and "| reach | w/o state |" in md and "(78)" in md
     assert "(the paper's: over 3 training seeds)" in md  # what its ± is not
+    velocity = json.loads((run / "tables/policies/oracle-state/config.json").read_text())[
+        "state_velocity"
+    ]
+    seen = "position and velocity" if velocity else "position"
+    assert f"W/ state: the policy also sees the gripper's state, reach its {seen} (" in md, md
     r = eil_cli("results", tmp_path / "tables3")  # the page's section names Table 3 too
     assert r.returncode == 0 and "## Tables 3, 5 and 6: success by encoder inputs" in r.stdout

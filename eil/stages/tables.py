@@ -306,12 +306,26 @@ def table3_markdown(results: list[dict]) -> str:
                 ours = f"{100 * s['mean']:.1f} ± {100 * s['std']:.1f}"
                 cells.append(f"{ours} ({paper[c]})" if c in paper else ours)
             lines.append(f"| {run} | {label} | " + " | ".join(cells) + " |")
+    with_state = "; ".join(
+        f"{run} its {_state_inputs(r)}"
+        for r, run in zip(results, row_labels(results), strict=True)
+        if "table3" in r
+    )
     lines += [
         "",
         "Each cell one policy, trained as its run's profile trains its policies, ± over its "
-        "evaluation seeds (the paper's: over 3 training seeds).",
+        "evaluation seeds (the paper's: over 3 training seeds). W/ state: the policy also "
+        f"sees the gripper's state, {with_state} (as the run's profile's `state_velocity` "
+        "says).",
     ]
     return "\n".join(lines)
+
+
+def _state_inputs(result: dict) -> str:
+    """What a run's "w/ state" policies see of the gripper, from its stored profile."""
+    policy = result.get("profile", {}).get("policy", {})
+    velocity = policy.get("state_velocity", BCTrainConfig.model_fields["state_velocity"].default)
+    return "position and velocity" if velocity else "position"
 
 
 def tables_markdown(results: list[dict]) -> str:
