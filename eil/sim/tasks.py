@@ -162,7 +162,7 @@ class Push(SimTask):
         return TaskState(goal=self.goal.copy(), object_pos=self.object_position())
 
     def distances(self, ee_pos, object_pos):
-        # on the table plane: the goal marker lies flat, the cube's centre stands above it
+        # on the table plane, as the task is judged: a cube tipped or lifted is no farther
         return np.linalg.norm(object_pos[:, :2] - self.goal[:2], axis=1)
 
     def metrics(self, ee_pos, object_pos):
