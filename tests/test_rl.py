@@ -85,7 +85,8 @@ def test_the_reward_check_tells_a_reward_that_leads_to_the_goal_from_one_that_do
     assert still["action_rank_correlation"] == pytest.approx(1.0)
     assert abs(still["rank_correlation"]) < 0.2
     flat = reward_check(np.zeros(200), distances, success_m=0.05)
-    assert flat["rank_correlation"] == 0.0  # no order at all (Spearman's is undefined)
+    # no order at all (Spearman's is undefined) and nowhere it leads
+    assert flat["rank_correlation"] is None and flat["distance_at_best_reward_m"] is None
     with pytest.raises(ValueError, match="3 rewards, 2 distances: needs one distance"):
         reward_check(np.zeros(3), np.zeros(2), success_m=0.05)
     with pytest.raises(ValueError, match="3 action lengths"):
@@ -111,9 +112,12 @@ def test_the_env_tells_each_steps_task_distance_whatever_its_reward(task):
     env = SimEnv(task, "continuous", image_size=16, max_steps=2, reward=lambda *a: 0.0)
     try:
         state, _ = env.reset(seed=3)
-        _, reward, _, _, info = env.step(np.zeros(3, np.float32))
+        _, reward, _, _, info = env.step(np.ones(3, np.float32))  # a full step: it moves
         assert reward == 0.0
+        # of the frame the action was taken from, not of the one it led to
         assert info["task_distance"] == pytest.approx(_judged_distance(task, state), abs=1e-6)
+        after, _, _, _, _ = env.step(np.zeros(3, np.float32))
+        assert np.linalg.norm(after[:3] - state[:3]) > 0.005  # the gripper did move
     finally:
         env.close()
 

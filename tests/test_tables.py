@@ -6,10 +6,12 @@ import numpy as np
 
 from eil.align.uva import Alignment
 from eil.data.dataset import Dataset
+from eil.runs import MARKER
 from eil.stages.alignment_results import encoder_recipe
+from eil.stages.evaluate import EvalConfig
 from eil.stages.paper import INPUTS
 from eil.stages.profile import Profile
-from eil.stages.tables import paper_count, row_labels
+from eil.stages.tables import _same_eval, paper_count, row_labels
 
 
 def test_paper_count_counts_every_reference_frames_match():
@@ -33,6 +35,27 @@ def test_encoder_recipe_names_the_action_length_only_where_there_is_one():
     assert encoder_recipe(Profile(name="x").with_action_space("discrete")) == "ψ_I,A, TCC"
     unit = Profile(name="x", embed={"action_norm": "unit", "lr": 3e-4})
     assert encoder_recipe(unit) == "ψ_I,A, TCC, lr 0.0003"
+
+
+def test_an_evaluation_is_reused_only_where_it_ran_alike(tmp_path):
+    """A Table 3 cell reads the run's evaluation only where that ran the same policy with
+    the cell's settings; a complete folder without its config is evaluated again."""
+    cell = EvalConfig(task="push", policy=str(tmp_path / "tables/policies/bc-image"))
+
+    def stored(name, cfg):
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / MARKER).write_text(json.dumps({"complete": True}))
+        if cfg is not None:
+            (folder / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
+        return folder
+
+    alike = stored("alike", cell.model_copy(update={"policy": str(tmp_path / "policies/bc")}))
+    assert _same_eval(alike, cell, "bc")
+    assert not _same_eval(alike, cell, "oracle")  # another policy
+    fewer = cell.model_copy(update={"policy": str(tmp_path / "policies/bc"), "episodes": 10})
+    assert not _same_eval(stored("fewer", fewer), cell, "bc")
+    assert not _same_eval(stored("kept", None), cell, "bc")  # a report kept, no config
 
 
 def test_runs_of_one_task_are_told_apart_by_their_folder():
@@ -99,6 +122,8 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     # the run's did (the masks are compared, not the files)
     own = json.loads((run / "pipeline.json").read_text())["profile"]["embed"]["inputs"]
     assert f"[tables policy eil-{own}-image] the run's own eil policy" in r.stdout
+    eil = json.loads((run / "eval" / "eil" / "report.json").read_text())
+    assert counts["table3"]["image"][own] == eil["success_rate"]
     # EIL on another encoder's selection is not the run's EIL: trained for the table
     assert (run / "tables" / "policies" / "eil-image-image").is_dir()
     md = (tmp_path / "tables3" / "tables.md").read_text()

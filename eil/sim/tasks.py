@@ -211,18 +211,15 @@ class Stir(SimTask):
         r = self.config.orbit_radius_m
         return self.goal + np.array([r * np.cos(angle), r * np.sin(angle), 0.0])
 
-    def orbit_deviation(self, ee_pos: np.ndarray) -> np.ndarray:
-        """Distance (T,) of each position to the orbit circle (radial and height error)."""
+    def distances(self, ee_pos, object_pos):
+        # to the orbit circle (radial and height error), not to the bowl's centre
         rel = ee_pos - self.goal
         radial = np.linalg.norm(rel[:, :2], axis=1) - self.config.orbit_radius_m
         return np.hypot(radial, rel[:, 2])
 
-    def distances(self, ee_pos, object_pos):
-        return self.orbit_deviation(ee_pos)
-
     def metrics(self, ee_pos, object_pos):
         cfg = self.config
-        dev = self.orbit_deviation(ee_pos)
+        dev = self.distances(ee_pos, object_pos)
         inside = np.flatnonzero(dev < cfg.entry_tolerance_m)
         if inside.size == 0:
             return {

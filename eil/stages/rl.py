@@ -74,9 +74,10 @@ class EmbeddingReward:
         return embedding_reward(self.encoder(obs.rgb, action, obs.ee_pos, obs.ee_vel), self.goal)
 
 
-def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float:
-    """Spearman's; 0 where either is constant (it orders nothing, Spearman's is undefined)."""
-    return 0.0 if np.ptp(a) == 0 or np.ptp(b) == 0 else float(spearmanr(a, b).statistic)
+def _rank_correlation(a: np.ndarray, b: np.ndarray) -> float | None:
+    """Spearman's; None where either is constant (it orders nothing: Spearman's is
+    undefined, and 0 would read as "uncorrelated")."""
+    return None if np.ptp(a) == 0 or np.ptp(b) == 0 else float(spearmanr(a, b).statistic)
 
 
 def reward_check(
@@ -92,7 +93,8 @@ def reward_check(
     - ``rank_correlation``: Spearman's, of the reward with the negated distance (1: the
       reward orders the frames as the task's nearness does; 0: not at all);
     - ``distance_at_best_reward_m``: the mean distance of the 1 % of frames with the highest
-      rewards: where maximising the reward leads;
+      rewards (at least one frame): where maximising the reward leads; None for a constant
+      reward, which leads nowhere;
     - ``closest_m`` and ``success_share``: the nearest frame visited, and the share of frames
       under the task's success distance ``success_m``;
     - ``action_rank_correlation`` (continuous actions: ``action_lengths``): Spearman's, of
@@ -112,7 +114,7 @@ def reward_check(
     check = {
         "frames": len(rewards),
         "rank_correlation": _rank_correlation(rewards, -distances),
-        "distance_at_best_reward_m": float(distances[best].mean()),
+        "distance_at_best_reward_m": float(distances[best].mean()) if np.ptp(rewards) else None,
         "closest_m": float(distances.min()),
         "success_share": float(np.mean(distances < success_m)),
     }
@@ -195,6 +197,7 @@ def train_rl(
             "encoder": str(cfg.encoder),
             "goal_demos": str(cfg.data),
         }
+        # Stir judges the mean deviation from its orbit against this, and frames here
         success_m = task_cfg.success_threshold_m
         lengths = seen.action_lengths if continuous else None
         check = reward_check(seen.rewards, seen.distances, success_m, lengths)

@@ -193,47 +193,45 @@ def _table3(run: Path, profile: Profile, task: str, selections: dict, say) -> di
     return table
 
 
-def _same_run(folder: Path, cfg, paths: tuple[str, ...]) -> bool:
-    """Whether ``folder`` is a complete run whose config.json, read in today's options
-    (``as_options_now``), is ``cfg``'s but for the keys ``paths``; a config no longer
-    runnable is not the same."""
+def _stored_if_same(folder: Path, cfg, paths: tuple[str, ...]) -> dict | None:
+    """The stored config.json of ``folder`` when it is a complete run whose config, read in
+    today's options (``as_options_now``), is ``cfg``'s but for the keys ``paths``; None
+    otherwise (a config no longer runnable is not the same)."""
     if not is_complete(folder):
-        return False
-    try:
-        theirs = as_options_now(type(cfg), read_json(folder / "config.json"), str(folder))
+        return None
+    try:  # a kept run folder may hold a report and no config: not the same
+        stored = read_json(folder / "config.json")
+        theirs = as_options_now(type(cfg), stored, str(folder))
     except EilError:
-        return False
+        return None
     ours = cfg.model_dump(mode="json")
-    return {k: v for k, v in theirs.items() if k not in paths} == {
+    same = {k: v for k, v in theirs.items() if k not in paths} == {
         k: v for k, v in ours.items() if k not in paths
     }
+    return stored if same else None
 
 
 def _same_eval(folder: Path, cfg: EvalConfig, policy: str) -> bool:
     """Whether the evaluation ``folder`` ran the policy named ``policy`` as ``cfg`` asks
-    (the policy compared by name, as a run folder may have moved; the action space is
-    read for ``--policy random`` only)."""
-    if not _same_run(folder, cfg, ("policy", "action_space")):
-        return False
-    return Path(read_json(folder / "config.json")["policy"]).name == policy
+    (the policy compared by its folder's name: ``cfg``'s lies in RUN/tables/; the action
+    space is read for ``--policy random`` only)."""
+    stored = _stored_if_same(folder, cfg, ("policy", "action_space"))
+    return stored is not None and Path(stored["policy"]).name == policy
 
 
 def _same_policy(folder: Path, cfg: BCTrainConfig) -> bool:
     """Whether the policy run ``folder`` was trained as ``cfg`` asks: the same settings and
-    demos, and the same frames selected (whichever file holds the selection)."""
-    if not _same_run(folder, cfg, ("data", "selection", "device")):  # device: where it ran
-        return False
-    theirs = read_json(folder / "config.json")
-    if Path(theirs["data"]).resolve() != Path(cfg.data).resolve():
+    demos, and the same frames selected (whichever file holds the selection). Its stored
+    paths are absolute, so the policies of a run folder moved since are trained again."""
+    theirs = _stored_if_same(folder, cfg, ("data", "selection", "device"))  # device: where it ran
+    if theirs is None or Path(theirs["data"]).resolve() != Path(cfg.data).resolve():
         return False
     if theirs["selection"] is None or cfg.selection is None:
         return theirs["selection"] is None and cfg.selection is None
-    if not Path(theirs["selection"]).is_file():  # the run folder has moved since
-        return False
+    mine = load_selection(cfg.selection, cfg.data)
     try:
-        mine = load_selection(cfg.selection, cfg.data)
         other = load_selection(Path(theirs["selection"]), cfg.data)
-    except EilError:  # a selection of demos changed since: the policy is not of these
+    except EilError:  # gone, or of demos changed since: the policy is not of these
         return False
     return len(mine) == len(other) and all(map(np.array_equal, mine, other))
 
