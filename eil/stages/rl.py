@@ -197,7 +197,7 @@ def train_rl(
             "encoder": str(cfg.encoder),
             "goal_demos": str(cfg.data),
         }
-        # Stir judges the mean deviation from its orbit against this, and frames here
+        # Stir: the share of frames this near the orbit (its success judges their mean)
         success_m = task_cfg.success_threshold_m
         lengths = seen.action_lengths if continuous else None
         check = reward_check(seen.rewards, seen.distances, success_m, lengths)
