@@ -38,14 +38,13 @@ from typing import Any, get_args
 from eil import EilError
 from eil.align.choose import candidate_options
 from eil.choices import DEFAULT_METHODS, MethodName, Until
-from eil.config import load_task_config, validate
+from eil.config import load_task_config
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode, save_embeddings
-from eil.embed.temporal import TemporalConfig, train_temporal
-from eil.embed.train import EmbedTrainConfig
+from eil.embed.temporal import train_temporal
 from eil.embed.train import train as train_encoder
 from eil.files import atomic_output
-from eil.policy.train import BCTrainConfig, train_policy
+from eil.policy.train import train_policy
 from eil.runs import RunDir, is_complete, read_json
 from eil.stages.align import align as align_stage
 from eil.stages.collect import collect as collect_dataset
@@ -53,25 +52,19 @@ from eil.stages.collect import make_config
 from eil.stages.evaluate import (
     EVAL_SEED_BASE,
     SUMMARIES,
-    EvalConfig,
     format_results,
     over_training_seeds,
 )
 from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.stages.given import DATA_FILES, check_given, copy_dataset, expected_attrs
-from eil.stages.layout import (
-    READS_ENCODER,
-    chosen_encoder,
-    encoder_suffix,
-    policy_name,
-    split_policy_name,
-)
+from eil.stages.layout import encoder_suffix, policy_name
 from eil.stages.profile import Profile
 from eil.stages.rerun import TIMINGS, check_same_run, earlier_timings
 from eil.stages.rilco import TITLE as RILCO_TITLE
 from eil.stages.rilco import RILCoConfig, train_rilco
 from eil.stages.rl import TITLE as RL_TITLE
 from eil.stages.rl import RLConfig, plot_returns, return_ends, train_rl
+from eil.stages.run_settings import RunSettings
 
 SEED_STRIDE = 3000  # run seed S collects from S * 3000 + (0, 1000, 2000)
 
@@ -120,6 +113,9 @@ def _train(cfg, out: Path, force: bool):
 
 
 class Pipeline:
+    """One run folder's stages, in order; each stage's settings come from ``settings``
+    (eil/stages/run_settings.py), each stage is skipped where its output is complete."""
+
     def __init__(
         self,
         task: str,
@@ -147,13 +143,12 @@ class Pipeline:
         self.methods = check_methods(tuple(methods))
         if train_seeds < 1:
             raise EilError(f"--train-seeds must be at least 1, got {train_seeds}")
-        self.train_seeds = train_seeds
-        self.policies_run = tuple(
-            policy_name(m, k) for m in self.methods if m != "random" for k in range(train_seeds)
-        )
-        self.device, self.say = device, log
+        self.train_seeds, self.say = train_seeds, log
         self.seeds = collection_seeds(seed, profile.eval.seeds)
-        self._check_settings()  # a bad key fails now, not after the stages before it ran
+        self.settings = RunSettings(
+            task, profile, self.out, device, self.seeds, self.methods, train_seeds
+        )
+        self.settings.check()  # a bad key fails now, not after the stages before it ran
         self.given = None if data is None else check_given(Path(data), self._data_attrs())
         info = {
             "task": task,
@@ -183,119 +178,6 @@ class Pipeline:
 
     def path(self, *parts: str) -> Path:
         return self.out.joinpath(*parts)
-
-    # ---- each stage's settings, built (and so checked) in one place -----------------------
-    def _losses(self) -> list[str]:
-        """The suffix of the folders of each objective a method of the run reads: "" (TCC,
-        embed/ ...), "-tcn" (embed-tcn/ ...); none for a run of baselines that read no
-        encoder, which so trains none."""
-        return sorted({READS_ENCODER[m] for m in self.methods if m in READS_ENCODER})
-
-    def _candidates(self) -> range:
-        return range(max(1, len(self.profile.embed_candidates)))
-
-    def _check_settings(self) -> None:
-        for loss in self._losses():
-            for k in self._candidates():
-                self._embed_config(loss, k)
-                if self.profile.with_encoder(k).temporal is not None:
-                    self._temporal_config(loss, k)
-        for name in self.policies_run:
-            self._policy_config(name)
-        for name in self._evaluated():
-            self._eval_config(name)
-
-    def _evaluated(self) -> tuple[str, ...]:
-        return ("random", *self.policies_run) if "random" in self.methods else self.policies_run
-
-    def _embed_config(self, loss: str = "", k: int = 0):
-        objective = {"loss": "tcn"} if loss == "-tcn" else {}
-        return validate(
-            EmbedTrainConfig,
-            {
-                **self.profile.with_encoder(k).embed.model_dump(),
-                **objective,
-                "data": self.path("data", "extraneous.h5"),
-                "val_data": self.path("data", "heldout.h5"),
-                "device": self.device,
-            },
-            "profile embed",
-        )
-
-    def _temporal_config(self, loss: str = "", k: int = 0):
-        return validate(
-            TemporalConfig,
-            {
-                **self.profile.with_encoder(k).temporal.model_dump(),
-                "encoder": self.path(f"embed{encoder_suffix(k, loss)}"),
-                "data": self.path("data", "extraneous.h5"),
-                "val_data": self.path("data", "heldout.h5"),
-            },
-            "profile temporal",
-        )
-
-    def _policy_config(self, name: str):
-        method, k = split_policy_name(name)
-        if method == "rl":
-            return self._rl_config(k)
-        if method == "rilco":
-            return self._rilco_config(k)
-        data = self.path("data", "perfect.h5" if method == "oracle" else "extraneous.h5")
-        aligned = {"eil": "align", "tcn": "align-tcn"}
-        selection = self.path(aligned[method], "selection.npz") if method in aligned else None
-        return validate(
-            BCTrainConfig,
-            {
-                **self.profile.policy.model_dump(),
-                "seed": self.profile.policy.seed + k,
-                "data": data,
-                "selection": selection,
-                "device": self.device,
-            },
-            "profile policy",
-        )
-
-    def _rl_config(self, k: int):
-        # the reward reads the frames' embeddings of the TCC encoder the alignment kept
-        kept = encoder_suffix(chosen_encoder(self.out))
-        return self._acting_config(RLConfig, "rl", k, encoder=self.path(f"embed{kept}"))
-
-    def _rilco_config(self, k: int):
-        return self._acting_config(RILCoConfig, "rilco", k)
-
-    def _acting_config(self, model, section: str, k: int, **more):
-        """A baseline that acts in the sim (``section``: its profile section), from its
-        k-th training seed, on the run's demos with extraneous segments."""
-        c, settings = self.profile.collect, getattr(self.profile, section)
-        return validate(
-            model,
-            {
-                **settings.model_dump(),
-                "task": self.task,
-                "action_space": c.action_space,
-                "image_size": c.image_size,
-                "data": self.path("data", "extraneous.h5"),
-                "seed": settings.seed + k,
-                # scenes of their own for each run seed, none a collection or evaluation one
-                "scene_seed": settings.scene_seed + self.seeds["extraneous"],
-                **more,
-            },
-            f"profile {section}",
-        )
-
-    def _eval_config(self, name: str):
-        c = self.profile.collect
-        return validate(
-            EvalConfig,
-            {
-                **self.profile.eval.model_dump(),
-                "task": self.task,
-                "policy": "random" if name == "random" else str(self.path("policies", name)),
-                "action_space": c.action_space if name == "random" else None,
-                "image_size": c.image_size,
-            },
-            "profile eval",
-        )
 
     def _stage(self, name: str, output: Path, fn: Callable[[], Any]) -> None:
         if _done(output):
@@ -344,18 +226,18 @@ class Pipeline:
             )
 
     def embed(self) -> None:
-        for loss in self._losses():
-            for k in self._candidates():
+        for loss in self.settings.losses:
+            for k in self.settings.candidates:
                 self._embed(loss, k)
 
     def _embed(self, loss: str, k: int) -> None:
         suffix = encoder_suffix(k, loss)
-        cfg, embed = self._embed_config(loss, k), self.path(f"embed{suffix}")
+        cfg, embed = self.settings.embed(loss, k), self.path(f"embed{suffix}")
         self._stage(f"embed{suffix} train", embed, lambda: train_encoder(cfg, embed, force=True))
         data = self.path("data", "extraneous.h5")
         encoder = embed
         if self.profile.with_encoder(k).temporal is not None:
-            tcfg, encoder = self._temporal_config(loss, k), self.path(f"temporal{suffix}")
+            tcfg, encoder = self.settings.temporal(loss, k), self.path(f"temporal{suffix}")
             self._stage(
                 f"embed{suffix} temporal",
                 encoder,
@@ -369,10 +251,11 @@ class Pipeline:
         )
 
     def align(self) -> None:
-        for loss in self._losses():
+        for loss in self.settings.losses:
             out = self.path(f"align{loss}")
             embeddings = [
-                self.path(f"embeddings{encoder_suffix(k, loss)}.npz") for k in self._candidates()
+                self.path(f"embeddings{encoder_suffix(k, loss)}.npz")
+                for k in self.settings.candidates
             ]
             self._stage(
                 f"align{loss}",
@@ -397,10 +280,12 @@ class Pipeline:
             self._stage(f"{label} {name}", out, lambda c=cfg, o=out: run(c, o, force=True))
 
     def policies(self) -> None:
-        self._each("train", "policies", self.policies_run, self._policy_config, _train)
+        s = self.settings
+        self._each("train", "policies", s.policies, s.policy, _train)
 
     def evaluate(self) -> None:
-        self._each("eval", "eval", self._evaluated(), self._eval_config, evaluate_policy)
+        s = self.settings
+        self._each("eval", "eval", s.evaluated, s.eval, evaluate_policy)
 
     def _acting_metrics(self) -> dict[str, list[dict]]:
         """Each acting method's (RL, RIL-Co) metrics.json, one a training seed."""
@@ -422,7 +307,7 @@ class Pipeline:
                 continue
             curves = {f"seed {k}": r for k, r in enumerate(seeds)}
             task = load_task_config(self.task)
-            length = task.episode_length(self._policy_config(method).length_factor)
+            length = task.episode_length(self.settings.policy(method).length_factor)
             out = self.path("policies", f"returns-{method}.png")
             plot_returns(curves, length, out, titles[method])
 
@@ -445,7 +330,7 @@ class Pipeline:
         head = f"{self.task} ({self.profile.name} profile)"
         alignments, align = {}, {}
         for loss, method in (("", "EIL"), ("-tcn", "TCN")):
-            if loss not in self._losses():
+            if loss not in self.settings.losses:
                 continue
             report = read_json(self.path(f"align{loss}", "report.json"))
             overall = report["metrics"]["overall"]
