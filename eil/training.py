@@ -21,6 +21,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 import torch
+from matplotlib.figure import Figure
 
 from eil import EilError
 from eil import distributed as dist
@@ -200,12 +201,8 @@ def resolve_device(name: str) -> str:
 def plot_history(history: dict, out: Path, curves: dict[str, str], ylim=None) -> None:
     """Training loss (left) and the validation ``curves`` (label -> key of history["val"]);
     with no curves, the loss alone."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2 if curves else 1, figsize=(9 if curves else 5, 3.2))
+    fig = Figure(figsize=(9 if curves else 5, 3.2))
+    axes = fig.subplots(1, 2 if curves else 1)
     axes = axes if curves else [axes]
     steps, losses = zip(*history["loss"], strict=True) if history["loss"] else ((), ())
     axes[0].plot(steps, losses, lw=0.8)
@@ -222,7 +219,6 @@ def plot_history(history: dict, out: Path, curves: dict[str, str], ylim=None) ->
             axes[1].set_ylim(*ylim)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
-    plt.close(fig)
 
 
 def check_finite(loss: float, step: int, what: str) -> float:

@@ -10,6 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 from eil.align.quality import Quality
 from eil.align.uva import Alignment
@@ -29,16 +32,11 @@ def plot_alignment(
     title: str = "",
     quality: Quality | None = None,
 ) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Patch
-
     n = min(len(alignment.keep), max_demos)
     cols = min(n, 4)
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    fig = Figure(figsize=(3.2 * cols, 2.6 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
     for i, ax in enumerate(axes.flat):
         if i >= n:
             ax.axis("off")
@@ -74,11 +72,10 @@ def plot_alignment(
         handles.append(Patch(color="tab:orange", label="kept, no support in other demos"))
     if extraneous is not None:
         handles.insert(0, Patch(color="tab:red", alpha=0.2, label="extraneous (labels)"))
-    handles.append(plt.Line2D([], [], color="tab:blue", ls="--", label="path over dropped"))
+    handles.append(Line2D([], [], color="tab:blue", ls="--", label="path over dropped"))
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     fig.savefig(out, dpi=100)
-    plt.close(fig)
     return Path(out)

@@ -28,6 +28,7 @@ from typing import ClassVar
 
 import numpy as np
 import torch
+from matplotlib.figure import Figure
 from pydantic import Field
 
 from eil import EilError, __version__
@@ -258,13 +259,9 @@ def _labels(dataset: Path) -> list[np.ndarray | None]:
 def plot_fit(pred, targets, labels, out: Path, name: str, demos: int = 3) -> None:
     """The head's outputs (dashed) against the target (solid) for the first ``demos``
     demos, extraneous frames (where labelled) shaded red."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     n = min(demos, len(pred))
-    fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n), squeeze=False)
+    fig = Figure(figsize=(8, 2.2 * n))
+    axes = fig.subplots(n, 1, squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
         target = targets[i].numpy()
         for d, part in enumerate(target_parts(name)):
@@ -279,4 +276,3 @@ def plot_fit(pred, targets, labels, out: Path, name: str, demos: int = 3) -> Non
     axes[-1, 0].set_xlabel("frame (red: extraneous)")
     fig.tight_layout()
     fig.savefig(out, dpi=100)
-    plt.close(fig)

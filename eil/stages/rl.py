@@ -19,6 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 from pydantic import ConfigDict, Field
 from scipy.stats import spearmanr
 from stable_baselines3 import PPO, SAC
@@ -125,19 +126,14 @@ def reward_check(
 
 def plot_reward_check(rewards, distances, success_m: float, out: Path, title: str) -> None:
     """The learned reward of each visited frame against the task's distance of it."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.2))
+    fig = Figure(figsize=(5, 3.2))
+    ax = fig.subplots()
     ax.scatter(100 * np.asarray(distances), rewards, s=2, alpha=0.25, lw=0)
     ax.axvline(100 * success_m, color="k", lw=0.8, ls="--", label="success distance")
     ax.legend(fontsize=8)
     ax.set(xlabel="task distance (cm)", ylabel="reward", title=title)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
-    plt.close(fig)
 
 
 class _Progress(BaseCallback):
@@ -242,12 +238,8 @@ def return_ends(returns: list[float]) -> tuple[float, float]:
 def plot_returns(curves: dict[str, list[float]], length: int, out: Path, title: str) -> None:
     """Each episode's return against the environment steps taken by its end, one line per
     curve (a legend of their names when there are several: a method's training seeds)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.2))
+    fig = Figure(figsize=(5, 3.2))
+    ax = fig.subplots()
     for name, returns in curves.items():
         ax.plot(np.arange(1, len(returns) + 1) * length, returns, lw=0.8, label=name)
     if len(curves) > 1:
@@ -255,4 +247,3 @@ def plot_returns(curves: dict[str, list[float]], length: int, out: Path, title: 
     ax.set(xlabel="environment step", ylabel="episode return", title=title)
     fig.tight_layout()
     fig.savefig(out, dpi=100)
-    plt.close(fig)
