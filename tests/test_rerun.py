@@ -3,11 +3,13 @@ a profile section that changed refuses only where something it shaped is in the 
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from eil import EilError
 from eil.stages.profile import Profile, load_profile
-from eil.stages.rerun import SHAPES, UNSHAPING, check_same_run
+from eil.stages.rerun import SHAPES, UNSHAPING, check_same_run, continued_run
 
 
 def _previous(profile: Profile) -> dict:
@@ -26,6 +28,21 @@ def tiny() -> Profile:
 
 def test_every_profile_section_says_what_it_shapes():
     assert set(SHAPES) | set(UNSHAPING) == set(Profile.model_fields)
+
+
+def test_a_run_continues_only_in_a_folder_that_holds_one(tmp_path, tiny):
+    out = tmp_path / "run"
+    assert continued_run(out, False, "reach", tiny, 0, None) is None  # no folder yet
+    out.mkdir()
+    assert continued_run(out, False, "reach", tiny, 0, None) is None  # an empty one
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(EilError, match=r"holds no eil run \(no pipeline.json\)"):
+        continued_run(out, False, "reach", tiny, 0, None)
+    assert continued_run(out, True, "reach", tiny, 0, None) is None  # --force starts over
+    (out / "pipeline.json").write_text(json.dumps(_previous(tiny)))
+    assert continued_run(out, False, "reach", tiny, 0, None) == []
+    with pytest.raises(EilError, match="seed 0, not 1"):
+        continued_run(out, False, "reach", tiny, 1, None)
 
 
 def test_a_changed_section_is_taken_while_nothing_it_shaped_exists(tmp_path, tiny):

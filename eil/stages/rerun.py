@@ -115,6 +115,22 @@ def check_same_run(
     return changed
 
 
+def continued_run(
+    out: Path, force: bool, task: str, profile: Profile, seed: int, data: str | None
+) -> list[str] | None:
+    """None for a fresh run (no folder, an empty one, or ``force``); for a rerun, checked
+    before the folder is touched, the profile sections changed since (``check_same_run``),
+    refused where ``out`` holds no eil run."""
+    if force or not out.is_dir() or not any(out.iterdir()):
+        return None
+    marker = out / "pipeline.json"
+    if not marker.is_file():
+        raise EilError(
+            f"{out} already exists and holds no eil run (no pipeline.json); choose another --out"
+        )
+    return check_same_run(read_json(marker), task, profile, out, seed, data)
+
+
 TIMINGS = "stage_seconds.json"  # the seconds of each stage done, by its name
 
 

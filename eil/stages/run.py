@@ -59,7 +59,7 @@ from eil.stages.evaluate import evaluate as evaluate_policy
 from eil.stages.given import DATA_FILES, check_given, copy_dataset, expected_attrs
 from eil.stages.layout import encoder_suffix, policy_name
 from eil.stages.profile import Profile
-from eil.stages.rerun import TIMINGS, check_same_run, earlier_timings
+from eil.stages.rerun import TIMINGS, continued_run, earlier_timings
 from eil.stages.rilco import TITLE as RILCO_TITLE
 from eil.stages.rilco import RILCoConfig, train_rilco
 from eil.stages.rl import TITLE as RL_TITLE
@@ -159,18 +159,11 @@ class Pipeline:
             "train_seeds": train_seeds,
             "profile": profile.model_dump(mode="json"),
         }
-        marker = self.out / "pipeline.json"
-        again = self.out.is_dir() and any(self.out.iterdir()) and not force
-        if again:  # a rerun continues: checked before the folder is touched
-            if not marker.is_file():
-                raise EilError(
-                    f"{self.out} already exists and holds no eil run (no pipeline.json); "
-                    "choose another --out"
-                )
-            changed = check_same_run(read_json(marker), task, profile, self.out, seed, info["data"])
-            if changed:
-                said = ", ".join(changed)
-                self.say(f"[run] settings changed since this run, none used yet: {said}")
+        changed = continued_run(self.out, force, task, profile, seed, info["data"])
+        again = changed is not None  # a rerun continues the run the folder holds
+        if changed:
+            said = ", ".join(changed)
+            self.say(f"[run] settings changed since this run, none used yet: {said}")
         inputs = (*inputs, *(self.given or {}).values())
         self.folder = RunDir(self.out, force=force, resume=again, inputs=inputs)
         self.folder.write_json("pipeline.json", info)
