@@ -10,6 +10,8 @@ import sys
 from pathlib import Path
 from types import SimpleNamespace
 
+from eil.cli import main
+
 EIL = [sys.executable, "-m", "eil.cli"]
 # ``eil`` under torchrun with 2 CPU processes: a free port (--standalone), and gloo on
 # loopback rather than the hostname's address (tests use 127.x only)
@@ -82,7 +84,6 @@ def run_in_process(monkeypatch, capsys, *args, cwd=None) -> SimpleNamespace:
     """``eil ARGS`` run in this process as the console script runs it (no interpreter start,
     no torch import: seconds cheaper than ``run_eil``); ``returncode``, ``stdout``,
     ``stderr``. ``cwd``: the folder to run it in."""
-    from eil.cli import main
 
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     monkeypatch.setattr(sys, "argv", ["eil", *map(str, args)])

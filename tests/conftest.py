@@ -1,5 +1,8 @@
 import numpy as np
 import pytest
+from cli_runner import run_eil, run_in_process
+
+from eil.robots import make_robot
 
 
 @pytest.fixture
@@ -9,8 +12,6 @@ def rng():
 
 @pytest.fixture
 def sim_robot():
-    from eil.robots import make_robot
-
     robot = make_robot("sim", task="reach")
     with robot:
         yield robot
@@ -19,7 +20,6 @@ def sim_robot():
 @pytest.fixture
 def eil_cli(monkeypatch, capsys):
     """``eil ARGS`` in this process (``cli_runner.run_in_process``)."""
-    from cli_runner import run_in_process
 
     return lambda *args, cwd=None: run_in_process(monkeypatch, capsys, *args, cwd=cwd)
 
@@ -28,7 +28,6 @@ def eil_cli(monkeypatch, capsys):
 def tiny_run(tmp_path_factory):
     """One ``eil run --task reach --profile tiny`` folder for the tests that read a whole
     run (run in a subprocess, as a user runs it); a test that adds to it keeps it whole."""
-    from cli_runner import run_eil
 
     out = tmp_path_factory.mktemp("tiny") / "run"
     r = run_eil("run", "--task", "reach", "--profile", "tiny", "--out", out)

@@ -1,3 +1,8 @@
+import json
+import shutil
+from functools import cache
+
+import h5py
 import numpy as np
 import pytest
 from synthetic_demos import synthetic_demos
@@ -5,9 +10,13 @@ from uva_naive import uva_loop
 
 from eil import EilError
 from eil.align import UVAConfig, dtw, nn, uva, uva_alignment
+from eil.align.files import load_selection, save_selection
 from eil.align.metrics import selection_metrics
 from eil.align.reference import dtw_path
-from eil.align.uva import FEW_DEMOS, few_demos_warning
+from eil.align.uva import FEW_DEMOS, few_demos_warning, uva_join
+from eil.data.dataset import Dataset, checksum
+from eil.data.video import RED, mark_frames
+from eil.stages.collect import collect, make_config
 
 
 def _scores(keep, labels):
@@ -177,8 +186,6 @@ def test_dtw_path_is_the_optimal_monotone_path():
 
 
 def _brute_dtw(c):
-    from functools import cache
-
     @cache
     def best(i, j):
         if i == 0 and j == 0:
@@ -207,16 +214,12 @@ def test_selection_metrics_by_hand():
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    from eil.stages.collect import collect, make_config
-
     root = tmp_path_factory.mktemp("align")
     cfg = make_config("reach", episodes=4, image_size=16)
     return collect(cfg, root / "d.h5")
 
 
 def _embeddings_for(dataset, path, corrupt=None):
-    from eil.data.dataset import Dataset, checksum
-
     with Dataset(dataset) as ds:
         lengths = [len(ds[i]) for i in range(len(ds))]
         labels = [ds[i].extraneous for i in range(len(ds))]
@@ -249,7 +252,6 @@ def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path, eil_cli):
     assert "| uva |" in r.stdout
     for name in ("selection.npz", "report.json", "alignment.png"):
         assert (tmp_path / "run" / name).stat().st_size > 0
-    import json
 
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     overall = report["metrics"]["overall"]
@@ -292,7 +294,6 @@ def test_align_cli_chooses_between_encoders_without_labels(dataset, tmp_path, ei
     )
     assert r.returncode == 0, r.stderr
     assert f"kept the alignment of {good}" in r.stdout
-    import json
 
     report = json.loads((out / "report.json").read_text())
     assert report["encoder_candidate"] == 1 and report["embeddings"] == str(good)
@@ -363,9 +364,6 @@ def test_align_cli_reference_errors(dataset, tmp_path, eil_cli):
 
 
 def test_selection_of_another_dataset_is_refused(dataset, tmp_path):
-    from eil.align.files import load_selection, save_selection
-    from eil.stages.collect import collect, make_config
-
     other = collect(make_config("reach", episodes=4, image_size=16, seed=9), tmp_path / "o.h5")
     sel = save_selection(tmp_path / "s.npz", [np.ones(3, bool)] * 4, other, "uva")
     with pytest.raises(EilError, match="another dataset"):
@@ -377,9 +375,6 @@ def test_a_selection_of_unlabelled_demos_is_judged_by_its_label_free_quality(
 ):
     """A user's own demos carry no labels: eil align and eil info --selection report the
     label-free quality alone, and a selection without one has nothing to be scored by."""
-    import shutil
-
-    import h5py
 
     bare = tmp_path / "bare.h5"
     shutil.copy(dataset, bare)
@@ -388,7 +383,6 @@ def test_a_selection_of_unlabelled_demos_is_judged_by_its_label_free_quality(
             del f["data"][name]["extraneous"]
     emb = _embeddings_for(dataset, tmp_path / "e.npz")
     z = dict(np.load(emb))
-    from eil.data.dataset import checksum
 
     np.savez(emb, **{**z, "dataset_sha256": checksum(bare), "dataset_path": str(bare)})
     r = eil_cli("align", "--data", bare, "--embeddings", emb, "--out", tmp_path / "run")
@@ -407,8 +401,6 @@ def test_a_selection_of_unlabelled_demos_is_judged_by_its_label_free_quality(
 
 
 def test_video_washes_out_the_frames_a_selection_dropped():
-    from eil.data.video import RED, mark_frames
-
     rgb = np.zeros((3, 4, 4, 3), np.uint8)
     out = mark_frames(rgb, np.array([False, True, True]), scale=2, border=1,
                       dropped=np.array([True, False, True]))  # fmt: skip
@@ -419,14 +411,11 @@ def test_video_washes_out_the_frames_a_selection_dropped():
 
 
 def test_align_warns_when_too_few_demos_vote(tmp_path, eil_cli):
-    from eil.stages.collect import collect, make_config
-
     two = collect(make_config("reach", episodes=2, image_size=16), tmp_path / "two.h5")
     emb = _embeddings_for(two, tmp_path / "e.npz")
     r = eil_cli("align", "--data", two, "--embeddings", emb, "--out", tmp_path / "run")
     assert r.returncode == 0, r.stderr
     assert "warning: UVA on 2 demos" in r.stderr, r.stderr
-    import json
 
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     assert report["warnings"] == [few_demos_warning(2)]
@@ -439,7 +428,6 @@ def test_new_demos_joined_to_an_alignment_come_close_to_aligning_all_together(wh
     their task frames kept (together 98-99 %: on these noisy synthetic paths the new demos
     skip a frame now and then; Reach's 20 new demos joined to a quick run: 93.4 % against
     93.5 %)."""
-    from eil.align.uva import uva_join
 
     embs, labels = synthetic_demos(60, where=where, seed=1)
     old = uva_alignment(embs[:40])
@@ -452,8 +440,6 @@ def test_new_demos_joined_to_an_alignment_come_close_to_aligning_all_together(wh
 
 
 def test_join_refuses_paths_that_do_not_fit():
-    from eil.align.uva import uva_join
-
     embs, _ = synthetic_demos(4)
     with pytest.raises(EilError, match="3 recorded paths for 2 old demos"):
         uva_join(embs[:2], [(np.zeros(1), np.zeros(1), np.zeros(1))] * 3, embs[2:], UVAConfig())

@@ -1,13 +1,13 @@
 import numpy as np
 import pytest
+import torch
 
-torch = pytest.importorskip("torch")
-
-from eil import EilError  # noqa: E402
-from eil.config import load_task_config  # noqa: E402
-from eil.policy.augment import augment, mirror  # noqa: E402
-from eil.policy.train import BCTrainConfig, train_policy  # noqa: E402
-from eil.stages.collect import collect, make_config  # noqa: E402
+from eil import EilError
+from eil.config import load_task_config
+from eil.policy.augment import augment, mirror
+from eil.policy.train import BCTrainConfig, train_policy
+from eil.sim import SimRobot
+from eil.stages.collect import collect, make_config
 
 
 def test_augment_changes_images_but_keeps_shape_and_is_seeded():
@@ -48,7 +48,6 @@ def test_mirrored_scene_is_the_mirror_image():
     image of the scene shows them. (The arm at its start pose stands in that plane, but its
     hand is turned 45 degrees: in a mirror it turns the other way, a difference a policy
     trained on both has to learn to ignore.)"""
-    from eil.sim import SimRobot
 
     for task in ("reach", "push", "stir"):
         cfg = load_task_config(task)

@@ -5,16 +5,18 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
-torch = pytest.importorskip("torch")
-
-from eil import EilError  # noqa: E402
-from eil.policy.agent import ChunkEnsemble, PolicyAgent  # noqa: E402
-from eil.policy.augment import mirror  # noqa: E402
-from eil.policy.data import chunk_steps  # noqa: E402
-from eil.policy.model import PolicyConfig, PolicyNet  # noqa: E402
-from eil.policy.train import BCTrainConfig, train_policy  # noqa: E402
-from eil.stages.collect import collect, make_config  # noqa: E402
+from eil import EilError
+from eil.policy.agent import ChunkEnsemble, PolicyAgent
+from eil.policy.augment import mirror
+from eil.policy.data import chunk_steps
+from eil.policy.model import PolicyConfig, PolicyNet
+from eil.policy.train import BCTrainConfig, train_policy
+from eil.sim import SimRobot
+from eil.stages.collect import collect, make_config
+from eil.stages.deploy import DeployConfig, deploy
+from eil.stages.evaluate import EvalConfig, evaluate
 
 
 def test_chunk_steps_follow_each_demo_and_mask_past_its_end():
@@ -87,8 +89,6 @@ def test_mirror_flips_every_step_of_a_chunk():
 
 @pytest.mark.parametrize("space", ["continuous", "discrete"])
 def test_chunked_policy_trains_acts_and_matches_onnx(space, tmp_path, eil_cli):
-    from eil.sim import SimRobot
-
     demos = make_config("reach", episodes=3, image_size=32, action_space=space)
     data = collect(demos, tmp_path / "d.h5")
     cfg = BCTrainConfig(
@@ -150,8 +150,6 @@ def test_chunked_policy_trains_acts_and_matches_onnx(space, tmp_path, eil_cli):
 def test_evaluation_and_deployment_begin_every_episode_afresh(tmp_path, monkeypatch):
     """An agent's memory of chunks (ChunkEnsemble) never runs on into the next episode:
     eval and deploy reset the agent as each episode begins, before its first action."""
-    from eil.stages.deploy import DeployConfig, deploy
-    from eil.stages.evaluate import EvalConfig, evaluate
 
     data = collect(make_config("reach", episodes=3, image_size=32), tmp_path / "d.h5")
     cfg = BCTrainConfig(data=data, backbone="conv", epochs=1, batch_size=16, chunk=3)

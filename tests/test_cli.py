@@ -4,10 +4,21 @@ import subprocess
 import sys
 import time
 import weakref
+from pathlib import Path
 
 import h5py
 import pytest
+import typer.main
 from cli_runner import EIL, run_eil, started_workers, writing_into
+
+import eil.cli as cli
+from eil import interrupts
+from eil.cli import app
+from eil.embed.temporal import TemporalConfig
+from eil.embed.train import EmbedTrainConfig
+from eil.policy.train import BCTrainConfig
+from eil.stages.deploy import DeployConfig
+from eil.stages.evaluate import EvalConfig
 
 
 def test_collect_info_video(tmp_path):
@@ -107,8 +118,6 @@ def test_ctrl_c_leaves_nothing_behind(tmp_path):
 def test_ctrl_c_that_python_swallows_still_stops_the_work(monkeypatch):
     """Python drops an exception raised in a weakref callback; a Ctrl-C landing there (seen
     in CI, in the executor's bookkeeping) must still stop the next progress update."""
-    import eil.cli as cli
-    from eil import interrupts
 
     monkeypatch.setattr(interrupts, "_interrupted", False)
     dropped = []
@@ -136,16 +145,6 @@ def test_every_option_defaults_to_its_configs_default():
     """A command's option that fills a config field defaults to that field's default, so
     the config is where a default is decided and ``eil X`` runs what the pipeline's
     ``X`` stage runs (an option the user must give is left out)."""
-    from pathlib import Path
-
-    import typer.main
-
-    from eil.cli import app
-    from eil.embed.temporal import TemporalConfig
-    from eil.embed.train import EmbedTrainConfig
-    from eil.policy.train import BCTrainConfig
-    from eil.stages.deploy import DeployConfig
-    from eil.stages.evaluate import EvalConfig
 
     group = typer.main.get_command(app)
     commands = {
@@ -177,7 +176,6 @@ def test_every_option_defaults_to_its_configs_default():
 def test_deploy_names_the_camera_that_films_the_scene():
     """The report and the trial prompt read one answer: the sim films itself, the arm by
     default the RealSense, whose scene a person sets up again between trials."""
-    from eil.stages.deploy import DeployConfig
 
     cases = [
         ({}, "sim", False),

@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli_runner import EIL, alive, children, started_workers, writing_into
+from test_hil import FRANKY_SIM, FrankySim
 
-from eil.hw import franka, libfranka
+from eil.hw import FrankaRobot, franka, libfranka
 from eil.hw.libfranka import (
     FrankaError,
     call_with_deadline,
@@ -25,6 +26,7 @@ from eil.hw.libfranka import (
     connect_request,
     motion_deadline_s,
 )
+from eil.sim.mirror import SimCamera
 
 HANDSHAKE_ERROR = "accepted TCP but did not answer the libfranka handshake"
 
@@ -229,12 +231,8 @@ def test_probe_passes_franky_sim_and_motions_are_bounded(monkeypatch):
     Ctrl-C during a motion stops the arm at once (not retried as a reflex); a motion that
     outlasts its deadline is an error and the arm is stopped."""
     pytest.importorskip("franky")
-    from test_hil import FRANKY_SIM, FrankySim
-
     if not Path(FRANKY_SIM).exists():
         pytest.skip("franky-sim is not installed")
-    from eil.hw import FrankaRobot
-    from eil.sim.mirror import SimCamera
 
     sim = FrankySim()
     try:

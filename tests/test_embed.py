@@ -1,15 +1,21 @@
 import re
+import shutil
+from typing import get_args
 
 import h5py
 import numpy as np
 import pytest
+import torch
 
-torch = pytest.importorskip("torch")
-
-from eil import EilError  # noqa: E402
-from eil.embed.encoders import Embedder, EncoderConfig  # noqa: E402
-from eil.embed.train import EmbedTrainConfig, train  # noqa: E402
-from eil.stages.collect import collect, make_config  # noqa: E402
+from eil import EilError
+from eil.embed.data import load_demos
+from eil.embed.encode import encode, save_embeddings
+from eil.embed.encoders import Embedder, EncoderConfig
+from eil.embed.head import TemporalHead, encode_temporal, load_blob
+from eil.embed.targets import TARGETS, TargetName, contact, hindsight, remaining
+from eil.embed.temporal import TemporalConfig, train_temporal
+from eil.embed.train import EmbedTrainConfig, train
+from eil.stages.collect import collect, make_config
 
 
 @pytest.fixture(scope="module")
@@ -101,8 +107,6 @@ def test_training_is_deterministic_and_resumable(data, tmp_path):
 
 
 def test_remaining_fraction_target():
-    from eil.embed.targets import remaining
-
     pos = torch.tensor([[0.0, 0, 0], [0.3, 0, 0], [0.1, 0, 0], [1.0, 0, 0]])  # astray at 1
     r = remaining(pos)
     assert torch.allclose(r, torch.tensor([1.0, 0.7, 0.9, 0.0]))
@@ -143,8 +147,6 @@ def test_embedding_readout_needs_room_for_the_auxiliary(data, tmp_path):
 
 
 def test_hindsight_targets_from_this_frame_or_where_its_action_leads():
-    from eil.embed.targets import hindsight
-
     pos = torch.tensor([[0.0, 0, 0], [0.1, 0, 0], [0.3, 0, 0], [0.6, 0, 0]])
     idx = torch.tensor([0, 2, 3])
     now = hindsight(pos, idx, 0)[:, 0]
@@ -154,15 +156,8 @@ def test_hindsight_targets_from_this_frame_or_where_its_action_leads():
 
 
 def test_every_aux_option_has_a_target(eil_cli):
-    from typing import get_args
-
-    from eil.embed.targets import TARGETS
-    from eil.embed.train import EmbedTrainConfig
-
     options = set(get_args(EmbedTrainConfig.model_fields["aux"].annotation))
     assert options == {"none", *TARGETS}
-    from eil.embed.targets import TargetName
-    from eil.embed.temporal import TemporalConfig
 
     assert set(get_args(TargetName)) == set(TARGETS)
     assert set(get_args(TemporalConfig.model_fields["target"].annotation)) == set(TARGETS)
@@ -173,8 +168,6 @@ def test_every_aux_option_has_a_target(eil_cli):
 
 
 def test_contact_target_follows_the_approach_then_the_travel_at_the_table():
-    from eil.embed.targets import contact
-
     # down from 0.2 m to the table (0.02 m) at frame 2, 0.3 m along it, then up again
     pos = torch.tensor(
         [
@@ -201,8 +194,6 @@ def test_contact_target_follows_the_approach_then_the_travel_at_the_table():
 def test_embedding_readout_puts_the_auxiliary_in_the_first_dimensions(data, tmp_path):
     """With ``aux_readout: embedding`` the hindsight target is regressed by the embedding's
     first three dimensions themselves: training brings them closer to it."""
-    from eil.embed.data import load_demos
-    from eil.embed.encode import encode
 
     kw = {"aux": "hindsight", "aux_weight": 100.0, "aux_readout": "embedding", "lr": 1e-3}
     errors = []
@@ -226,9 +217,6 @@ def test_tcn_and_resnet_train(data, tmp_path):
 
 
 def test_encode_shapes_and_file(data, tmp_path):
-    from eil.embed import encode
-    from eil.embed.encode import save_embeddings
-
     train(_cfg(data["cont"]), tmp_path / "run")
     embs = encode(tmp_path / "run", data["cont"])
     with h5py.File(data["cont"]) as f:
@@ -241,8 +229,6 @@ def test_encode_shapes_and_file(data, tmp_path):
 
 
 def test_encode_refuses_mismatches(data, tmp_path):
-    from eil.embed import encode
-
     train(_cfg(data["disc"]), tmp_path / "disc")
     with pytest.raises(EilError, match="continuous actions, but the encoder"):
         encode(tmp_path / "disc", data["cont"])
@@ -258,8 +244,6 @@ def test_encode_refuses_mismatches(data, tmp_path):
 
 
 def test_image_action_needs_actions(data, tmp_path):
-    import shutil
-
     bare = tmp_path / "bare.h5"
     shutil.copy(data["cont"], bare)
     with h5py.File(bare, "a") as f:
@@ -330,8 +314,6 @@ def test_cli_errors_are_one_line(data, tmp_path, eil_cli):
 
 
 def test_temporal_head_is_causal():
-    from eil.embed.head import TemporalHead
-
     torch.manual_seed(0)
     head = TemporalHead(4, 8, 2)
     x = torch.randn(1, 10, 4)
@@ -346,9 +328,6 @@ def test_temporal_head_is_causal():
 def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path, eil_cli):
     """Fitted on a dataset, the head regresses its target far better than the target's own
     spread; its run encodes datasets and aligns them like a frame encoder's."""
-    from eil.embed.encode import encode
-    from eil.embed.head import encode_temporal, load_blob
-    from eil.embed.temporal import TemporalConfig, train_temporal
 
     train(_cfg(data["cont"]), tmp_path / "enc")
     cfg = TemporalConfig(
@@ -381,9 +360,6 @@ def test_temporal_head_fits_its_target_and_is_an_encoder(data, tmp_path, eil_cli
 
 
 def test_temporal_head_on_state_alone_and_its_errors(data, tmp_path, eil_cli):
-    from eil.embed.encode import encode
-    from eil.embed.temporal import TemporalConfig, train_temporal
-
     train(_cfg(data["cont"]), tmp_path / "enc")
     cfg = TemporalConfig(
         encoder=tmp_path / "enc", data=data["cont"], inputs="state", target="remaining", steps=5

@@ -7,13 +7,12 @@ import pytest
 from eil import EilError
 from eil.align.files import save_selection
 from eil.data.dataset import Dataset
+from eil.stages.collect import collect, make_config
 from eil.stages.export import export
 
 
 @pytest.fixture(scope="module")
 def datasets(tmp_path_factory):
-    from eil.stages.collect import collect, make_config
-
     root = tmp_path_factory.mktemp("export")
     cont = collect(make_config("reach", episodes=3, image_size=16), root / "c.h5")
     disc = collect(

@@ -5,6 +5,10 @@ import shutil
 
 import pytest
 
+from eil.stages.alignment_results import demos_robot
+from eil.stages.given import attr_mismatches, expected_attrs
+from eil.stages.paper import paper_extraneous
+
 
 @pytest.fixture
 def given(tiny_run, tmp_path):
@@ -102,8 +106,6 @@ def test_given_demos_that_do_not_fit_are_refused_before_any_stage(
 
 
 def test_attr_mismatches_name_the_attribute_and_both_values():
-    from eil.stages.given import attr_mismatches, expected_attrs
-
     want = expected_attrs("push", "discrete", 0.03, 84)
     good = {**want, "perfect": True, "robot": "franka"}
     assert attr_mismatches("p.h5", good, want, perfect=True) == []
@@ -121,8 +123,6 @@ def test_attr_mismatches_name_the_attribute_and_both_values():
 def test_the_arms_demos_are_set_beside_the_papers_real_arm_shares():
     """A run on the arm's demos, stopped after its alignment (no results.json), is known by
     its align report; beside it the paper's real-arm shares (Table 4), not its sim's."""
-    from eil.stages.alignment_results import demos_robot
-    from eil.stages.paper import paper_extraneous
 
     assert demos_robot({}, {"robot": "franka"}) == "franka"
     assert demos_robot({"demos_robot": "franka"}, {"robot": "sim"}) == "franka"

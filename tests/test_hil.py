@@ -11,14 +11,24 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from cli_runner import run_eil
 
 from eil import EilError
+from eil.data.dataset import Dataset
+from eil.hw import FrankaRobot
+from eil.hw.camera import RealSenseCamera
+from eil.hw.franka import HOME_TCP, FrankaError
+from eil.policy.agent import RandomAgent, check_fits
 from eil.robots.actions import DISCRETE_MOVES, ActionError, ActionSpace
+from eil.robots.camera import Camera, CameraError
 from eil.robots.safety import SafetyLimits
+from eil.robots.task import Task
+from eil.sim import SimRobot
+from eil.sim.mirror import SimCamera
 
 pytestmark = pytest.mark.hil
 
@@ -49,7 +59,8 @@ class FrankySim:
             stderr=subprocess.DEVNULL,
         )
         # ready = libfranka can connect (the TCP listener is up well before the simulation
-        # answers, the more so on a loaded machine)
+        # answers, the more so on a loaded machine); franky is the hw extra's, so imported
+        # only once a test that needs it has not been skipped
         import franky
 
         deadline = time.monotonic() + 90
@@ -82,17 +93,12 @@ def server():
 
 
 def _franka(host, **kw):
-    from eil.hw import FrankaRobot
-    from eil.sim.mirror import SimCamera
-
     kw.setdefault("camera", SimCamera("reach", 32))
     kw.setdefault("image_size", 32)
     return FrankaRobot(host=host, dynamics_factor=0.3, **kw)
 
 
 def test_homing_and_model_check(server):
-    from eil.hw.franka import HOME_TCP
-
     with _franka(server.host) as robot:
         obs = robot.reset(seed=0)
         assert np.linalg.norm(obs.ee_pos - np.array(HOME_TCP)) < 0.002
@@ -138,9 +144,6 @@ def test_nan_action_is_refused_and_nothing_sent(server):
 
 
 def test_camera_timeout_stops_the_arm(server):
-    from eil.hw.franka import FrankaError
-    from eil.robots.camera import Camera, CameraError
-
     class DeadCamera(Camera):
         def start(self):
             pass
@@ -160,10 +163,6 @@ def test_the_task_scene_comes_through_the_camera_interface():
     """The Franka's task is its camera's, through the declared ``Task`` interface: the sim
     mirror camera's scene (state, episode attributes), none for a real camera (no connection
     is needed for either)."""
-    from eil.hw import FrankaRobot
-    from eil.robots.camera import Camera
-    from eil.robots.task import Task
-    from eil.sim.mirror import SimCamera
 
     class Blind(Camera):
         def start(self):
@@ -189,8 +188,6 @@ def test_the_task_scene_comes_through_the_camera_interface():
 
 
 def test_unreachable_host_fails_fast():
-    from eil.hw.franka import FrankaError
-
     t0 = time.monotonic()
     with pytest.raises(FrankaError, match="cannot reach a Franka controller"):
         _franka("127.0.0.1").connect()  # nothing listens on 1337 here
@@ -199,7 +196,6 @@ def test_unreachable_host_fails_fast():
 
 def test_mismatch_is_refused_before_connecting():
     """A discrete policy and a continuous arm: refused without touching the (absent) host."""
-    from eil.policy.agent import RandomAgent, check_fits
 
     robot = _franka("127.0.0.1", action_space=ActionSpace("continuous", 0.05))
     with pytest.raises(EilError, match="discrete actions but the franka robot takes continuous"):
@@ -210,7 +206,6 @@ def test_mismatch_is_refused_before_connecting():
 def test_settling_reads_the_positions_not_a_velocity_that_never_reads_zero():
     """franky-sim reports 0.077 rad/s on joint 7 of an arm at rest: a still arm whose
     positions do not move is still after one window; one whose positions move waits."""
-    from types import SimpleNamespace
 
     robot = _franka("127.0.0.1", settle_s=0.3)
     reads = {"n": 0}
@@ -295,7 +290,6 @@ def test_dry_run_sends_nothing(backend, server, tmp_path):
 
 def test_sim_backend_fault_cases(tmp_path):
     """The same faults on the sim backend: NaN refused, the box clamps, unknown robot."""
-    from eil.sim import SimRobot
 
     with SimRobot("reach", action_space=ActionSpace("continuous", 0.05), image_size=32) as robot:
         robot.reset(seed=0)
@@ -310,8 +304,6 @@ def test_sim_backend_fault_cases(tmp_path):
 
 def test_server_killed_mid_run_is_a_clear_error():
     pytest.importorskip("franky")
-    from eil.hw.franka import FrankaError
-
     sim = FrankySim()
     try:
         with _franka(sim.host, action_space=ActionSpace("discrete", 0.02)) as robot:
@@ -331,8 +323,6 @@ def test_realsense_through_the_sdk(tmp_path):
     """A recording made with the SDK's software device plays through RealSenseCamera's
     pipeline; at its end the frame timeout fires; with no camera, a clear error."""
     rs = pytest.importorskip("pyrealsense2", exc_type=ImportError)
-    from eil.hw.camera import CameraError, RealSenseCamera
-
     path = str(tmp_path / "colour.db3")
     _record(rs, path, frames=10)
     cam = RealSenseCamera(image_size=16, bag=path, timeout_s=2.0)  # the first frame too
@@ -397,8 +387,6 @@ def _teleop(tmp_path, *extra):
 
 @pytest.mark.parametrize("backend", ["sim", "franka"])
 def test_teleop_replay_collects_labelled_episodes(backend, server, tmp_path):
-    from eil.data.dataset import Dataset
-
     extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
     r = _teleop(tmp_path, "--robot", backend, *extra)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -416,7 +404,6 @@ def test_scripted_teleop_drives_as_the_expert_with_its_segments_marked(backend, 
     """The paper's real-robot collection played by a script: the discrete expert's keys, its
     extraneous segments marked, succeed on the sim and on franky-sim (judged on the sim
     camera's scene) and label the frames the expert's demonstrator labels."""
-    from eil.data.dataset import Dataset
 
     extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
     out = tmp_path / "s.h5"

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from eil.robots import IKError, PandaKinematics, SafetyLimits
-from eil.robots.kinematics import DEFAULT_Q, R_DOWN
+from eil.robots.kinematics import DEFAULT_Q, R_DOWN, ModelNotFound
 from eil.sim import SimRobot
 
 
@@ -45,7 +45,5 @@ def test_unreachable_target_raises(kin):
 
 
 def test_missing_urdf_is_clear(tmp_path):
-    from eil.robots.kinematics import ModelNotFound
-
     with pytest.raises(ModelNotFound, match="URDF not found"):
         PandaKinematics(tmp_path / "nope.urdf")

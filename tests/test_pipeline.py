@@ -5,6 +5,7 @@ import json
 import shutil
 
 import pytest
+import yaml
 
 from eil.config import CONFIG_DIR
 
@@ -23,9 +24,6 @@ def test_pipeline_refuses_bad_settings_before_any_stage(
 ):
     """A profile's bad setting for a late stage fails at once, naming it, before the data
     are collected (not after the stages before it have run for minutes)."""
-    import yaml
-
-    from eil.config import CONFIG_DIR
 
     raw = yaml.safe_load((CONFIG_DIR / "profiles" / "tiny.yaml").read_text())
     raw["tasks"] = {"reach": {stage: settings}}

@@ -1,6 +1,7 @@
 """Policies: the network and its losses, training (deterministic, resumable, exact update
 budget, selections), the agent and its runtimes, `eil eval`, DDP, the move confusion script."""
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -8,17 +9,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
+from cli_runner import EIL_TORCHRUN, TORCHRUN_ENV
 
-torch = pytest.importorskip("torch")
-
-from cli_runner import EIL_TORCHRUN, TORCHRUN_ENV  # noqa: E402
-
-from eil import EilError  # noqa: E402
-from eil.policy.agent import PolicyAgent, RandomAgent, check_fits  # noqa: E402
-from eil.policy.model import PolicyConfig, PolicyNet  # noqa: E402
-from eil.policy.train import BCTrainConfig, _optimizer, train_policy  # noqa: E402
-from eil.robots.actions import ActionSpace  # noqa: E402
-from eil.stages.collect import collect, make_config  # noqa: E402
+from eil import EilError
+from eil.align.files import save_selection
+from eil.data.dataset import Dataset
+from eil.policy.agent import PolicyAgent, RandomAgent, check_fits
+from eil.policy.model import PolicyConfig, PolicyNet
+from eil.policy.train import BCTrainConfig, _optimizer, train_policy
+from eil.robots.actions import ActionSpace
+from eil.sim import SimRobot
+from eil.stages.collect import collect, make_config
+from eil.stages.evaluate import EvalConfig, evaluate
 
 
 @pytest.fixture(scope="module")
@@ -123,9 +126,6 @@ def test_steps_budget_is_the_exact_number_of_updates(data, tmp_path):
 
 
 def test_selection_trains_on_kept_frames_only(data, tmp_path):
-    from eil.align.files import save_selection
-    from eil.data.dataset import Dataset
-
     with Dataset(data["cont"]) as ds:
         keep = [~ds[i].extraneous for i in range(len(ds))]
     sel = save_selection(tmp_path / "s.npz", keep, data["cont"], "labels")
@@ -140,8 +140,6 @@ def test_selection_trains_on_kept_frames_only(data, tmp_path):
 
 
 def test_agent_refuses_mismatched_robots(data, tmp_path):
-    from eil.sim import SimRobot
-
     train_policy(_cfg(data["cont"], epochs=1), tmp_path / "p")
     agent = PolicyAgent.load(tmp_path / "p")
     cont = ActionSpace("continuous", 0.05)
@@ -160,7 +158,6 @@ def test_agent_refuses_mismatched_robots(data, tmp_path):
 def test_agent_acts_in_the_robots_space(data, tmp_path, sim_robot):
     train_policy(_cfg(data["disc"], epochs=1), tmp_path / "p")
     agent = PolicyAgent.load(tmp_path / "p")
-    from eil.sim import SimRobot
 
     with SimRobot("reach", action_space=agent.action_space, image_size=32) as robot:
         obs = robot.reset(seed=0)
@@ -171,8 +168,6 @@ def test_agent_acts_in_the_robots_space(data, tmp_path, sim_robot):
 
 @pytest.mark.parametrize("kind", ["cont", "disc"])
 def test_onnx_runtime_matches_torch(data, tmp_path, kind):
-    from eil.sim import SimRobot
-
     train_policy(_cfg(data[kind], epochs=1, use_state=True), tmp_path / "p")
     fast = PolicyAgent.load(tmp_path / "p", runtime="onnx")
     slow = PolicyAgent.load(tmp_path / "p", runtime="torch")
@@ -268,7 +263,6 @@ def test_eval_cli_report_and_errors(data, tmp_path, eil_cli):
 def test_eval_refuses_a_policy_filmed_by_another_camera(tmp_path):
     """Demos collected with a task file whose camera differs from the task's own: the
     policy never saw the images the sim would show it, so evaluation refuses to start."""
-    from eil.stages.evaluate import EvalConfig, evaluate
 
     task_file = tmp_path / "reach-closer.yaml"
     task_file.write_text("camera:\n  eye: [0.9, 0.0, 0.9]\n  fov_deg: 40\n")
@@ -361,7 +355,6 @@ def test_ddp_two_cpu_processes(data, tmp_path):
 def test_move_confusion_counts_every_held_out_move(data, tmp_path):
     """scripts/move_confusion.py: every held-out frame lands in one cell of the confusion,
     and the wrong moves at a phase switch are some of the wrong moves."""
-    import importlib.util
 
     path = Path(__file__).parent.parent / "scripts" / "move_confusion.py"
     spec = importlib.util.spec_from_file_location("move_confusion", path)

@@ -5,12 +5,11 @@ import pytest
 
 from eil import EilError
 from eil.align.uva import PAPER_UVA
-from eil.stages.profile import load_profile
+from eil.embed.temporal import TemporalConfig
+from eil.stages.profile import Profile, load_profile, stored_profile
 
 
 def test_profile_task_overrides():
-    from eil.stages.profile import Profile
-
     p = Profile(
         name="x",
         embed={"aux": "hindsight", "steps": 5},
@@ -29,7 +28,6 @@ def test_profile_task_overrides():
     with pytest.raises(EilError, match=r"tasks.stir: unknown key 'embed.stepz'"):  # every task's
         Profile(name="x", tasks={"stir": {"embed": {"stepz": 5}}})
     # a run's pipeline.json from before an option was retired: dropped at its one value
-    from eil.stages.profile import stored_profile
 
     old = {**Profile(name="x").model_dump(mode="json")}
     old["policy"] = {**old["policy"], "weight_decay": 1e-4}
@@ -49,7 +47,6 @@ def test_profile_task_overrides():
         .temporal.hidden
         == 8
     )
-    from eil.embed.temporal import TemporalConfig
 
     # settings per action space (eil run --action-space), then per task
     p = Profile(

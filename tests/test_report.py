@@ -1,8 +1,12 @@
+import json
 import re
 import shutil
 import subprocess
 
+import imageio.v3 as iio
 import pytest
+
+from eil.stages.collect import collect, make_config
 
 BROWSER = shutil.which("chromium-headless-shell") or shutil.which("chromium")
 
@@ -65,7 +69,6 @@ def test_report_in_a_real_browser(tiny_run, tmp_path, eil_cli):
     assert not errors, errors
     shot = tmp_path / "shot.png"
     _browse(page, f"--screenshot={shot}", "--window-size=1200,1600")
-    import imageio.v3 as iio
 
     pixels = iio.imread(shot)[..., :3].astype(float)
     assert pixels.shape[:2] == (1600, 1200)
@@ -76,9 +79,6 @@ def test_filter_places_new_demos_against_a_runs_alignment(tiny_run, tmp_path, ei
     """eil filter: new demos embedded with the run's encoder, joined to its UVA walk,
     written as eil align writes (a page of it too); refused against an alignment of given
     embeddings, which has no encoder for the new demos."""
-    import json
-
-    from eil.stages.collect import collect, make_config
 
     new = collect(make_config("reach", episodes=3, image_size=32, seed=77), tmp_path / "n.h5")
     r = eil_cli("filter", "--aligned", tiny_run, "--data", new, "--out", tmp_path / "f")

@@ -2,12 +2,24 @@ import warnings
 
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
+from eil import EilError
 from eil.config import load_task_config
+from eil.data.dataset import Dataset
+from eil.policy.agent import STATE_POLICY, StateAgent
 from eil.robots.safety import SafetyLimits
 from eil.robots.task import STATE_DIM, TaskState, low_level_state
 from eil.sim.env import SimEnv
+from eil.stages.collect import collect, make_config
+from eil.stages.rilco import (
+    CoDiscriminators,
+    RILCoConfig,
+    demo_pairs,
+    pseudo_negatives,
+    sigmoid_loss,
+)
 from eil.stages.rl import EmbeddingReward, embedding_reward, goal_embedding, reward_check
 
 
@@ -130,10 +142,6 @@ def test_low_level_state():
 
 
 def test_rilco_pseudo_labels_what_the_other_discriminator_calls_not_expert():
-    import torch
-
-    from eil.stages.rilco import pseudo_negatives, sigmoid_loss
-
     pool = torch.tensor([[3.0], [-1.0], [-4.0], [2.0], [-2.0]])
     other = torch.nn.Identity()  # scores a pair by its one feature
     np.testing.assert_array_equal(pseudo_negatives(other, pool, 2)[:, 0], [-4.0, -2.0])
@@ -147,9 +155,6 @@ def test_rilco_discriminators_tell_demos_from_an_agent_at_the_scale_of_centimetr
     towards it, the agent anywhere. The discriminators see them standardised, and learn the
     difference under the gradient penalty (on raw centimetres its unit gradient could not
     part them: the loss stayed at chance, 1.0)."""
-    import torch
-
-    from eil.stages.rilco import CoDiscriminators, RILCoConfig
 
     rng = np.random.default_rng(0)
     ee = rng.uniform(-0.05, 0.05, (2000, 3))
@@ -169,10 +174,6 @@ def test_rilco_discriminators_tell_demos_from_an_agent_at_the_scale_of_centimetr
 
 
 def test_rilco_demo_pairs_are_the_recorded_states_and_actions(tmp_path):
-    from eil.data.dataset import Dataset
-    from eil.stages.collect import collect, make_config
-    from eil.stages.rilco import demo_pairs
-
     data = collect(make_config("push", episodes=2, image_size=16), tmp_path / "p.h5")
     pairs = demo_pairs(data, "continuous")
     with Dataset(data) as ds:
@@ -186,9 +187,6 @@ def test_rilco_demo_pairs_are_the_recorded_states_and_actions(tmp_path):
 
 
 def test_a_broken_state_policy_record_is_one_line(tmp_path):
-    from eil import EilError
-    from eil.policy.agent import STATE_POLICY, StateAgent
-
     (tmp_path / STATE_POLICY).write_text('{"algo": "sac"}')
     with pytest.raises(EilError, match="not a state policy's record"):
         StateAgent(tmp_path)

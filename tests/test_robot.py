@@ -12,6 +12,9 @@ from eil.robots import (
 )
 from eil.robots.loop import run_episode
 from eil.robots.registry import UnknownRobot
+from eil.sim import SimRobot
+from eil.sim.camera import Camera
+from eil.sim.robot import TABLE_RGBA
 
 
 def test_specs_readable_before_connect():
@@ -131,8 +134,6 @@ def test_render_modes_and_image_size():
 
 def test_fast_render_composite_equals_full_render():
     """The table is drawn once and composited behind each frame: same pixels as drawing it."""
-    from eil.sim.camera import Camera
-    from eil.sim.robot import TABLE_RGBA
 
     with make_robot("sim", task="push") as robot:
         robot.reset(seed=3)
@@ -151,7 +152,6 @@ def test_sim_camera_arm_pushes_the_cube_the_real_arm_pushes(task):
     joints; on Push it gets there through the physics, so a sweep of the real arm through
     the cube pushes the sim's cube along as it would push a real one; on Reach, with nothing
     to push, the arm is set there."""
-    from eil.sim import SimRobot
 
     with SimRobot(task=task, image_size=32) as sim:
         sim.reset(seed=0)

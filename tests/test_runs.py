@@ -9,12 +9,15 @@ import h5py
 import numpy as np
 import pytest
 
-torch = pytest.importorskip("torch")
-
-from eil import EilError  # noqa: E402
-from eil.policy.train import BCTrainConfig, train_policy  # noqa: E402
-from eil.runs import MARKER, RunDir, is_complete, read_marker  # noqa: E402
-from eil.stages.collect import collect, make_config  # noqa: E402
+from eil import EilError
+from eil.config import validate_options
+from eil.data.dataset import Dataset, save_demo_arrays
+from eil.embed.train import EmbedTrainConfig, train
+from eil.policy.train import BCTrainConfig, train_policy
+from eil.runs import MARKER, RunDir, is_complete, read_marker
+from eil.stages.collect import collect, make_config
+from eil.stages.evaluate import EVAL_SEED_BASE
+from eil.stages.run import collection_seeds
 
 TRAIN = ["--backbone", "conv", "--batch-size", "16", "--val-demos", "1"]
 
@@ -204,8 +207,6 @@ def test_train_options_that_do_not_apply_are_errors(data, tmp_path, args, messag
 
 
 def test_align_refuses_nan_options_and_two_embedding_sources(data, tmp_path, eil_cli):
-    from eil.data.dataset import Dataset, save_demo_arrays
-
     with Dataset(data["cont"]) as ds:
         lengths = [len(ep) for ep in ds]
     rng = np.random.default_rng(0)
@@ -224,8 +225,6 @@ def test_align_refuses_nan_options_and_two_embedding_sources(data, tmp_path, eil
 
 
 def test_embed_refuses_validation_demos_of_another_task(data, tmp_path, eil_cli):
-    from eil.embed.train import EmbedTrainConfig, train
-
     cfg = EmbedTrainConfig(data=data["cont"], val_data=data["stir"], steps=1, frames=4)
     with pytest.raises(EilError, match="stir demos, but the training data is of reach"):
         train(cfg, tmp_path / "e")
@@ -244,9 +243,6 @@ def test_read_marker_is_none_for_a_foreign_folder(tmp_path):
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf")])
 def test_nan_and_inf_options_are_refused(data, value):
-    from eil.config import validate_options
-    from eil.embed.train import EmbedTrainConfig
-
     for model, key in ((BCTrainConfig, "lr"), (EmbedTrainConfig, "temperature")):
         with pytest.raises(EilError, match=f"key '{key}': Input should be a finite number"):
             validate_options(model, {"data": data["cont"], key: value}, "options")
@@ -271,8 +267,6 @@ def test_run_seed_derives_every_collection_seed_and_until_stops_early(tmp_path, 
     """eil run --seed S collects from S*3000 + 0/1000/2000, recorded in pipeline.json and in
     each dataset; --until collect stops there, incomplete, and a rerun of another seed into
     the folder is refused in one line."""
-    from eil.stages.evaluate import EVAL_SEED_BASE
-    from eil.stages.run import collection_seeds
 
     out = tmp_path / "run"
     r = eil_cli("run", "--profile", "tiny", "--seed", "3", "--until", "collect", "--out", out)

@@ -1,7 +1,18 @@
 import numpy as np
 import pytest
 
-from eil.stages.collect import EpisodeCollector, make_config
+from eil import EilError
+from eil.config import load_task_config
+from eil.robots.actions import ActionError, ActionSpace
+from eil.robots.base import Applied, Observation
+from eil.robots.loop import EpisodeLog, Step
+from eil.robots.task import Task, TaskState
+from eil.robots.trace import TaskTrace
+from eil.seeding import episode_seeds
+from eil.sim import SimRobot
+from eil.sim.experts import PushExpert, ReachExpert, make_expert
+from eil.sim.tasks import Push, Reach, Stir, make_task
+from eil.stages.collect import EpisodeCollector, iter_episodes, make_config
 
 TASKS = ["reach", "push", "stir"]
 
@@ -60,11 +71,6 @@ def test_expert_succeeds_quick(task, kind):
 
 
 def _push_expert(kind="continuous"):
-    from eil.config import load_task_config
-    from eil.robots.actions import ActionSpace
-    from eil.sim.experts import PushExpert
-    from eil.sim.tasks import Push
-
     cfg = load_task_config("push")
     expert = PushExpert(Push(cfg), ActionSpace(kind, cfg.step_m[kind]))
     expert.reset()
@@ -75,7 +81,6 @@ def test_continuous_push_expert_has_no_sharp_switches():
     """Where the gripper stands 1 mm further, the continuous expert asks for nearly the same
     displacement, across every phase (approach, descent, push): a clone cannot copy a
     switch between two phases that frames a millimetre apart do not show."""
-    from eil.robots.task import TaskState
 
     expert, cfg = _push_expert()
     rng = np.random.default_rng(0)
@@ -102,7 +107,6 @@ def test_push_demos_end_once_the_cube_is_home():
     2 cm of the goal, the gripper still at push height and pushing, and no frame of holding
     still (frames that held still, for the rest of the demo or for 3 frames, taught a clone
     to stop short of the goal)."""
-    from eil.config import load_task_config
 
     cfg = load_task_config("push")
     collector = EpisodeCollector(make_config("push", episodes=4, perfect=True, seed=3))
@@ -122,7 +126,6 @@ def test_discrete_demo_ends_where_its_expert_would_hold_still():
     """Six moves have no "stay": a zero displacement is refused, not read as "front", and a
     discrete Reach or Push demo ends once its task is done (Reach: no move brings the
     gripper closer; before, it stepped to and fro about the goal for most of the demo)."""
-    from eil.robots.actions import ActionError, ActionSpace
 
     with pytest.raises(ActionError, match="zero displacement"):
         ActionSpace("discrete").from_displacement(np.zeros(3))
@@ -147,8 +150,6 @@ def test_discrete_expert_moves_depend_on_the_scene_alone(task):
     again of a fresh expert in another order, is the same (Stir once it is on its orbit).
     Before, Push kept to the axis it chose first, and Stir and Reach took turns between two
     axes from frame to frame. Reach also goes one axis at a time, y, then x, then z."""
-    from eil.seeding import episode_seeds
-    from eil.sim.experts import ReachExpert, make_expert
 
     config = make_config(task, episodes=1, perfect=True, action_space="discrete", seed=7)
     collector = EpisodeCollector(config)
@@ -188,17 +189,12 @@ def test_discrete_expert_moves_depend_on_the_scene_alone(task):
 @pytest.mark.parametrize("kind", ["continuous", "discrete"])
 @pytest.mark.parametrize("task", TASKS)
 def test_expert_succeeds_98_of_100(task, kind):
-    from eil.stages.collect import iter_episodes
-
     config = make_config(task, episodes=100, perfect=True, action_space=kind)
     wins = sum(ep.attrs["success"] for ep in iter_episodes(config, workers=2))
     assert wins >= 98, wins
 
 
 def test_stir_metric_rewards_orbiting_not_sitting():
-    from eil.config import load_task_config
-    from eil.sim.tasks import Stir
-
     task = Stir(load_task_config("stir"))
     task.goal = np.array([0.5, 0.0, 0.04])
     angles = np.linspace(0, 3.0, 50)
@@ -212,9 +208,6 @@ def test_stir_metric_rewards_orbiting_not_sitting():
 
 
 def test_reach_and_push_metrics():
-    from eil.config import load_task_config
-    from eil.sim.tasks import Push, Reach
-
     reach = Reach(load_task_config("reach"))
     reach.goal = np.zeros(3)
     traj = np.array([[0.3, 0, 0], [0.01, 0, 0], [0.04, 0, 0]])
@@ -238,9 +231,6 @@ def test_reach_and_push_metrics():
 
 
 def test_task_config_errors_name_the_key(tmp_path):
-    from eil import EilError
-    from eil.config import load_task_config
-
     bad = tmp_path / "reach.yaml"
     bad.write_text("episode_stepz: 10\n")
     with pytest.raises(EilError, match="unknown key 'episode_stepz'"):
@@ -265,8 +255,6 @@ def test_task_config_errors_name_the_key(tmp_path):
 
 def _log(ee_rows):
     """An EpisodeLog whose observations have TCP positions ``ee_rows`` (the last: final)."""
-    from eil.robots.base import Applied, Observation
-    from eil.robots.loop import EpisodeLog, Step
 
     def obs(p):
         z = np.zeros(3, np.float32)
@@ -280,8 +268,6 @@ def _log(ee_rows):
 def test_task_trace_hands_the_task_both_trails():
     """TaskTrace records the object at the start and after each step, and gives the task the
     gripper trail (float64) and the object trace, one row per observation."""
-    from eil.robots.task import Task, TaskState
-    from eil.robots.trace import TaskTrace
 
     class Sliding(Task):
         name = "sliding"
@@ -318,9 +304,6 @@ def test_task_trace_hands_the_task_both_trails():
 def test_sim_robot_is_given_its_task(sim_robot):
     """A SimRobot takes a SimTask (or a config or name, through make_task); its episode
     attributes are what the task's last reset placed."""
-    from eil.robots.task import Task
-    from eil.sim import SimRobot
-    from eil.sim.tasks import Push, make_task
 
     task = make_task("push")
     robot = SimRobot(task, image_size=32)

@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
+import torch
 
-torch = pytest.importorskip("torch")
-
-from eil.embed.tcc import tcc_loss, tcn_loss  # noqa: E402
+from eil.embed.tcc import tcc_loss, tcn_loss
 
 
 def _softmax(x):

@@ -6,17 +6,15 @@ import os
 import subprocess
 
 import pytest
+import torch
+from cli_runner import EIL_TORCHRUN, TORCHRUN_ENV
 
-torch = pytest.importorskip("torch")
-
-from cli_runner import EIL_TORCHRUN, TORCHRUN_ENV  # noqa: E402
-
-from eil import EilError  # noqa: E402
-from eil.embed import temporal  # noqa: E402
-from eil.embed.temporal import TemporalConfig, train_temporal  # noqa: E402
-from eil.embed.train import EmbedTrainConfig, train  # noqa: E402
-from eil.stages.collect import collect, make_config  # noqa: E402
-from eil.training import LoopConfig  # noqa: E402
+from eil import EilError
+from eil.embed import temporal
+from eil.embed.temporal import TemporalConfig, train_temporal
+from eil.embed.train import EmbedTrainConfig, train
+from eil.stages.collect import collect, make_config
+from eil.training import LoopConfig
 
 
 @pytest.fixture(scope="module")
