@@ -90,13 +90,16 @@ class RunSettings:
         for name in self.evaluated:
             self.eval(name)
 
-    def embed(self, loss: str = "", k: int = 0) -> EmbedTrainConfig:
+    def embed(self, loss: str = "", k: int = 0, **override) -> EmbedTrainConfig:
+        """The k-th encoder candidate's training (``override``: settings of a variant, the
+        encoder inputs of Table 3's columns, say)."""
         objective = {"loss": "tcn"} if loss == "-tcn" else {}
         return validate(
             EmbedTrainConfig,
             {
                 **self.profile.with_encoder(k).embed.model_dump(),
                 **objective,
+                **override,
                 "data": self.path("data", "extraneous.h5"),
                 "val_data": self.path("data", "heldout.h5"),
                 "device": self.device,
@@ -104,26 +107,31 @@ class RunSettings:
             "profile embed",
         )
 
-    def temporal(self, loss: str = "", k: int = 0) -> TemporalConfig:
+    def temporal(self, loss: str = "", k: int = 0, encoder: Path | None = None) -> TemporalConfig:
+        """The temporal head over the k-th candidate's encoder (or over ``encoder``)."""
         return validate(
             TemporalConfig,
             {
                 **self.profile.with_encoder(k).temporal.model_dump(),
-                "encoder": self.path(f"embed{encoder_suffix(k, loss)}"),
+                "encoder": encoder or self.path(f"embed{encoder_suffix(k, loss)}"),
                 "data": self.path("data", "extraneous.h5"),
                 "val_data": self.path("data", "heldout.h5"),
             },
             "profile temporal",
         )
 
-    def policy(self, name: str) -> BCTrainConfig | RLConfig | RILCoConfig:
+    def policy(self, name: str, **override) -> BCTrainConfig | RLConfig | RILCoConfig:
+        """Policy ``name``'s training (policies/NAME: a method and its training seed);
+        ``override``: settings of a variant (Table 3's clones without the gripper state or
+        on another selection, say)."""
         method, k = split_policy_name(name)
         if method == "rl":
             # the reward reads the frames' embeddings of the TCC encoder the alignment kept
             kept = encoder_suffix(chosen_encoder(self.out))
-            return self._acting(RLConfig, "rl", k, encoder=self.path(f"embed{kept}"))
+            encoder = self.path(f"embed{kept}")
+            return self._acting(RLConfig, "rl", k, encoder=encoder, **override)
         if method == "rilco":
-            return self._acting(RILCoConfig, "rilco", k)
+            return self._acting(RILCoConfig, "rilco", k, **override)
         aligned = SELECTION.get(method)
         return validate(
             BCTrainConfig,
@@ -133,6 +141,7 @@ class RunSettings:
                 "data": self.path("data", DEMOS.get(method, "extraneous.h5")),
                 "selection": None if aligned is None else self.path(aligned, "selection.npz"),
                 "device": self.device,
+                **override,
             },
             "profile policy",
         )
@@ -157,14 +166,16 @@ class RunSettings:
             f"profile {section}",
         )
 
-    def eval(self, name: str) -> EvalConfig:
+    def eval(self, name: str, policy: Path | None = None) -> EvalConfig:
+        """The evaluation of policy ``name`` (of the one in ``policy``, where given)."""
         c = self.profile.collect
+        policy = policy or self.path("policies", name)
         return validate(
             EvalConfig,
             {
                 **self.profile.eval.model_dump(),
                 "task": self.task,
-                "policy": "random" if name == "random" else str(self.path("policies", name)),
+                "policy": "random" if name == "random" else str(policy),
                 "action_space": c.action_space if name == "random" else None,
                 "image_size": c.image_size,
             },

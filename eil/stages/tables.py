@@ -36,11 +36,9 @@ from eil.align.choose import candidate_options, choose
 from eil.align.files import load_selection, save_selection
 from eil.align.reference import dtw_alignment, nn_alignment
 from eil.align.uva import Alignment
-from eil.config import validate
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
-from eil.embed.temporal import TemporalConfig, train_temporal
-from eil.embed.train import EmbedTrainConfig
+from eil.embed.temporal import train_temporal
 from eil.embed.train import train as train_encoder
 from eil.files import atomic_output
 from eil.policy.train import BCTrainConfig, train_policy
@@ -55,7 +53,8 @@ from eil.stages.paper import (
     SYMBOLS,
     TABLE3_COLUMNS,
 )
-from eil.stages.profile import Profile, stored_profile
+from eil.stages.profile import stored_profile
+from eil.stages.run_settings import RunSettings
 from eil.training import as_options_now
 
 METHODS = ("uva", "dtw", "nn")
@@ -74,29 +73,20 @@ def paper_count(alignment: Alignment, labels: list[np.ndarray], method: str) -> 
     return int(sum(k.sum() for k in kept)), int(sum(len(k) for k in kept))
 
 
-def _encoder(run: Path, profile: Profile, inputs: str, say: Callable[[str], None]) -> Path:
-    """The final encoder (temporal head, where the profile has one) for ``inputs``."""
-    if inputs == profile.embed.inputs:  # the encoder the run's alignment kept
-        return final_encoder(run, encoder_suffix(chosen_encoder(run)))
-    folder = run / "tables" / inputs
-    data, heldout = run / "data" / "extraneous.h5", run / "data" / "heldout.h5"
-    embed = {**profile.embed.model_dump(), "inputs": inputs, "data": data, "val_data": heldout}
+def _encoder(run: RunSettings, inputs: str, say: Callable[[str], None]) -> Path:
+    """The final encoder (temporal head, where the profile has one) for ``inputs``: the
+    run's own where it has those inputs, else one trained alike in RUN/tables/INPUTS/."""
+    if inputs == run.profile.embed.inputs:  # the encoder the run's alignment kept
+        return final_encoder(run.out, encoder_suffix(chosen_encoder(run.out)))
+    folder = run.path("tables", inputs)
     if not is_complete(folder / "embed"):
         say(f"[tables {inputs}] training its encoder ...")
-        cfg = validate(EmbedTrainConfig, embed, "profile embed")
-        train_encoder(cfg, folder / "embed", force=True)
-    if profile.temporal is None:
+        train_encoder(run.embed(inputs=inputs), folder / "embed", force=True)
+    if run.profile.temporal is None:
         return folder / "embed"
     if not is_complete(folder / "temporal"):
         say(f"[tables {inputs}] training its temporal head ...")
-        head = {
-            **profile.temporal.model_dump(),
-            "encoder": folder / "embed",
-            "data": data,
-            "val_data": heldout,
-        }
-        cfg = validate(TemporalConfig, head, "profile temporal")
-        train_temporal(cfg, folder / "temporal", force=True)
+        train_temporal(run.temporal(encoder=folder / "embed"), folder / "temporal", force=True)
     return folder / "temporal"
 
 
@@ -110,6 +100,7 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
     profile = stored_profile(info.get("profile") or {}, str(run / "pipeline.json"))
     profile = profile.with_encoder(chosen_encoder(run))
     task = info["task"]
+    settings = RunSettings(task, profile, run, "auto", info.get("collection_seeds", {}), (), 1)
     data, perfect = run / "data" / "extraneous.h5", run / "data" / "perfect.h5"
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
@@ -119,7 +110,7 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
     table5, table6 = {"original": original}, {"original": original}
     selections = {}
     for inputs in INPUTS:
-        encoder = _encoder(run, profile, inputs, say)
+        encoder = _encoder(settings, inputs, say)
         say(f"[tables {inputs}] aligning ...")
         embeddings = encode(encoder, data)
         best, tried = choose(
@@ -144,40 +135,26 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
         "table6": table6,
     }
     if with_policies:
-        out["table3"] = _table3(run, profile, task, selections, say)
+        out["table3"] = _table3(settings, selections, say)
     return out
 
 
-def _table3(run: Path, profile: Profile, task: str, selections: dict, say) -> dict:
+def _table3(settings: RunSettings, selections: dict, say) -> dict:
     """Table 3's success rates: BC, EIL on each selection, the Oracle, each trained with the
     gripper state and without, trained and evaluated in RUN/tables/ (reused when done). A
     cell the run itself trained and evaluated alike (its first training seed) is read from
     the run's policies/ and eval/, not trained again."""
-    extraneous, perfect = run / "data" / "extraneous.h5", run / "data" / "perfect.h5"
-    trained_on = {"BC": (extraneous, None), "Oracle": (perfect, None)}
-    trained_on |= {inputs: (extraneous, sel) for inputs, sel in selections.items()}
+    run = settings.out
+    columns = {"BC": {}, "Oracle": {}} | {k: {"selection": s} for k, s in selections.items()}
     table: dict[str, dict] = {}
     for variant in ("state", "image"):
         table[variant] = {}
-        for column, (data, selection) in trained_on.items():
-            method = column.lower() if column in ("BC", "Oracle") else f"eil-{column}"
-            name = f"{method}-{variant}"
+        for column, override in columns.items():
+            own = RUN_POLICY.get(column, "eil")  # the run's policy the column is trained as
+            name = f"{own if own != 'eil' else f'eil-{column}'}-{variant}"
             policy, evaluation = run / "tables" / "policies" / name, run / "tables" / "eval" / name
-            settings = {
-                **profile.policy.model_dump(),
-                "use_state": variant == "state",
-                "data": data,
-                "selection": selection,
-            }
-            cfg = validate(BCTrainConfig, settings, "profile policy")
-            settings = {
-                **profile.eval.model_dump(),
-                "task": task,
-                "policy": str(policy),
-                "image_size": profile.collect.image_size,
-            }
-            eval_cfg = validate(EvalConfig, settings, "profile eval")
-            own = RUN_POLICY.get(column, "eil")
+            cfg = settings.policy(own, use_state=variant == "state", **override)
+            eval_cfg = settings.eval(own, policy=policy)
             if _same_policy(run / "policies" / own, cfg) and _same_eval(
                 run / "eval" / own, eval_cfg, own
             ):
