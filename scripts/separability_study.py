@@ -1,0 +1,111 @@
+"""Can a representation tell a run's extraneous frames from its task frames by recurrence
+alone? Scored by the labels (which only score), for each encoder candidate's embeddings of
+an ``eil run`` and, beside them, for the recorded gripper position and the raw pixels:
+
+- recurrence AUC: the area under the ROC curve of a frame's median distance to its nearest
+  frame in each other demo, extraneous frames against task frames (0.5: chance; 1: every
+  extraneous frame lies farther from the other demos than every task frame). eil's
+  label-free support estimate (eil/align/quality.py) and UVA's votes rest on this: an
+  extraneous stretch is one demonstrator's, and recurs in few other demos.
+- loop closure in the gripper position: the frames between two frames of one demo that lie
+  within ``LOOP_M`` of each other, with at least ``LOOP_PATH_M`` of travel between them. The
+  sim's injected segments go out and come back to the very point they left
+  (eil/sim/experts.py), so this finds them: it measures how the benchmark's segments are
+  made, not something eil uses (a person does not come back to the millimetre, and Stir's
+  task itself goes round).
+
+    python scripts/separability_study.py RUN [RUN ...]
+
+Each RUN is an ``eil run`` folder with its embeddings*.npz and data/extraneous.h5.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.distance import cdist
+from scipy.stats import mannwhitneyu
+
+from eil.align.files import load_embeddings
+from eil.data.dataset import Dataset
+
+LOOP_M = 0.005  # two frames this near close a loop ...
+LOOP_PATH_M = 0.05  # ... when the gripper travelled at least this far between them
+PIXEL_STRIDE = 4  # raw pixels: every 4th row and column
+
+
+def recurrence(demos: list[np.ndarray]) -> np.ndarray:
+    """Per frame of every demo, in order: the median over the other demos of the distance to
+    their nearest frame."""
+    out = []
+    for i, x in enumerate(demos):
+        nearest = [cdist(x, y).min(1) for j, y in enumerate(demos) if j != i]
+        out.append(np.median(np.stack(nearest, 1), 1))
+    return np.concatenate(out)
+
+
+def auc(extraneous: np.ndarray, score: np.ndarray) -> float:
+    """The probability that an extraneous frame scores above a task frame (ties half)."""
+    pos, neg = score[extraneous], score[~extraneous]
+    return float(mannwhitneyu(pos, neg).statistic / (len(pos) * len(neg)))
+
+
+def in_loops(position: np.ndarray) -> np.ndarray:
+    """(T,) bool: the frames strictly inside a closed loop of ``position`` (module
+    docstring), each loop from its first frame to the last frame that closes it."""
+    travelled = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(position, axis=0), axis=1))]
+    near = cdist(position, position) < LOOP_M
+    out = np.zeros(len(position), bool)
+    for a in range(len(position)):
+        closing = np.flatnonzero(
+            near[a, a + 2 :] & (travelled[a + 2 :] - travelled[a] >= LOOP_PATH_M)
+        )
+        if len(closing):
+            out[a + 1 : a + 2 + closing[-1]] = True
+    return out
+
+
+def study(run: Path) -> list[str]:
+    """Markdown rows for ``run``: one per representation, then the loop closure."""
+    data = run / "data" / "extraneous.h5"
+    report = json.loads((run / "align" / "report.json").read_text())
+    with Dataset(data) as ds:
+        task = ds.attrs["task"]
+        labels = [ep.extraneous for ep in ds]
+        position = [ep.obs("ee_pos").astype(np.float64) for ep in ds]
+        pixels = [
+            ep.rgb[()][:, ::PIXEL_STRIDE, ::PIXEL_STRIDE].reshape(len(ep), -1) / 255.0 for ep in ds
+        ]
+    y = np.concatenate(labels)
+    chosen = report.get("encoder_candidate", 0)
+    files = report.get("encoder_embeddings") or [report["embeddings"]]
+    rows = []
+    for k, path in enumerate(files):
+        mark = " (chosen)" if k == chosen else ""
+        score = auc(y, recurrence(load_embeddings(Path(path), data)))
+        rows.append(f"| `{run.name}` | {task} | encoder {k}{mark} | {score:.2f} | |")
+    for name, demos in (("gripper position", position), ("pixels", pixels)):
+        rows.append(f"| | | {name} | {auc(y, recurrence(demos)):.2f} | |")
+    keep = ~np.concatenate([in_loops(p) for p in position])
+    left = y[keep].mean() if keep.any() else 0.0
+    task_kept = (keep & ~y).sum() / max(int((~y).sum()), 1)
+    rows.append(
+        f"| | | loop closure of the gripper position | | {100 * left:.1f} % left, "
+        f"{100 * task_kept:.1f} % of the task kept |"
+    )
+    return rows
+
+
+def main(runs: list[str]) -> None:
+    print("| run | task | representation | recurrence AUC | dropping closed loops |")
+    print("|---|---|---|---|---|")
+    for run in runs:
+        for row in study(Path(run)):
+            print(row, flush=True)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
