@@ -117,9 +117,16 @@ tasks:
       # a shallower random crop: a Push policy reads where to stand from where the cube and
       # the goal are in the image, and a deep crop moves them by centimetres. Oracle, 40
       # perfect demos (one training seed each, 3 x 50 episodes): crop 0.8 78.0 %, 0.95
-      # 87.3 %, 1 (colour jitter only) 56.7 %. Mirrored frames too (--mirror): 80.7 % with
-      # crop 0.8, 86.0 % with 0.95, no gain (docs/results.md)
+      # 87.3 %, 1 (colour jitter only) 56.7 % (docs/results.md)
       crop_scale: 0.95
+      # mirrored frames too (eil train --mirror; the scene, its camera and both experts are
+      # symmetric about the robot's xz plane, so a mirrored demo is another demo): twice the
+      # scenes a clone learns from, which 40 demos lack (a clone even from privileged state
+      # does: docs/measured/discrete-push-study.md). The discrete Oracle from 40 perfect
+      # demos, three training seeds: 64.6 % (73.3 / 61.3 / 59.3) with it, 38.0 % (56.0 /
+      # 32.7 / 25.3) without; the continuous one 90.0 / 90.0 % with it (two seeds),
+      # 84.7-92.7 % (four) without (docs/results.md)
+      mirror: true
       # a higher learning rate: the same Oracle with 3e-4 succeeds in 87.3 % after 4500
       # updates (84.0 % after 9000: it plateaus), with 1e-3 in 91.3 % (2000 updates: 55.3 %
       # with 3e-4, 76.7 % with 1e-3)
