@@ -121,11 +121,11 @@ tasks:
       crop_scale: 0.95
       # mirrored frames too (eil train --mirror; the scene, its camera and both experts are
       # symmetric about the robot's xz plane, so a mirrored demo is another demo): twice the
-      # scenes a clone learns from, which 40 demos lack (a clone even from privileged state
-      # does: docs/measured/discrete-push-study.md). The discrete Oracle from 40 perfect
-      # demos, three training seeds: 64.6 % (73.3 / 61.3 / 59.3) with it, 38.0 % (56.0 /
-      # 32.7 / 25.3) without; the continuous one 90.0 / 90.0 % with it (two seeds),
-      # 84.7-92.7 % (four) without (docs/results.md)
+      # scenes a clone learns from; 40 demos cover too few for a clone of the discrete
+      # expert, even one from privileged state (docs/measured/discrete-push-study.md). The
+      # discrete Oracle from 40 perfect demos, three training seeds: 64.6 % (73.3 / 61.3 /
+      # 59.3) with it, 38.0 % (56.0 / 32.7 / 25.3) without; the continuous one 90.0 / 90.0 %
+      # with it (two seeds), 84.7-92.7 % (four) without (docs/results.md)
       mirror: true
       # a higher learning rate: the same Oracle with 3e-4 succeeds in 87.3 % after 4500
       # updates (84.0 % after 9000: it plateaus), with 1e-3 in 91.3 % (2000 updates: 55.3 %
