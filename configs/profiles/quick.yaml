@@ -119,14 +119,15 @@ tasks:
       # perfect demos (one training seed each, 3 x 50 episodes): crop 0.8 78.0 %, 0.95
       # 87.3 %, 1 (colour jitter only) 56.7 % (docs/results.md)
       crop_scale: 0.95
-      # mirrored frames too (eil train --mirror; the scene, its camera and both experts are
-      # symmetric about the robot's xz plane, so a mirrored demo is another demo): twice the
-      # scenes a clone learns from; 40 demos cover too few for a clone of the discrete
-      # expert, even one from privileged state (docs/measured/discrete-push-study.md). The
-      # discrete Oracle from 40 perfect demos, three training seeds: 64.6 % (73.3 / 61.3 /
-      # 59.3) with it, 38.0 % (56.0 / 32.7 / 25.3) without; the continuous one 90.0 / 90.0 %
-      # with it (two seeds), 84.7-92.7 % (four) without (docs/results.md)
-      mirror: true
+      # mirrored frames (eil train --mirror; the scene, its camera and both experts are
+      # symmetric about the robot's xz plane, so a mirrored demo is another demo) lift the
+      # discrete Oracle from 40 perfect demos to 64.6 % (73.3 / 61.3 / 59.3, three training
+      # seeds) from 38.0 % (56.0 / 32.7 / 25.3); the continuous one 90.0 / 90.0 % with them
+      # (two seeds), 84.7-92.7 % (four) without (docs/results.md,
+      # docs/measured/discrete-push-study.md). Not set: teleoperated demos (eil collect
+      # --teleop, the Table 4 setting) do not record whether their scene and camera are
+      # symmetric, so eil train refuses to mirror them, and eil run --data would stop there
+
       # a higher learning rate: the same Oracle with 3e-4 succeeds in 87.3 % after 4500
       # updates (84.0 % after 9000: it plateaus), with 1e-3 in 91.3 % (2000 updates: 55.3 %
       # with 3e-4, 76.7 % with 1e-3)
