@@ -123,7 +123,8 @@ tasks:
       # symmetric about the robot's xz plane, so a mirrored demo is another demo) lift the
       # discrete Oracle from 40 perfect demos to 64.6 % (73.3 / 61.3 / 59.3, three training
       # seeds) from 38.0 % (56.0 / 32.7 / 25.3); the continuous one 90.0 / 90.0 % with them
-      # (two seeds), 84.7-92.7 % (four) without (docs/results.md,
+      # (two seeds), 84.7-92.7 % (four) without, and with lr 3e-4 80.7 % (crop 0.8) and
+      # 86.0 % (crop 0.95) with them (docs/results.md,
       # docs/measured/discrete-push-study.md). Not set: teleoperated demos (eil collect
       # --teleop, the Table 4 setting) do not record whether their scene and camera are
       # symmetric, so eil train refuses to mirror them, and eil run --data would stop there
