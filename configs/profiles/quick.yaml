@@ -93,7 +93,9 @@ spaces:
       # (without, it stops coming down a move early and circles above the orbit: the camera
       # shows height poorly), Push 36.7 % / 33.3 %, Reach 82.7 % / 93.3 % (the same demos;
       # one training seed each). One setting for every task, as issue 17 asks: the better
-      # on the whole (docs/results.md)
+      # on the whole (docs/results.md). Mirrored frames (eil train --mirror) lift Reach's,
+      # with the position, to 97.3 % (one training seed; Push's below): not set, for the
+      # reason given at Push
       use_state: true
       state_velocity: false
 tasks:
