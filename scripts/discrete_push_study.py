@@ -34,32 +34,36 @@ from torch import nn
 
 from eil.config import load_task_config
 from eil.policy.agent import PolicyAgent
-from eil.robots.actions import ActionSpace
+from eil.policy.augment import MIRRORED_MOVES
+from eil.robots.actions import DISCRETE_MOVES, ActionSpace
 from eil.robots.loop import run_episode
 from eil.robots.registry import make_robot
 from eil.robots.task import TaskState
 from eil.robots.trace import TaskTrace
 from eil.seeding import episode_seeds
-from eil.sim.experts import Demonstrator, make_expert
-from eil.stages.evaluate import EVAL_SEED_BASE
+from eil.sim.experts import Demonstrator, PushExpert, make_expert
+from eil.stages.evaluate import EVAL_SEED_BASE, EvalConfig
 
 TASK = "push"
 COLLECT_SEED = 1000  # the perfect demos' collection seed of `eil run`
-LENGTH_FACTOR = 1.2  # the time limit, as eil eval's
-LETTERS = "FBLRUD"  # eil.robots.actions.DISCRETE_MOVES' initials
-REVERSE = {0: 1, 1: 0, 2: 3, 3: 2, 4: 5, 5: 4}
-MIRRORED = {2: 3, 3: 2}  # left and right swap in the robot's xz plane
+EVAL = EvalConfig(task=TASK)  # eil eval's time limit and scenes per evaluation seed
+LETTERS = "".join(move[0].upper() for move in DISCRETE_MOVES)  # F B L R U D
+REVERSE = {0: 1, 1: 0, 2: 3, 3: 2, 4: 5, 5: 4}  # each move's opposite
 LOOP_REVERSALS = 6  # a failed episode with more reversals than this loops
-EVAL_EPISODES = 50  # scenes per evaluation seed, as eil eval's
 CLONE_UPDATES, CLONE_BATCH, CLONE_LR = 4000, 64, 1e-3
 
 
 def pushes(cube: np.ndarray, goal: np.ndarray, stop_m: float) -> str:
-    """The pushes the discrete expert plans from this scene's start, e.g. "+x then y"."""
+    """The pushes the discrete expert plans from this scene's start, e.g. "+x then y": its
+    first axis, and whether the cube is still ``stop_m`` off along the other once that push
+    has brought it under ``stop_m`` along the first."""
     d = goal[:2] - cube[:2]
-    first = "x" if abs(d[0]) >= stop_m else "y"
-    sign = "+" if d["xy".index(first)] > 0 else "-"
-    return f"{sign}{first} " + ("then y" if first == "x" and abs(d[1]) >= stop_m else "only")
+    first = PushExpert.push_axis(d, stop_m)
+    after = d.copy()
+    after[first] = 0.0
+    second = PushExpert.push_axis(after, stop_m)
+    sign = "+" if d[first] > 0 else "-"
+    return f"{sign}{'xy'[first]} " + ("only" if second is None else f"then {'xy'[second]}")
 
 
 def by_push(reports: list[Path]) -> list[str]:
@@ -124,12 +128,12 @@ class Beside:
 
 def rollouts(robot, policy, episodes: int) -> tuple[list[bool], list[list]]:
     """Success and (expert, policy) moves of the first ``episodes`` of eil eval's scenes (its
-    evaluation seeds in turn, ``EVAL_EPISODES`` scenes each)."""
-    steps = load_task_config(TASK).episode_length(LENGTH_FACTOR)
+    evaluation seeds in turn, ``EVAL.episodes`` scenes each)."""
+    steps = load_task_config(TASK).episode_length(EVAL.length_factor)
     beside, trace = Beside(policy, robot), TaskTrace(robot.task)
     success, moves = [], []
     for i in range(episodes):
-        seed, index = divmod(i, EVAL_EPISODES)
+        seed, index = divmod(i, EVAL.episodes)
         obs = robot.reset(seed=episode_seeds(EVAL_SEED_BASE + seed, index)[0])
         beside.reset()
         trace.start()
@@ -172,7 +176,7 @@ def state_clone(demos: int, relative: bool, mirror: bool, episodes: int) -> list
                 state, move = robot.task.state(), int(action)
                 views = [(obs.ee_pos, state, move)]
                 if mirror:
-                    views.append((*mirrored(obs.ee_pos, state), MIRRORED.get(move, move)))
+                    views.append((*mirrored(obs.ee_pos, state), int(MIRRORED_MOVES[move])))
                 for ee, seen, label in views:
                     x.append(features(ee, seen, relative))
                     y.append(label)

@@ -156,6 +156,16 @@ class PushExpert(Expert):
         target = obj + u * ((1 - pushing) * -(half + self.PRE_PUSH_M) + pushing * push_along)
         return _limit(np.array([*(target - ee[:2]), z - ee[2]]), self.max_step)
 
+    @classmethod
+    def push_axis(cls, delta: np.ndarray, stop_m: float) -> int | None:
+        """The base axis a discrete push goes along, for the cube's offset ``delta`` (2,) to
+        the goal: the first of ``AXIS_ORDER`` still ``stop_m`` or more off, else the larger
+        while the cube is that far off overall; None once it is home."""
+        axis = next((a for a in cls.AXIS_ORDER if abs(delta[a]) >= stop_m), None)
+        if axis is None and np.linalg.norm(delta) >= stop_m:  # under it along each, not overall
+            axis = int(np.argmax(np.abs(delta)))
+        return axis
+
     def _axis_push(self, ee, state):
         cfg = self.task.config
         half, h, safe_z, step = self.half, self.push_z, self.safe_z, self.space.step_m
@@ -165,9 +175,7 @@ class PushExpert(Expert):
         low = ee[2] < h + 0.012
         near = float(np.linalg.norm(rel)) < half + 0.035
         stop = self.discrete_done_m
-        axis = next((a for a in self.AXIS_ORDER if abs(delta[a]) >= stop), None)
-        if axis is None and np.linalg.norm(delta) >= stop:  # under it along each, not overall
-            axis = int(np.argmax(np.abs(delta)))
+        axis = self.push_axis(delta, stop)
         if axis is None:  # done: back off the cube (lifting in contact drags it), rise to the
             # clearance height, and the demo ends
             if ee[2] < cfg.cube_size_m + 0.01 and near:
