@@ -3,11 +3,14 @@
 import json
 import shutil
 
+import h5py
 import pytest
 
 from eil.stages.alignment_results import demos_robot
 from eil.stages.given import attr_mismatches, expected_attrs
 from eil.stages.paper import paper_extraneous
+from eil.stages.profile import load_profile
+from eil.stages.run import Pipeline
 
 
 @pytest.fixture
@@ -130,3 +133,27 @@ def test_the_arms_demos_are_set_beside_the_papers_real_arm_shares():
     assert paper_extraneous("push", real=True) == "39.4 % → 4.1 % (Table 4)"
     assert paper_extraneous("push") == "25.1 % → 2.8 %"
     assert paper_extraneous("stir", real=True) == "-"  # Table 4 has no Stir
+
+
+def test_a_profile_mirrors_only_demos_that_declare_a_symmetric_scene(given, tiny_run, tmp_path):
+    """``policy.mirror`` in a profile holds where the demos' recorded task config declares
+    its scene and camera mirror-symmetric (Reach's in the sim), and is dropped, saying why,
+    for Stir's scene and for demos that record no scene (a real camera's)."""
+    tiny = load_profile("tiny")
+    mirrored = tiny.model_copy(update={"policy": tiny.policy.model_copy(update={"mirror": True})})
+
+    def mirror_of(task, out, data=None):
+        said = []
+        Pipeline(task, mirrored, tmp_path / out, log=said.append, data=data)
+        stored = json.loads((tmp_path / out / "pipeline.json").read_text())
+        return stored["profile"]["policy"]["mirror"], " ".join(said)
+
+    assert mirror_of("reach", "r") == (True, "")
+    assert mirror_of("reach", "g", given) == (True, "")  # the sim's demos, given by --data
+    on, said = mirror_of("stir", "s")
+    assert not on and "policy.mirror off: stir: mirror needs" in said, said
+    for path in given.glob("*.h5"):  # as a real camera's demos: no scene recorded
+        with h5py.File(path, "r+") as f:
+            del f.attrs["config"]
+    on, said = mirror_of("reach", "real", given)
+    assert not on and f"policy.mirror off: {given}/" in said and "is not declared so" in said

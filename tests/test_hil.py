@@ -23,6 +23,7 @@ from eil.hw import FrankaRobot
 from eil.hw.camera import RealSenseCamera
 from eil.hw.franka import HOME_TCP, FrankaError
 from eil.policy.agent import RandomAgent, check_fits
+from eil.policy.train import mirror_refusal
 from eil.robots.actions import DISCRETE_MOVES, ActionError, ActionSpace
 from eil.robots.camera import Camera, CameraError
 from eil.robots.safety import SafetyLimits
@@ -397,6 +398,10 @@ def test_teleop_replay_collects_labelled_episodes(backend, server, tmp_path):
         assert first.extraneous.tolist() == [False] * 3 + [True] * 6 + [False]
         assert second.actions.tolist() == [2, 2] and not second.extraneous.any()
         assert first.rgb.shape == (10, 32, 32, 3)
+        # the scene the sim (or the sim camera) filmed is recorded, so its demos may be
+        # mirrored as the scripted ones are
+        assert ds.attrs["config"]["task"]["name"] == "reach"
+        assert mirror_refusal(tmp_path / "t.h5", ds.attrs) is None
 
 
 @pytest.mark.parametrize("backend", ["sim", "franka"])

@@ -93,11 +93,16 @@ spaces:
       # (without, it stops coming down a move early and circles above the orbit: the camera
       # shows height poorly), Push 36.7 % / 33.3 %, Reach 82.7 % / 93.3 % (the same demos;
       # one training seed each). One setting for every task, as issue 17 asks: the better
-      # on the whole (docs/results.md). Mirrored frames (eil train --mirror) lift Reach's,
-      # with the position, to 97.3 % (one training seed; Push's below): not set, for the
-      # reason given at Push
+      # on the whole (docs/results.md)
       use_state: true
       state_velocity: false
+      # mirrored frames too (eil train --mirror): a mirrored demo is another demo where the
+      # scene, its camera and the expert are symmetric about the robot's xz plane, as
+      # Reach's and Push's are; the run drops it, saying so, for demos that do not declare
+      # it (Stir's turning sense, a real camera's). The discrete Oracle from 40 perfect
+      # demos with the position: Reach 97.3 % with them, 82.7 % without (one training
+      # seed); Push below
+      mirror: true
 tasks:
   stir:
     policy:
@@ -127,10 +132,9 @@ tasks:
       # seeds) from 38.0 % (56.0 / 32.7 / 25.3); the continuous one 90.0 / 90.0 % with them
       # (two seeds), 84.7-92.7 % (four) without, and with lr 3e-4 80.7 % (crop 0.8) and
       # 86.0 % (crop 0.95) with them (docs/results.md,
-      # docs/measured/discrete-push-study.md). Not set: teleoperated demos (eil collect
-      # --teleop, the Table 4 setting) do not record whether their scene and camera are
-      # symmetric, so eil train refuses to mirror them, and eil run --data would stop there
-
+      # docs/measured/discrete-push-study.md). Where the demos allow it, as for discrete
+      # actions above
+      mirror: true
       # a higher learning rate: the same Oracle with 3e-4 succeeds in 87.3 % after 4500
       # updates (84.0 % after 9000: it plateaus), with 1e-3 in 91.3 % (2000 updates: 55.3 %
       # with 3e-4, 76.7 % with 1e-3)

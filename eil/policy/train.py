@@ -254,8 +254,9 @@ def _load(cfg: BCTrainConfig) -> tuple[Frames, Frames | None, dict]:
             f"loss {cfg.loss!r} is for continuous actions; {cfg.data} has discrete ones "
             "(trained with cross-entropy)"
         )
-    if cfg.mirror:
-        check_mirror_symmetric(cfg.data, attrs)
+    refusal = mirror_refusal(cfg.data, attrs) if cfg.mirror else None
+    if refusal is not None:
+        raise EilError(refusal)
     k = min(cfg.val_demos, n - 1)
     selection = None
     if cfg.selection is not None:
@@ -265,12 +266,14 @@ def _load(cfg: BCTrainConfig) -> tuple[Frames, Frames | None, dict]:
     return train, val, attrs
 
 
-def check_mirror_symmetric(data: Path, attrs: dict) -> None:
-    """Refuse ``mirror`` for demos whose recorded task config does not declare its scene
-    mirror-symmetric, or whose camera stands off the robot's xz plane."""
+def mirror_refusal(data: Path, attrs: dict) -> str | None:
+    """Why the demos at ``data`` (their ``attrs``) may not be mirrored, in one line, or None:
+    their recorded task config must declare its scene mirror-symmetric, and its camera must
+    stand in the robot's xz plane, level. Demos that record no task config (a real camera's)
+    declare nothing, so they are refused."""
     task = (attrs.get("config") or {}).get("task") or {}
     if not task.get("mirror_symmetric", False):
-        raise EilError(
+        return (
             f"{data}: mirror needs demos of a task whose scene is symmetric about the robot's "
             f"xz plane (mirror_symmetric: true in its task config); {task.get('name', 'this')} "
             "is not declared so"
@@ -278,10 +281,11 @@ def check_mirror_symmetric(data: Path, attrs: dict) -> None:
     cam = task.get("camera") or {}
     off = [v[1] for v in (cam.get("eye"), cam.get("target")) if v is not None]
     if any(abs(y) > 1e-9 for y in off) or tuple(cam.get("up", (0, 0, 1))) != (0, 0, 1):
-        raise EilError(
+        return (
             f"{data}: mirror needs a camera in the robot's xz plane, level (y = 0, up +z); "
             f"this one has eye {cam.get('eye')}, target {cam.get('target')}, up {cam.get('up')}"
         )
+    return None
 
 
 def _meta(cfg: BCTrainConfig, attrs: dict, train_frames: int) -> dict:

@@ -28,6 +28,9 @@ class Task(ABC):
     """What callers need of a task scene: its state, its episode attributes, its metrics."""
 
     name = "task"
+    # the task config the scene was built from (eil.config's TaskConfig, a pydantic model:
+    # a sim scene's), which a dataset of it records; None for a scene without one
+    config = None
 
     def __init__(self) -> None:
         # what the last reset placed (goal, object start, ...); empty before the first

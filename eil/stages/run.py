@@ -44,7 +44,7 @@ from eil.embed.encode import encode, save_embeddings
 from eil.embed.temporal import train_temporal
 from eil.embed.train import train as train_encoder
 from eil.files import atomic_output
-from eil.policy.train import train_policy
+from eil.policy.train import mirror_refusal, train_policy
 from eil.runs import RunDir, is_complete, read_json
 from eil.stages.align import align as align_stage
 from eil.stages.collect import collect as collect_dataset
@@ -138,18 +138,25 @@ class Pipeline:
         ``methods``: the rows of the table (``METHODS``; a rerun may add some);
         ``train_seeds``: policies per method, from policy seeds s, s + 1, ... (s: the
         profile's), in policies/NAME, policies/NAME-s1, ... (a rerun may add some)."""
-        profile = profile.for_task(task)
-        self.task, self.profile, self.out = task, profile, Path(out)
+        self.task, self.profile, self.out = task, profile.for_task(task), Path(out)
         self.methods = check_methods(tuple(methods))
         if train_seeds < 1:
             raise EilError(f"--train-seeds must be at least 1, got {train_seeds}")
         self.train_seeds, self.say = train_seeds, log
+        self.given = None if data is None else check_given(Path(data), self._data_attrs())
+        refusal = self._mirror_refusal() if self.profile.policy.mirror else None
+        if refusal is not None:
+            # a profile mirrors where the demos allow it (a task's scene and camera
+            # symmetric): not Stir's, not a real camera's
+            self.say(f"[run] policy.mirror off: {refusal}")
+            policy = self.profile.policy.model_copy(update={"mirror": False})
+            self.profile = self.profile.model_copy(update={"policy": policy})
+        profile = self.profile
         self.seeds = collection_seeds(seed, profile.eval.seeds)
         self.settings = RunSettings(
             task, profile, self.out, device, self.seeds, self.methods, train_seeds
         )
         self.settings.check()  # a bad key fails now, not after the stages before it ran
-        self.given = None if data is None else check_given(Path(data), self._data_attrs())
         info = {
             "task": task,
             "seed": seed,
@@ -189,6 +196,20 @@ class Pipeline:
         c = self.profile.collect
         space = make_config(self.task, action_space=c.action_space).space
         return expected_attrs(self.task, space.kind, space.step_m, c.image_size)
+
+    def _mirror_refusal(self) -> str | None:
+        """Why the run's demos may not be mirrored (``mirror_refusal``), or None: each given
+        file's recorded task config, or the one the collect stage records."""
+        if self.given is None:
+            c = self.profile.collect
+            config = make_config(self.task, action_space=c.action_space)
+            return mirror_refusal(Path(f"{self.task}"), {"config": config.model_dump(mode="json")})
+        for path in self.given.values():
+            with Dataset(path) as ds:
+                refusal = mirror_refusal(path, ds.attrs)
+            if refusal is not None:
+                return refusal
+        return None
 
     def collect(self) -> None:
         c = self.profile.collect

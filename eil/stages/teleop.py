@@ -68,6 +68,10 @@ def collect_teleop(
         "perfect": operator.perfect,
         "teleop": True,
     }
+    if robot.task is not None and robot.task.config is not None:
+        # the scene a sim or sim camera films, as scripted collection records it (what
+        # eil train --mirror reads); a real camera's scene records none
+        attrs["config"] = {"task": robot.task.config.model_dump(mode="json")}
     trace = TaskTrace(robot.task)
     kept = 0
     with DatasetWriter(Path(out), attrs, force=force) as writer, robot:
