@@ -203,7 +203,7 @@ class Pipeline:
         if self.given is None:
             c = self.profile.collect
             config = make_config(self.task, action_space=c.action_space)
-            return mirror_refusal(Path(f"{self.task}"), {"config": config.model_dump(mode="json")})
+            return mirror_refusal(Path(self.task), {"config": config.model_dump(mode="json")})
         for path in self.given.values():
             with Dataset(path) as ds:
                 refusal = mirror_refusal(path, ds.attrs)
