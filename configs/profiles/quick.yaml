@@ -100,8 +100,9 @@ spaces:
       # scene, its camera and the expert are symmetric about the robot's xz plane, as
       # Reach's and Push's are; the run drops it, saying so, for demos that do not declare
       # it (Stir's turning sense, a real camera's). The discrete Oracle from 40 perfect
-      # demos with the position: Reach 97.3 % with them, 82.7 % without (one training
-      # seed); Push below
+      # demos with the position: Reach 97.3 % with them, 82.7 % without (seed 0's demos,
+      # one training seed), and 83.3 % with them on seed 1's, which nothing was tuned on
+      # (the whole pipeline: reach-quick-discrete-mirror-s1); Push below
       mirror: true
 tasks:
   stir:
