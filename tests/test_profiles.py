@@ -6,6 +6,7 @@ import pytest
 from eil import EilError
 from eil.align.uva import PAPER_UVA
 from eil.embed.temporal import TemporalConfig
+from eil.stages.differences import differences
 from eil.stages.profile import Profile, load_profile, stored_profile
 
 
@@ -84,3 +85,14 @@ def test_the_paper_profile_is_the_papers_uva_and_bc():
                 200,
                 None,
             ), (task, p)
+
+
+def test_the_results_name_the_quick_profiles_augmentation_as_a_difference():
+    """Push's shallower crop and mirrored frames are settings the paper does not have, so
+    its tables say so; Reach's continuous policies keep the paper profile's augmentation."""
+    quick = load_profile("quick")
+    push = differences(quick.for_task("push"))
+    assert any("random crops of 0.95 to 1" in line for line in push), push
+    assert any("mirrored frames too" in line for line in push), push
+    reach = differences(quick.for_task("reach"))
+    assert not any("policy augmentation" in line for line in reach), reach

@@ -5,6 +5,7 @@ with: one list of sentences, for the results page (``eil/stages/results.py``), t
 from __future__ import annotations
 
 from eil.align.uva import PAPER_UVA
+from eil.policy.train import BCTrainConfig
 from eil.stages.profile import Profile
 
 
@@ -87,6 +88,10 @@ def encoder_differences(profile: Profile, inputs: bool = True) -> list[str]:
     return out
 
 
+# the random crop's smallest scale in the paper profile, which keeps eil train's default
+PAPER_CROP_SCALE = BCTrainConfig.model_fields["crop_scale"].default
+
+
 def differences(
     profile: Profile, train_seeds: int = 1, methods=(), encoder: bool = True
 ) -> list[str]:
@@ -108,6 +113,17 @@ def differences(
         out.append(
             "policy inputs: the image and the gripper's position; the paper optionally gives "
             "position and velocity (velocity lets a clone copy its last action)"
+        )
+    if p.crop_scale != PAPER_CROP_SCALE:
+        out.append(
+            f"policy augmentation: random crops of {p.crop_scale:g} to 1 of the image (the "
+            f"paper profile's: {PAPER_CROP_SCALE:g})"
+        )
+    if p.mirror:
+        out.append(
+            "policy augmentation: mirrored frames too (the scene and camera are symmetric "
+            "about the robot's xz plane, so a mirrored demo is another demo), which the paper "
+            "does not use"
         )
     if p.chunk > 1:
         acts = (
