@@ -109,6 +109,9 @@ class ReachConfig(GoalTaskConfig):
     name: Literal["reach"] = "reach"
     goal_low: tuple[float, float, float] = (-0.15, -0.15, 0.05)
     goal_high: tuple[float, float, float] = (0.15, 0.15, 0.30)
+    # the gripper hides a sphere this small in the discrete expert's last (z) moves; one of
+    # 0.04 m lifts the discrete Oracle from seed 1's perfect demos from 83.3 to 98.7 %
+    # (docs/results.md), not adopted yet: every Reach pipeline measured has 0.025
     goal_radius_m: float = 0.025
     # A flat disc on the table under the goal (0: none). One 84 px camera cannot tell how
     # far along its ray a floating sphere is; the disc shows where the goal stands on the
