@@ -111,7 +111,7 @@ class ReachConfig(GoalTaskConfig):
     goal_high: tuple[float, float, float] = (0.15, 0.15, 0.30)
     # the gripper hides a sphere this small in the discrete expert's last (z) moves; one of
     # 0.04 m lifts the discrete Oracle from seed 1's perfect demos from 83.3 to 98.7 %
-    # (docs/results.md), not adopted yet: every Reach pipeline measured has 0.025
+    # (docs/results.md); kept at 0.025 as every Reach pipeline was measured with it
     goal_radius_m: float = 0.025
     # A flat disc on the table under the goal (0: none). One 84 px camera cannot tell how
     # far along its ray a floating sphere is; the disc shows where the goal stands on the

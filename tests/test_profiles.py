@@ -6,7 +6,7 @@ import pytest
 from eil import EilError
 from eil.align.uva import PAPER_UVA
 from eil.embed.temporal import TemporalConfig
-from eil.stages.differences import differences
+from eil.stages.differences import PAPER_CROP_SCALE, differences
 from eil.stages.profile import Profile, load_profile, stored_profile
 
 
@@ -96,3 +96,6 @@ def test_the_results_name_the_quick_profiles_augmentation_as_a_difference():
     assert any("mirrored frames too" in line for line in push), push
     reach = differences(quick.for_task("reach"))
     assert not any("policy augmentation" in line for line in reach), reach
+    for task in ("reach", "push", "stir"):  # what the sentences name as the paper profile's
+        p = load_profile("paper").for_task(task).policy
+        assert (p.crop_scale, p.mirror) == (PAPER_CROP_SCALE, False), (task, p)
