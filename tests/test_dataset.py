@@ -98,6 +98,41 @@ def test_ctrl_c_at_any_moment_of_a_write(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_writer_dropped_unclosed_aborts_without_crashing(tmp_path):
+    """An interruption between a writer's constructor and its ``with`` (one write in
+    thousands of the test above) leaves a writer nobody closes. Left to Python's teardown,
+    its file object closes before HDF5 and HDF5's late close crashes the interpreter.
+    Dropped by reference count or by the cycle collector, it must abort cleanly and release
+    the lock."""
+    script = textwrap.dedent(
+        f"""
+        import gc
+        import numpy as np
+        from eil.data.dataset import AtomicH5File, DatasetWriter, EpisodeData
+
+        path = {str(tmp_path / "d.h5")!r}
+        ep = EpisodeData(obs={{"rgb": np.zeros((3, 8, 8, 3), np.uint8)}},
+                         actions=np.zeros((3, 3), np.float32), extraneous=np.zeros(3, bool))
+        w = DatasetWriter(path, {{}})
+        w.add(ep)
+        del w
+        w = DatasetWriter(path, {{}})  # the lock went with it
+        w.add(ep)
+        w.cycle = w
+        del w
+        gc.collect()
+        h5 = AtomicH5File(path, replace=False)
+        h5.file.create_group("x")
+        del h5
+        print("done")
+        """
+    )
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.split() == ["done"], r.stderr[-2000:]
+    assert r.stderr == ""
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_existing_target_refused_unless_forced(tmp_path):
     path = tmp_path / "d.h5"
     path.write_text("precious")

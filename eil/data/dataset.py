@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import contextlib
 import json
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
 
 import h5py
 import numpy as np
@@ -55,40 +55,118 @@ def _attr(value):
     return value
 
 
+@dataclass
+class _OpenH5:
+    """What an ``AtomicH5File`` holds open, apart from the object itself, so that its
+    finalizer can close it without keeping the object alive."""
+
+    output: contextlib.ExitStack
+    file: h5py.File | None = None
+
+    def close_file(self) -> None:
+        with interrupts.deferred():
+            try:
+                if self.file is not None:
+                    self.file.close()
+            finally:
+                self.file = None  # no h5py object of this file outlives the deferral
+
+    def abort(self, reason: BaseException | None = None) -> None:
+        try:
+            self.close_file()
+        finally:
+            reason = reason or DatasetError("writing aborted")
+            self.output.__exit__(type(reason), reason, None)
+
+
+class AtomicH5File:
+    """An h5py file written into ``eil.files.atomic_output``: ``path`` appears, complete, on
+    ``commit``; ``abort``, an exception, Ctrl-C or a kill leave nothing.
+
+    h5py writes the anonymous file through a Python file object and calls back into Python
+    for every write, so two rules hold here, the one place eil opens HDF5 for writing:
+    - a Ctrl-C is deferred (``eil.interrupts.deferred``) while h5py runs;
+    - HDF5 closes before that file object does. An interruption can land after this object
+      is made and before anyone could abort it (between a constructor and its ``with``);
+      a finalizer then aborts it in that order. Left to Python's teardown, the file object
+      may go first, and HDF5's late close then crashes the interpreter. The finalizer is a
+      ``weakref.finalize``, detached once the file is committed or aborted, not a
+      ``__del__``: Python code that runs at every release is a place where a Ctrl-C is lost.
+    """
+
+    def __init__(self, path: Path, *, replace: bool):
+        self._open = _OpenH5(contextlib.ExitStack())
+        self._finalizer = weakref.finalize(self, self._open.abort)
+        try:
+            sink = self._open.output.enter_context(atomic_output(Path(path), replace=replace))
+            with interrupts.deferred():
+                self._open.file = h5py.File(sink, "w")
+        except BaseException:
+            self.abort()
+            raise
+
+    @property
+    def file(self) -> h5py.File | None:
+        """The open h5py file; None once committed or aborted."""
+        return self._open.file
+
+    def commit(self) -> None:
+        """Close the HDF5 file, then link the data into place (fsynced)."""
+        try:
+            interrupts.raise_if_interrupted()  # one that Python swallowed: not complete
+            self._open.close_file()
+        except BaseException:
+            self.abort()
+            raise
+        self._finalizer.detach()
+        self._open.output.close()
+
+    def abort(self, reason: BaseException | None = None) -> None:
+        """Drop everything written: close HDF5, then let the anonymous file vanish."""
+        self._finalizer.detach()
+        self._open.abort(reason)
+
+    def __enter__(self) -> AtomicH5File:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.abort(exc)
+
+
 class DatasetWriter:
-    """Writes episodes into an anonymous file (``eil.files.atomic_output``) that becomes
-    ``out`` on ``close``, holding ``output_lock(out)`` from start to end.
+    """Writes episodes into an ``AtomicH5File`` that becomes ``out`` on ``close``, holding
+    ``output_lock(out)`` from start to end.
 
     An exception, Ctrl-C or a kill before ``close`` leaves nothing behind, so the target path
     only ever holds a complete dataset; a second writer of the same ``out`` is refused.
-    h5py writes the anonymous file through a Python file object, calling back into Python
-    for every write, so a Ctrl-C is deferred (``eil.interrupts.deferred``) while h5py runs.
     """
 
     def __init__(self, path: Path, attrs: dict, force: bool = False, compression: str = "lzf"):
         self.path = Path(path)
-        self._output = contextlib.ExitStack()
-        self.file: h5py.File | None = None
-        self.group: h5py.Group | None = None
+        self._lock = contextlib.ExitStack()
+        self._h5: AtomicH5File | None = None
         try:
-            self._output.enter_context(output_lock(self.path))
+            self._lock.enter_context(output_lock(self.path))
             check_writable(self.path, force)
-            sink = self._output.enter_context(atomic_output(self.path, replace=force))
+            self._h5 = AtomicH5File(self.path, replace=force)
             with interrupts.deferred():
-                self._open(sink, attrs)
+                self._open(self._h5.file, attrs)
         except BaseException:
             self.abort()
             raise
         self.compression = compression
         self.count = 0
 
-    def _open(self, sink: BinaryIO, attrs: dict) -> None:
-        self.file = h5py.File(sink, "w")
-        self.file.attrs["eil_format"] = FORMAT
-        self.file.attrs["eil_version"] = __version__
+    @staticmethod
+    def _open(file: h5py.File, attrs: dict) -> None:
+        file.attrs["eil_format"] = FORMAT
+        file.attrs["eil_version"] = __version__
         for k, v in attrs.items():
-            self.file.attrs[k] = _attr(v)
-        self.group = self.file.create_group("data")
+            file.attrs[k] = _attr(v)
+        file.create_group("data")
 
     def add(self, ep: EpisodeData) -> None:
         with interrupts.deferred():
@@ -96,7 +174,7 @@ class DatasetWriter:
 
     def _add(self, ep: EpisodeData) -> None:
         # its h5py objects are released when this returns, still inside ``deferred``
-        g = self.group.create_group(f"demo_{self.count}")
+        g = self._h5.file["data"].create_group(f"demo_{self.count}")
         obs = g.create_group("obs")
         for key, arr in ep.obs.items():
             if key == "rgb":
@@ -116,29 +194,22 @@ class DatasetWriter:
 
     def close(self) -> Path:
         try:
-            interrupts.raise_if_interrupted()  # one that Python swallowed: not complete
             with interrupts.deferred():
-                self.file.attrs["n_episodes"] = self.count
-                self._close_file()
+                self._h5.file.attrs["n_episodes"] = self.count
+            self._h5.commit()  # fsync, link into place
         except BaseException:
             self.abort()
             raise
-        self._output.close()  # fsync, link into place, release the lock
+        self._lock.close()
         return self.path
-
-    def _close_file(self) -> None:
-        with interrupts.deferred():
-            if self.file is not None:
-                self.file.close()
-            self.file = self.group = None  # no h5py object outlives the deferral
 
     def abort(self) -> None:
         """Drop everything written (the anonymous file vanishes) and release the lock."""
         try:
-            self._close_file()
+            if self._h5 is not None:
+                self._h5.abort(DatasetError(f"{self.path}: writing aborted"))
         finally:
-            aborted = DatasetError(f"{self.path}: writing aborted")
-            self._output.__exit__(DatasetError, aborted, None)
+            self._lock.close()
 
     def __enter__(self) -> DatasetWriter:
         return self

@@ -32,8 +32,8 @@ import h5py
 import numpy as np
 
 from eil import EilError, interrupts
-from eil.data.dataset import Dataset, check_writable
-from eil.files import atomic_output, output_lock
+from eil.data.dataset import AtomicH5File, Dataset, check_writable
+from eil.files import output_lock
 from eil.robots.actions import ActionSpace
 
 ENV_TYPE_GYM = 2  # robomimic's EnvType.GYM_TYPE: an env robomimic does not build itself
@@ -88,14 +88,8 @@ def export_robomimic(
     data, out = Path(data), Path(out)
     with output_lock(out), Dataset(data) as ds:
         check_target(out, data, force)
-        with atomic_output(out, replace=force) as sink:
-            with interrupts.deferred():
-                f = h5py.File(sink, "w")
-            try:
-                summary = _write(f, ds, keep, kept_only)
-            finally:
-                with interrupts.deferred():
-                    f.close()
+        with AtomicH5File(out, replace=force) as h5:
+            summary = _write(h5.file, ds, keep, kept_only)
     return {"path": str(out), **summary}
 
 
