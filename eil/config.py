@@ -109,10 +109,11 @@ class ReachConfig(GoalTaskConfig):
     name: Literal["reach"] = "reach"
     goal_low: tuple[float, float, float] = (-0.15, -0.15, 0.05)
     goal_high: tuple[float, float, float] = (0.15, 0.15, 0.30)
-    # the gripper hides a sphere this small in the discrete expert's last (z) moves; one of
-    # 0.04 m lifts the discrete Oracle from seed 1's perfect demos from 83.3 to 98.7 %
-    # (docs/results.md); kept at 0.025 as every Reach pipeline was measured with it
-    goal_radius_m: float = 0.025
+    # Only drawn (success stays at success_threshold_m). In the discrete expert's last (z)
+    # moves the gripper is right above or below the goal and hides a sphere of 0.025 m: the
+    # discrete Oracle from seed 1's perfect demos succeeds in 83.3 % with that one, 98.7 %
+    # with this one; from seed 0's, 97.3 % with either (docs/results.md).
+    goal_radius_m: float = Field(0.04, gt=0)
     # A flat disc on the table under the goal (0: none). One 84 px camera cannot tell how
     # far along its ray a floating sphere is; the disc shows where the goal stands on the
     # table, the sphere's height above it gives the rest.
