@@ -7,7 +7,8 @@ import shutil
 import pytest
 import yaml
 
-from eil.config import CONFIG_DIR
+from eil.config import CONFIG_DIR, load_task_config
+from eil.stages.results import run_section
 
 
 @pytest.mark.parametrize(
@@ -252,3 +253,26 @@ def test_a_run_of_baselines_that_read_no_encoder_trains_none(tiny_run, tmp_path,
     assert r.returncode == 0, r.stderr[-2000:]
     assert "[embed train] done" in r.stdout and "[train bc] reusing" in r.stdout, r.stdout
     assert json.loads((out / "results.json").read_text())["alignment"] is not None
+
+
+def test_the_results_say_where_a_runs_scene_is_not_todays(tiny_run, tmp_path):
+    """A run records its task configuration; the page says where it is not today's, and
+    what the scene of an older run (which records none) was."""
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run, ignore=shutil.ignore_patterns("*.h5", "*.pt", "*.npz"))
+    info = json.loads((run / "pipeline.json").read_text())
+    today = load_task_config("reach").model_dump(mode="json")
+    assert info["task_config"] == today
+    assert "scene" not in run_section(run).split("\n\n")[1]
+    info["task_config"]["goal_radius_m"] = 0.025
+    (run / "pipeline.json").write_text(json.dumps(info))
+    said = run_section(run).split("\n\n")[1]
+    assert (
+        f"Its scene differs from today's: goal_radius_m 0.025 (today {today['goal_radius_m']})"
+        in said
+    )
+    del info["task_config"]
+    (run / "pipeline.json").write_text(json.dumps(info))
+    assert "Its scene was that of older runs: its goal drawn as a sphere of 2.5 cm" in run_section(
+        run
+    )

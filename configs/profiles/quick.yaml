@@ -102,7 +102,8 @@ spaces:
       # it (Stir's turning sense, a real camera's). The discrete Oracle from 40 perfect
       # demos with the position: Reach 97.3 % with them, 82.7 % without (seed 0's demos,
       # one training seed), and 83.3 % with them on seed 1's, which nothing was tuned on
-      # (the whole pipeline: reach-quick-discrete-mirror-s1); Push below
+      # (the whole pipeline: reach-quick-discrete-mirror-s1), all with a goal sphere of
+      # 2.5 cm; with today's 4 cm one, 97.3 and 98.7 % with them; Push below
       mirror: true
 tasks:
   stir:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from eil import EilError
+from eil.config import load_task_config
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.alignment_results import (
@@ -39,6 +40,10 @@ from eil.stages.paper import (
 from eil.stages.policy_results import deployments_table, evaluations_table, is_deploy_folder
 from eil.stages.profile import Profile, stored_profile
 from eil.stages.tables import row_labels, tables_markdown
+
+# What older runs' scenes were, where it is not today's: their pipeline.json records no task
+# configuration.
+UNRECORDED_SCENE = {"reach": "its goal drawn as a sphere of 2.5 cm (4 cm today)"}
 
 
 def method_table(task: str, methods: dict[str, dict]) -> str:
@@ -176,7 +181,8 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"## {task.capitalize()} ({profile.name} profile, {profile.collect.action_space} "
         "actions)\n\n"
         f"Run folder `{folder.name}`, made {made}, {_demos(info, results, profile)}, "
-        f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes.\n\n"
+        f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes."
+        f"{_scene(info, task)}\n\n"
         f"{method_table(task, results['methods'])}\n\n"
         f"{_alignment(task, results, real)}"
         f"{candidates_table(align, encoders)}"
@@ -185,6 +191,19 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"{_reward_checks(results)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
     )
+
+
+def _scene(info: dict, task: str) -> str:
+    """Where the run's scene (its task configuration) is not today's, a sentence saying so."""
+    recorded = info.get("task_config")
+    if recorded is None:
+        older = UNRECORDED_SCENE.get(task)
+        return f" Its scene was that of older runs: {older}." if older else ""
+    today = load_task_config(task).model_dump(mode="json")
+    changed = [
+        f"{k} {recorded.get(k)} (today {v})" for k, v in today.items() if recorded.get(k) != v
+    ]
+    return f" Its scene differs from today's: {', '.join(changed)}." if changed else ""
 
 
 def _alignment(task: str, results: dict, real: bool) -> str:

@@ -165,6 +165,7 @@ class Pipeline:
             "methods": list(self.methods),
             "train_seeds": train_seeds,
             "profile": profile.model_dump(mode="json"),
+            "task_config": load_task_config(task).model_dump(mode="json"),  # the scene
         }
         changed = continued_run(self.out, force, task, profile, seed, info["data"])
         again = changed is not None  # a rerun continues the run the folder holds
