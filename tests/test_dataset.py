@@ -121,6 +121,7 @@ def test_a_writer_dropped_unclosed_aborts_without_crashing(tmp_path):
         w.cycle = w
         del w
         gc.collect()
+        DatasetWriter(path, {{}}).abort()  # the cycle collector's released it too
         h5 = AtomicH5File(path, replace=False)
         h5.file.create_group("x")
         del h5

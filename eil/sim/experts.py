@@ -72,12 +72,12 @@ class ReachExpert(Expert):
     image), then x, then z, when the gripper is right above or below the goal: the goal's
     sphere is drawn large enough (``ReachConfig.goal_radius_m``) that the gripper does not
     hide it there. With a smaller sphere, which it hid, the other orders were cloned worse
-    still: the Oracle from seed 1's 40 perfect demos succeeded in 83.3 % with this one,
-    57.3 % with z first (it cannot tell where to stop rising or falling) and 64.7 % with x,
-    z, y (docs/results.md). Once no move brings it
-    closer it is done (a discrete demo ends there: the six moves have no "stay", and an
-    expert that steps to and fro about the goal for the rest of its time fills most of a
-    demo with moves no image can tell apart).
+    than this one: the Oracle from seed 1's 40 perfect demos succeeded in 83.3 % with this
+    one, 57.3 % with z first (it cannot tell where to stop rising or falling) and 64.7 %
+    with x, z, y (docs/results.md). Once no move brings it closer it is done (a discrete
+    demo ends there: the six moves have no "stay", and an expert that steps to and fro about
+    the goal for the rest of its time fills most of a demo with moves no image can tell
+    apart).
     """
 
     AXIS_ORDER = (1, 0, 2)
