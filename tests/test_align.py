@@ -46,6 +46,18 @@ def test_uva_with_very_different_lengths():
     assert recall >= 0.85 and kept >= 0.85, (recall, kept)
 
 
+@pytest.mark.parametrize("k", [10, 40])
+def test_uva_keeps_the_task_of_demos_paced_unlike_the_others(k):
+    """Demos that take from 15 to 60 frames for the same task (the range of Push's): when a
+    stalled round pushed every demo on, the quick ones ran ahead of the reference a frame
+    each time until the stop rule ended them (mean task kept 64 % with 10 demos, 89 % with
+    40, the worst 39 %)."""
+    for seed in range(5):
+        embs, labels = synthetic_demos(k, length=38, where="random", length_jitter=0.6, seed=seed)
+        m = selection_metrics(uva(embs), labels)["overall"]
+        assert m["extraneous_share_after"] <= 0.05 and m["task_kept"] >= 0.95, (seed, m)
+
+
 @pytest.mark.parametrize("where", ["start", "end"])
 def test_uva_excursions_at_the_edges(where):
     embs, labels = synthetic_demos(20, where=where, seed=4)

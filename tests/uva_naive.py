@@ -66,6 +66,14 @@ def uva_loop(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:
                 f, d = _nearest(e[j], ref, start, stop)
                 if f > cur[j]:
                     picks[j] = (f, np.sqrt(max(d, 0.0)))
+            if strict and wait:
+                behind = {
+                    j: (f, d)
+                    for j, (f, d) in picks.items()
+                    if cur[j] == 0
+                    or d <= np.sqrt(max(float(((e[j][cur[j] - 1] - ref) ** 2).sum()), 0.0))
+                }
+                picks = behind or picks
             if picks:
                 break
         if stop_ratio is not None and picks:

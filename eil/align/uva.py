@@ -27,8 +27,13 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
 - ``wait``: a demo whose current frame is nearer the reference than any later one stays
   there for the round [True; False: every demo moves every round, as the paper words it].
   Without waiting, a demo with fewer frames than the others is pushed ahead of the reference
-  a frame a round and loses its end; a round in which no demo would move is redone without
-  waiting, so the walk always advances.
+  a frame a round and loses its end. A round in which no demo would move is redone without
+  waiting for the demos that are not ahead of the reference (their next frame is no farther
+  from it than their previous one), so the walk always advances; those ahead keep waiting.
+  Pushing every demo on would move those ahead too: demos paced unlike the others (one
+  finishing the task in 20 frames, another in 60) then run ahead a frame each stall, the
+  stop rule ends them: on perfect embeddings of Push's demos (17 to 60 task frames) the
+  walk then lost 20 to 38 % of the task frames (scripts/walk_bound_study.py).
 - ``normalize``: ``"demo"`` rescales each demo's embeddings, dimension by dimension, so
   that its 5th to 95th percentile span 0 to 1 (spans under 1e-3 count as 1e-3) before
   anything else ["none"]. Features that differ in scale or offset between demos (how far
@@ -209,7 +214,8 @@ def _reference(w: _Walk, how: str) -> np.ndarray | None:
 def _select(w: _Walk, ref: np.ndarray, config: UVAConfig):
     """Step 3: each demo's nearest frame to ``ref`` after its current one: (next frames,
     which demos move, their distances). With ``wait`` the current frame counts too, and a
-    round where nobody moves is redone strictly after it, so the walk always advances."""
+    round where nobody moves is redone strictly after it for the demos not ahead of
+    ``ref``, so the walk always advances."""
     frame_ids = np.arange(w.e.shape[1])[None, :]
     d_ref = w.sq - 2 * (w.e @ ref) + ref @ ref  # (K, T)
     for strict in (False, True) if config.wait else (True,):
@@ -219,9 +225,17 @@ def _select(w: _Walk, ref: np.ndarray, config: UVAConfig):
         masked = np.where(allowed, d_ref, np.inf)
         nxt = masked.argmin(1)
         moving = w.active & (nxt > w.cur)
+        rows = np.arange(len(nxt))
+        d_next = masked[rows, nxt]
+        if strict and config.wait:
+            # the reference lies behind a demo whose previous frame is nearer it than its
+            # next: that demo is ahead, and keeps waiting while any other is pushed on
+            d_prev = np.where(w.cur > 0, d_ref[rows, np.maximum(w.cur - 1, 0)], np.inf)
+            behind = moving & (d_next <= d_prev)
+            moving = behind if behind.any() else moving
         if moving.any():
             break
-    best = np.sqrt(np.maximum(masked[np.arange(len(nxt)), nxt], 0.0))
+    best = np.sqrt(np.maximum(d_next, 0.0))
     return nxt, moving, best
 
 
