@@ -8,6 +8,7 @@ import pytest
 import yaml
 
 from eil.config import CONFIG_DIR, load_task_config
+from eil.stages.alignment_results import alignment_studies_table
 from eil.stages.results import run_section
 
 
@@ -276,3 +277,17 @@ def test_the_results_say_where_a_runs_scene_is_not_todays(tiny_run, tmp_path):
     assert "Its scene was that of older runs: its goal drawn as a sphere of 2.5 cm" in run_section(
         run
     )
+
+
+def test_the_results_say_where_a_run_aligned_with_an_older_walk(tiny_run, tmp_path):
+    """An alignment made before UVA's walk last changed is named as such, in the run's
+    section and in the table of every alignment; today's is not."""
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run, ignore=shutil.ignore_patterns("*.h5", "*.pt", "*.npz"))
+    assert "walk of older runs" not in run_section(run)
+    assert "older walk" not in alignment_studies_table([run])
+    marker = run / "align" / ".eil-run"
+    made = json.loads(marker.read_text())
+    marker.write_text(json.dumps({**made, "created": "2026-12-20T09:00:00"}))
+    assert "It aligned with the walk of older runs: a stalled round" in run_section(run)
+    assert "older walk" in alignment_studies_table([run]).splitlines()[-1]

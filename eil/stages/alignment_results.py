@@ -9,13 +9,29 @@ from pathlib import Path
 
 from eil.align.choose import label_free_score
 from eil.align.uva import UVAConfig
-from eil.runs import read_json
+from eil.runs import read_json, read_marker
 from eil.stages.differences import reads_action_length
 from eil.stages.layout import chosen_encoder, encoder_suffix
 from eil.stages.paper import SYMBOLS, paper_extraneous
 from eil.stages.profile import EmbedSettings, Profile, stored_profile
 
 EMBED_DEFAULTS = EmbedSettings()  # an encoder setting that differs is named in the tables
+
+# UVA alignments made before this time walked as today's do but for a stalled round, which
+# pushed every demo on (today only the demos not ahead of the reference): an align folder
+# records when it was made, not which walk made it.
+OLDER_WALK_BEFORE = "2026-12-24T11:49:51"
+OLDER_WALK = (
+    "a stalled round of UVA's walk pushed every demo on (today only those not ahead of the "
+    "reference; docs/measured/walk-bound-study.md)"
+)
+
+
+def older_walk(folder: Path, report: dict) -> bool:
+    """Whether the run's UVA alignment (its align/report.json: ``report``) was made with the
+    older walk (``OLDER_WALK``)."""
+    made = (read_marker(Path(folder) / "align") or {}).get("created", "")
+    return report.get("method") == "uva" and bool(made) and made < OLDER_WALK_BEFORE
 
 
 def alignment_table(
@@ -218,7 +234,9 @@ def alignment_studies_table(folders: list[Path]) -> str:
             paper_extraneous(info["task"], demos_robot(results_of(f), report) != "sim"),
             *_estimates(q),
             _choice(report),
-            (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults") + chosen,
+            (", ".join(f"{k} {v}" for k, v in options.items()) or "defaults")
+            + chosen
+            + (", older walk" if older_walk(f, report) else ""),
             encoder_recipe(profile) + (f" (chosen of {several})" if several > 1 else ""),
             _heldout(f),
             _labels_pick(report),

@@ -19,6 +19,7 @@ from eil.config import load_task_config
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.alignment_results import (
+    OLDER_WALK,
     align_report,
     alignment_studies_table,
     alignment_table,
@@ -26,6 +27,7 @@ from eil.stages.alignment_results import (
     demos_robot,
     encoder_recipe,
     is_aligned_run,
+    older_walk,
     run_info,
 )
 from eil.stages.differences import differences, encoder_differences
@@ -182,7 +184,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         "actions)\n\n"
         f"Run folder `{folder.name}`, made {made}, {_demos(info, results, profile)}, "
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes."
-        f"{_scene(info, task)}\n\n"
+        f"{_scene(info, task)}{_walk(folder, align)}\n\n"
         f"{method_table(task, results['methods'])}\n\n"
         f"{_alignment(task, results, real)}"
         f"{candidates_table(align, encoders)}"
@@ -204,6 +206,13 @@ def _scene(info: dict, task: str) -> str:
         f"{k} {recorded.get(k)} (today {v})" for k, v in today.items() if recorded.get(k) != v
     ]
     return f" Its scene differs from today's: {', '.join(changed)}." if changed else ""
+
+
+def _walk(folder: Path, align: dict) -> str:
+    """Where the run's UVA alignment was made with an older walk, a sentence saying so."""
+    if not older_walk(folder, align):
+        return ""
+    return f" It aligned with the walk of older runs: {OLDER_WALK}."
 
 
 def _alignment(task: str, results: dict, real: bool) -> str:
@@ -288,7 +297,7 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
             "consensus where there were several); where it chose between candidates, the last "
             "column is the one the labels rate best (task kept less extraneous left), which "
             "only scores the choice. Issue 17's bar: at most 5 % extraneous frames left, at "
-            "least 85 % of the task kept.\n\n"
+            f'least 85 % of the task kept. "older walk": {OLDER_WALK}.\n\n'
             f"{alignment_studies_table(aligned)}\n"
         )
     if tables:
