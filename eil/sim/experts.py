@@ -256,12 +256,12 @@ def excursion_point(
     low: np.ndarray,
     high: np.ndarray,
 ) -> np.ndarray:
-    """Where an extraneous segment goes: 60 to 100 % of ``reach_m`` from the gripper in a
-    random direction that never points down (Push: steeply up, off the table), for Reach and
-    Push, whose demos leave their way there and come back (paper 4.1.1); for Stir, a random
-    point outside the bowl's rim and above it; inside the workspace box with a 2 cm margin. Reach's
-    direction may point along the way to the goal: the segment then overshoots or backs up
-    on the way instead of leaving it sideways."""
+    """Where an extraneous segment goes, inside the workspace box with a 2 cm margin. Reach
+    and Push, whose demos leave their way there and come back (paper 4.1.1): 60 to 100 % of
+    ``reach_m`` from the gripper in a random direction that never points down (Push: steeply
+    up, off the table); Reach's may point along the way to the goal, and the segment then
+    overshoots or backs up on the way instead of leaving it sideways. Stir: a random point
+    outside the bowl's rim and above it."""
     if isinstance(task, Stir):
         angle = rng.uniform(-np.pi, np.pi)
         radius = task.config.bowl_radius_m + rng.uniform(0.05, 0.12)
