@@ -31,9 +31,9 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
   waiting for the demos that are not ahead of the reference (their next frame is no farther
   from it than their previous one), so the walk always advances; those ahead keep waiting.
   Pushing every demo on would move those ahead too: demos paced unlike the others (one
-  finishing the task in 20 frames, another in 60) then run ahead a frame each stall, the
-  stop rule ends them: on perfect embeddings of Push's demos (17 to 60 task frames) the
-  walk then lost 20 to 38 % of the task frames (scripts/walk_bound_study.py).
+  finishing the task in 20 frames, another in 60, as Push's do) then run ahead a frame each
+  stall until the stop rule ends them, and lose task frames even on perfect embeddings
+  (tests/test_align.py, test_uva_keeps_the_task_of_demos_paced_unlike_the_others).
 - ``normalize``: ``"demo"`` rescales each demo's embeddings, dimension by dimension, so
   that its 5th to 95th percentile span 0 to 1 (spans under 1e-3 count as 1e-3) before
   anything else ["none"]. Features that differ in scale or offset between demos (how far
