@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from study_table import print_table
 
 from eil.align.choose import choose, consensus, encoder_bests
 from eil.align.files import load_embeddings
@@ -60,11 +61,7 @@ def study(run: Path) -> list[str]:
 
 
 def main(runs: list[str]) -> None:
-    print("| run | rule | candidate | extraneous left | task kept | bar |")
-    print("|---|---|---|---|---|---|")
-    for run in runs:
-        for row in study(Path(run)):
-            print(row, flush=True)
+    print_table(["run", "rule", "candidate", "extraneous left", "task kept", "bar"], runs, study)
 
 
 if __name__ == "__main__":

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.distance import cdist
 from scipy.stats import mannwhitneyu
+from study_table import print_table
 
 from eil.align.files import load_embeddings
 from eil.data.dataset import Dataset
@@ -100,11 +101,8 @@ def study(run: Path) -> list[str]:
 
 
 def main(runs: list[str]) -> None:
-    print("| run | task | representation | recurrence AUC | dropping closed loops |")
-    print("|---|---|---|---|---|")
-    for run in runs:
-        for row in study(Path(run)):
-            print(row, flush=True)
+    columns = ["run", "task", "representation", "recurrence AUC", "dropping closed loops"]
+    print_table(columns, runs, study)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from datetime import date
 from pathlib import Path
 
 import numpy as np
+from study_table import print_table
 
 from eil.align.files import load_embeddings
 from eil.align.metrics import selection_metrics
@@ -87,11 +88,8 @@ def main(runs: list[str]) -> None:
         "scripts/walk_bound_study.py says what each row is. Labels score every row and build "
         "the bound; nothing here chose a setting. UVA runs with the options each run chose.\n"
     )
-    print("| run | task | actions | representation | extraneous left | task kept |")
-    print("|---|---|---|---|---|---|")
-    for run in runs:
-        for row in study(Path(run)):
-            print(row, flush=True)
+    columns = ["run", "task", "actions", "representation", "extraneous left", "task kept"]
+    print_table(columns, runs, study)
 
 
 if __name__ == "__main__":
