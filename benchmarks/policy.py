@@ -19,7 +19,7 @@ import time
 
 import torch
 
-from eil.policy.augment import augment
+from eil.nets import augment
 from eil.policy.model import PolicyConfig, PolicyNet
 
 

@@ -1,12 +1,13 @@
 """Network pieces shared by the encoders (``eil/embed``) and the policies (``eil/policy``):
-image preprocessing and the image backbones (a light conv net with a spatial softmax, and
-torchvision's ResNet-18)."""
+image preprocessing, training-time image augmentation, and the image backbones (a light conv
+net with a spatial softmax, and torchvision's ResNet-18)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from eil import EilError
@@ -15,6 +16,42 @@ from eil import EilError
 def prepare_images(rgb: torch.Tensor) -> torch.Tensor:
     """(N, H, W, 3) uint8 -> (N, 3, H, W) float in [-0.5, 0.5]."""
     return rgb.permute(0, 3, 1, 2).float().div(255.0).sub(0.5)
+
+
+def augment(
+    rgb: torch.Tensor,
+    gen: torch.Generator,
+    min_scale: float = 0.8,
+    jitter: float = 0.2,
+    groups: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """(N, H, W, 3) uint8 -> (N, H, W, 3) uint8, augmented, batched on tensors and drawn from
+    the seeded ``gen``: a random resized crop (an affine zoom-and-shift resampled back to the
+    input size; ``min_scale``: the smallest crop's side, as a fraction of the image) and
+    colour jitter (brightness, contrast, saturation, factors in [1 - jitter, 1 + jitter]).
+    Each frame draws its own, or with ``groups`` (N,) ints from 0, the frames of a group
+    share one draw: the frames of one video then move in the picture as they did."""
+    n = rgb.shape[0]
+    x = rgb.permute(0, 3, 1, 2).float() / 255.0  # (N, 3, H, W)
+    if groups is None:
+        u = torch.rand(n, 6, generator=gen)
+    else:
+        u = torch.rand(int(groups.max()) + 1, 6, generator=gen)[groups]
+    u = u.to(x.device)
+    # random resized crop: keep a square of side s (in [min_scale, 1]) at a random place
+    s = min_scale + (1 - min_scale) * u[:, 0]
+    tx, ty = (1 - s) * (2 * u[:, 1] - 1), (1 - s) * (2 * u[:, 2] - 1)
+    theta = torch.zeros(n, 2, 3, device=x.device)
+    theta[:, 0, 0], theta[:, 1, 1], theta[:, 0, 2], theta[:, 1, 2] = s, s, tx, ty
+    grid = F.affine_grid(theta, list(x.shape), align_corners=False)
+    x = F.grid_sample(x, grid, mode="bilinear", padding_mode="border", align_corners=False)
+    b, c, sat = (1 + jitter * (2 * u[:, i] - 1)[:, None, None, None] for i in (3, 4, 5))
+    x = x * b
+    mean = x.mean(dim=(1, 2, 3), keepdim=True)
+    x = (x - mean) * c + mean
+    grey = x.mean(dim=1, keepdim=True)
+    x = (x - grey) * sat + grey
+    return (x.clamp(0, 1) * 255).round().to(torch.uint8).permute(0, 2, 3, 1)
 
 
 def image_backbone(name: str, weights: Path | None = None) -> nn.Module:

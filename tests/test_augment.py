@@ -4,7 +4,8 @@ import torch
 
 from eil import EilError
 from eil.config import load_task_config
-from eil.policy.augment import augment, mirror
+from eil.nets import augment
+from eil.policy.augment import mirror
 from eil.policy.train import BCTrainConfig, train_policy
 from eil.sim import SimRobot
 from eil.stages.collect import collect, make_config
@@ -19,6 +20,20 @@ def test_augment_changes_images_but_keeps_shape_and_is_seeded():
     # without a crop (min_scale 1) only the colours change: the picture stays in place
     c = augment(rgb, torch.Generator().manual_seed(0), min_scale=1.0, jitter=0.0)
     assert torch.equal(c, rgb)
+
+
+def test_augment_draws_once_per_group():
+    """The encoders' training augments a video with one crop and one colour change for all
+    of its frames, so the frames keep their motion relative to each other."""
+    one = torch.randint(0, 255, (1, 32, 32, 3), dtype=torch.uint8)
+    rgb = one.expand(6, -1, -1, -1).contiguous()
+    groups = torch.tensor([0, 0, 0, 1, 1, 1])
+    out = augment(rgb, torch.Generator().manual_seed(0), groups=groups)
+    assert torch.equal(out[0], out[1]) and torch.equal(out[0], out[2])
+    assert torch.equal(out[3], out[5]) and not torch.equal(out[0], out[3])
+    # each frame its own draw without groups
+    each = augment(rgb, torch.Generator().manual_seed(0))
+    assert not torch.equal(each[0], each[1])
 
 
 @pytest.mark.parametrize("kind", ["continuous", "discrete"])

@@ -23,6 +23,7 @@ from eil.embed.metrics import alignment_metrics
 from eil.embed.targets import aux_target, target_width
 from eil.embed.tcc import tcc_loss, tcn_loss
 from eil.files import checksum
+from eil.nets import augment
 from eil.runs import RunDir
 from eil.training import LoopConfig, resolve_device, run_training
 
@@ -49,6 +50,10 @@ class EmbedTrainConfig(Strict):
     frames: int = Field(20, ge=4)
     lr: float = Field(1e-3, gt=0)
     temperature: float = Field(0.1, gt=0)
+    # training frames cropped and recoloured (eil.nets.augment), one draw per video so its
+    # frames keep their motion: what a frame shows of its demo's scene (where the cube and
+    # the goal are, the light) is then no cue to match frames by, and progress is
+    augment: bool = False
     # optional self-supervised auxiliary regressed from the embedding, from the recorded
     # gripper positions (no labels); the targets are described in eil/embed/targets.py
     aux: AuxTarget = "none"
@@ -141,11 +146,18 @@ class Trainer:
         batch = self._tcc_batch if self.cfg.loss == "tcc" else self._tcn_batch
         return batch(model), False
 
-    def _frames(self, parts: list[tuple[Demo, torch.Tensor]], model: torch.nn.Module) -> list:
+    def _frames(
+        self, parts: list[tuple[Demo, torch.Tensor]], model: torch.nn.Module, train: bool = False
+    ) -> list:
         """Embed frames ``idx`` of each (demo, idx) in one forward pass (one pass per
-        backward is what DistributedDataParallel expects); one (len(idx), D) per part."""
+        backward is what DistributedDataParallel expects); one (len(idx), D) per part.
+        ``train``: a training batch, augmented if the config says so."""
         d = self.device
-        rgb = torch.cat([demo.rgb[idx] for demo, idx in parts]).to(d)
+        rgb = torch.cat([demo.rgb[idx] for demo, idx in parts])
+        if train and self.cfg.augment:
+            video = torch.cat([torch.full((len(idx),), k) for k, (_, idx) in enumerate(parts)])
+            rgb = augment(rgb, self.gen, groups=video)
+        rgb = rgb.to(d)
         actions = None
         if self.encoder_config.uses_action:
             actions = torch.cat([demo.actions[idx] for demo, idx in parts]).to(d)
@@ -163,7 +175,8 @@ class Trainer:
             idx = torch.randperm(len(demo), generator=g)[:f].sort().values
             parts.append((demo, idx))
             times.append(idx.float() / len(demo))
-        embs, times = torch.stack(self._frames(parts, model)), torch.stack(times).to(self.device)
+        embs = torch.stack(self._frames(parts, model, train=True))
+        times = torch.stack(times).to(self.device)
         loss = tcc_loss(embs, times, cfg.temperature)
         if self.aux_head is not None:
             h = cfg.contact_height_m
@@ -188,7 +201,7 @@ class Trainer:
             far[far.sum(1) == 0] = True  # a very short demo: any frame will do
             n = torch.multinomial(far.float(), 1, generator=g)[:, 0]
             parts.append((demo, torch.cat([a, p, n])))
-        losses = [tcn_loss(*e.split(len(e) // 3)) for e in self._frames(parts, model)]
+        losses = [tcn_loss(*e.split(len(e) // 3)) for e in self._frames(parts, model, train=True)]
         return torch.stack(losses).mean()
 
     # ---- evaluation ---------------------------------------------------------------------

@@ -21,7 +21,8 @@ from eil.choices import Backbone, Device, PolicyLoss, PolicyOptimizer
 from eil.config import Strict
 from eil.data.dataset import Dataset
 from eil.files import checksum
-from eil.policy.augment import augment, mirror
+from eil.nets import augment
+from eil.policy.augment import mirror
 from eil.policy.data import Frames, chunk_steps, load_frames
 from eil.policy.model import PolicyConfig, PolicyNet
 from eil.runs import RunDir
