@@ -51,8 +51,8 @@ class EmbedTrainConfig(Strict):
     lr: float = Field(1e-3, gt=0)
     temperature: float = Field(0.1, gt=0)
     # training frames cropped and recoloured (eil.nets.augment), one draw per video so its
-    # frames keep their motion: what a frame shows of its demo's scene (where the cube and
-    # the goal are, the light) is then no cue to match frames by, and progress is
+    # frames keep their motion (as XIRL trains); the draws come from the batch generator.
+    # Off by default: it did not help pure TCC learn Push (docs/results.md)
     augment: bool = False
     # optional self-supervised auxiliary regressed from the embedding, from the recorded
     # gripper positions (no labels); the targets are described in eil/embed/targets.py
