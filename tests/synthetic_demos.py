@@ -1,9 +1,12 @@
 """Synthetic embeddings for testing and benchmarking alignment: demos that follow one shared
-progress curve (with noise and their own pace) and may carry an off-path excursion."""
+progress curve (with noise and their own pace) and may carry an off-path excursion; and how
+a selection of them scores."""
 
 from __future__ import annotations
 
 import numpy as np
+
+from eil.align.metrics import selection_metrics
 
 
 def progress_curve(dim: int, seed: int = 0):
@@ -63,3 +66,9 @@ def synthetic_demos(
         embs.append((task + noise * rng.normal(size=task.shape)).astype(np.float32))
         labels.append(label)
     return embs, labels
+
+
+def recall_and_task_kept(keep: list[np.ndarray], labels: list[np.ndarray]) -> tuple[float, float]:
+    """A selection's recall of the extraneous frames and share of the task frames kept."""
+    m = selection_metrics(keep, labels)["overall"]
+    return m["recall"], m["task_kept"]

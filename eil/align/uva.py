@@ -33,7 +33,7 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
   Pushing every demo on would move those ahead too: demos paced unlike the others (one
   finishing the task in 20 frames, another in 60, as Push's do) then run ahead a frame each
   stall until the stop rule ends them, and lose task frames even on perfect embeddings
-  (tests/test_align.py, test_uva_keeps_the_task_of_demos_paced_unlike_the_others).
+  (tests/test_uva.py, test_uva_keeps_the_task_of_demos_paced_unlike_the_others).
 - ``normalize``: ``"demo"`` rescales each demo's embeddings, dimension by dimension, so
   that its 5th to 95th percentile span 0 to 1 (spans under 1e-3 count as 1e-3) before
   anything else ["none"]. Features that differ in scale or offset between demos (how far
