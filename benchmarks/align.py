@@ -23,7 +23,7 @@ import numpy as np
 
 from eil.align import UVAConfig, uva_alignment
 
-# the plain-loop UVA and the synthetic demos are test code (tests/), shared with test_align
+# the plain-loop UVA and the synthetic demos are test code (tests/), shared with test_uva
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from synthetic_demos import synthetic_demos  # noqa: E402
 from uva_naive import uva_loop  # noqa: E402
