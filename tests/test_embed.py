@@ -14,7 +14,7 @@ from eil.embed.encoders import Embedder, EncoderConfig
 from eil.embed.head import TemporalHead, encode_temporal, load_blob
 from eil.embed.targets import TARGETS, TargetName, contact, hindsight, remaining
 from eil.embed.temporal import TemporalConfig, train_temporal
-from eil.embed.train import EmbedTrainConfig, train
+from eil.embed.train import EmbedTrainConfig, Trainer, train
 from eil.stages.collect import collect, make_config
 
 
@@ -104,6 +104,26 @@ def test_training_is_deterministic_and_resumable(data, tmp_path):
     c = torch.load(tmp_path / "c" / "encoder.pt", weights_only=True)
     for k in a["model"]:
         assert torch.equal(a["model"][k], c["model"][k]), k
+
+
+def test_augment_changes_training_frames_only_and_resumes_alike(data, tmp_path):
+    """--augment crops and recolours what a training batch embeds, never what validation
+    embeds; an augmented run resumed half-way ends where a straight one does."""
+    for augment in (False, True):
+        trainer = Trainer(_cfg(data["cont"], augment=augment), None)
+        demo = trainer.train[0]
+        parts = [(demo, torch.arange(len(demo)))]
+        with torch.no_grad():
+            seen = trainer._frames(parts, trainer.model, train=True)[0]
+            plain = trainer._frames(parts, trainer.model)[0]
+        assert torch.equal(seen, plain) != augment
+    train(_cfg(data["cont"], augment=True), tmp_path / "a")
+    train(_cfg(data["cont"], augment=True, steps=3), tmp_path / "c")
+    train(_cfg(data["cont"], augment=True, steps=6), tmp_path / "c", resume=True)
+    a = torch.load(tmp_path / "a" / "encoder.pt", weights_only=True)["model"]
+    c = torch.load(tmp_path / "c" / "encoder.pt", weights_only=True)["model"]
+    for k in a:
+        assert torch.equal(a[k], c[k]), k
 
 
 def test_remaining_fraction_target():
