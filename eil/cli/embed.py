@@ -45,9 +45,7 @@ def embed_train(
     frames: int = typer.Option(20, help="frames sampled per video each step"),
     lr: float = typer.Option(1e-3),
     temperature: float = typer.Option(0.1, help="TCC softmax temperature"),
-    augment: bool = typer.Option(
-        False, "--augment/--no-augment", help="crop and recolour each training video"
-    ),
+    augment: bool = typer.Option(False, help="crop and recolour each training video"),
     aux: AuxTarget = typer.Option(
         "none",
         help="self-supervised auxiliary (see eil/embed/targets.py)",
