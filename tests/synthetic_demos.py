@@ -8,6 +8,8 @@ import numpy as np
 
 from eil.align.metrics import selection_metrics
 
+FLAT_CREEP = 0.05  # progress over a ``flat`` stretch
+
 
 def progress_curve(dim: int, seed: int = 0):
     """A smooth curve p in [0, 1] -> R^dim (random Fourier features), ~unit speed overall."""
@@ -30,6 +32,7 @@ def synthetic_demos(
     where: str = "middle",
     noise: float = 0.01,
     length_jitter: float = 0.15,
+    flat: float = 0.0,
     seed: int = 0,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """``k`` demos of about ``length`` task frames (+- ``length_jitter``) and, if
@@ -37,13 +40,20 @@ def synthetic_demos(
     a random place (``where``): the embedding leaves the curve along a random direction and
     comes back. With ``where="goback"`` (in the middle) it instead retraces the curve to an
     earlier task state and forward again, every frame of it a repeat of some task frame's
-    progress. Returns (embeddings, extraneous labels)."""
+    progress. ``flat``: the share of the task frames, in its middle, through which progress
+    creeps (5 % of the curve over them), frames an encoder hardly tells apart. Returns
+    (embeddings, extraneous labels)."""
     rng = np.random.default_rng(seed + 1)
     curve = progress_curve(dim, seed)
     embs, labels = [], []
     for _ in range(k):
         n = max(2, int(round(length * rng.uniform(1 - length_jitter, 1 + length_jitter))))
-        task = curve(np.linspace(0, 1, n))
+        progress = np.linspace(0, 1, n)
+        if flat > 0:
+            a, b = 0.5 - flat / 2, 0.5 + flat / 2
+            p = (1 - FLAT_CREEP) / 2  # progress where the stretch begins
+            progress = np.interp(progress, [0, a, b, 1], [0, p, p + FLAT_CREEP, 1])
+        task = curve(progress)
         label = np.zeros(n, bool)
         if excursion > 0:
             at = {"start": 0, "end": n, "middle": n // 2, "goback": n // 2}.get(where)

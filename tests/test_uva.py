@@ -46,6 +46,19 @@ def test_uva_keeps_the_task_of_demos_paced_unlike_the_others(k):
         assert m["extraneous_share_after"] <= 0.05 and m["task_kept"] >= 0.95, (seed, m)
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_tie_rule_keeps_a_flat_stretch_of_the_task(seed):
+    """Through a stretch of near-equal frames (40 % of the task, 5 % of its progress) the
+    nearest frame to the reference is any of them up to the look-ahead, and a walk that
+    jumps to it drops those between (69-73 % of the task kept, seeds 0-3); the earliest
+    near-nearest frame keeps them, and an excursion is still jumped over."""
+    embs, labels = synthetic_demos(20, where="random", flat=0.4, noise=0.015, seed=seed)
+    _, kept_nearest = recall_and_task_kept(uva(embs, lookahead=20), labels)
+    recall, kept = recall_and_task_kept(uva(embs, lookahead=20, tie_ratio=0.5), labels)
+    assert kept_nearest < 0.85, kept_nearest
+    assert recall >= 0.9 and kept >= 0.95, (recall, kept)
+
+
 @pytest.mark.parametrize("where", ["start", "end"])
 def test_uva_excursions_at_the_edges(where):
     embs, labels = synthetic_demos(20, where=where, seed=4)
@@ -117,6 +130,8 @@ def test_uva_path_is_causal_and_masks_have_demo_shapes():
         {"lookahead": 6, "reference": "median"},
         {"stop_ratio": None, "gap_ratio": 0},
         {"normalize": "demo"},
+        {"tie_ratio": 0.5},
+        {"tie_ratio": 0.5, "wait": False, "lookahead": 6},
     ],
 )
 def test_vectorised_uva_matches_the_plain_loop(options):

@@ -19,6 +19,17 @@ def _nearest(frames: np.ndarray, x: np.ndarray, start: int = 0, stop: int | None
     return best, best_d
 
 
+def _first_near(frames: np.ndarray, x: np.ndarray, start: int, stop: int | None, tie: float):
+    """(index, squared distance) of the first frame of ``frames[start:stop]`` whose distance
+    to ``x`` is within ``tie`` of the nearest one's."""
+    _, best_d = _nearest(frames, x, start, stop)
+    for j in range(start, len(frames) if stop is None else min(stop, len(frames))):
+        d = float(((frames[j] - x) ** 2).sum())
+        if np.sqrt(max(d, 0.0)) <= np.sqrt(max(best_d, 0.0)) + tie:
+            return j, d
+    return -1, np.inf
+
+
 def uva_loop(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:
     """Keep masks, as :func:`eil.align.uva.uva`; ``options``: fields of ``UVAConfig``."""
     c = UVAConfig(**options)
@@ -29,6 +40,7 @@ def uva_loop(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:
         c.stop_ratio,
     )
     normalize, max_voters, wait, seed = c.normalize, c.max_voters, c.wait, c.seed
+    tie_ratio = c.tie_ratio
     e = [np.asarray(x, np.float32) for x in embeddings]
     if normalize == "demo":
         e = [normalize_demo(x) for x in e]
@@ -56,6 +68,8 @@ def uva_loop(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:
         if not winners:
             break
         ref = np.mean(winners, axis=0) if reference == "mean" else np.median(winners, axis=0)
+        recent = [d for row in accepted[-64:] for d in row]
+        scale = max(float(np.median(recent)) if recent else 0.0, floor)
         for strict in (False, True) if wait else (True,):
             picks = {}
             for j in range(k):
@@ -63,7 +77,10 @@ def uva_loop(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:
                     continue
                 start = cur[j] + 1 if strict else cur[j]
                 stop = None if lookahead is None else cur[j] + lookahead + 1
-                f, d = _nearest(e[j], ref, start, stop)
+                if tie_ratio is None:
+                    f, d = _nearest(e[j], ref, start, stop)
+                else:
+                    f, d = _first_near(e[j], ref, start, stop, tie_ratio * scale)
                 if f > cur[j]:
                     picks[j] = (f, np.sqrt(max(d, 0.0)))
             if strict and wait:

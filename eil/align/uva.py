@@ -34,6 +34,13 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
   finishing the task in 20 frames, another in 60, as Push's do) then run ahead a frame each
   stall until the stop rule ends them, and lose task frames even on perfect embeddings
   (tests/test_uva.py, test_uva_keeps_the_task_of_demos_paced_unlike_the_others).
+- ``tie_ratio``: selection takes the earliest allowed frame whose distance to the reference
+  is within ``tie_ratio`` x the distance scale of the nearest one [None: the nearest].
+  Where the embedding is flat (a stretch of the task whose frames look alike, as Push's
+  sliding does to a small encoder), the nearest frame is one of many near-equal ones up to
+  the look-ahead, and a walk that jumps to it drops the task frames in between; the
+  earliest near-equal frame keeps them, while an excursion, far from the reference, is
+  still jumped over.
 - ``normalize``: ``"demo"`` rescales each demo's embeddings, dimension by dimension, so
   that its 5th to 95th percentile span 0 to 1 (spans under 1e-3 count as 1e-3) before
   anything else ["none"]. Features that differ in scale or offset between demos (how far
@@ -42,7 +49,7 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
   round [64; None: all]. Votes then cost O(max_voters x K x T) a round instead of
   O(K^2 x T): with K = 1000 demos, 64 voters still give each demo 64 votes.
 
-The distance scale of both rules is the median distance of the selections to their reference
+The distance scale of the three rules is the median distance of the selections to their reference
 (the stop rule: of the last 64 rounds), but at least the median distance between consecutive
 frames: with near-exact matches the selection median is ~0 and would otherwise stop every
 walk at the first bump and drop every frame of a curved path that a jump skips.
@@ -123,6 +130,7 @@ class UVAConfig(Strict):
     lookahead: int | None = Field(None, ge=1)  # frames; None: to the end of the demo
     gap_ratio: float = Field(0.5, ge=0)  # 0: never keep a skipped frame
     stop_ratio: float | None = Field(3.0, gt=0)  # None: every walk runs to the last frame
+    tie_ratio: float | None = Field(None, gt=0)  # None: the nearest frame, ties or not
     normalize: UVANormalize = "none"
     max_voters: int | None = Field(64, ge=1)  # None: every demo votes
     wait: bool = True
@@ -211,19 +219,25 @@ def _reference(w: _Walk, how: str) -> np.ndarray | None:
     return winners.mean(0) if how == "mean" else np.median(winners, axis=0)
 
 
-def _select(w: _Walk, ref: np.ndarray, config: UVAConfig):
-    """Step 3: each demo's nearest frame to ``ref`` after its current one: (next frames,
-    which demos move, their distances). With ``wait`` the current frame counts too, and a
-    round where nobody moves is redone strictly after it for the demos not ahead of
-    ``ref``, so the walk always advances."""
+def _select(w: _Walk, ref: np.ndarray, config: UVAConfig, floor: float):
+    """Step 3: each demo's nearest frame to ``ref`` after its current one (with
+    ``tie_ratio``, the earliest near-nearest): (next frames, which demos move, their
+    distances). With ``wait`` the current frame counts too, and a round where nobody moves
+    is redone strictly after it for the demos not ahead of ``ref``, so the walk always
+    advances."""
     frame_ids = np.arange(w.e.shape[1])[None, :]
     d_ref = w.sq - 2 * (w.e @ ref) + ref @ ref  # (K, T)
+    tie = None if config.tie_ratio is None else config.tie_ratio * _scale(w, floor)
     for strict in (False, True) if config.wait else (True,):
         allowed = frame_ids > w.cur[:, None] if strict else frame_ids >= w.cur[:, None]
         if config.lookahead is not None:
             allowed &= frame_ids <= w.cur[:, None] + config.lookahead
         masked = np.where(allowed, d_ref, np.inf)
         nxt = masked.argmin(1)
+        if tie is not None:
+            dist = np.sqrt(np.maximum(masked, 0.0))
+            near = dist <= dist.min(1, keepdims=True) + tie
+            nxt = near.argmax(1)  # the first near-nearest frame (inf rows: argmin's)
         moving = w.active & (nxt > w.cur)
         rows = np.arange(len(nxt))
         d_next = masked[rows, nxt]
@@ -239,11 +253,17 @@ def _select(w: _Walk, ref: np.ndarray, config: UVAConfig):
     return nxt, moving, best
 
 
+def _scale(w: _Walk, floor: float, also: np.ndarray | None = None) -> float:
+    """The distance scale of the stop and tie rules: the median distance of the selections
+    of the last 64 rounds (and ``also``) to their reference, at least ``floor``."""
+    seen = np.concatenate([*w.accepted[-64:], also if also is not None else np.zeros(0)])
+    return max(float(np.median(seen)) if len(seen) else 0.0, floor)
+
+
 def _advance(w: _Walk, step: int, nxt, moving, best, config: UVAConfig, floor: float) -> None:
     """Apply the stop rule, then move the demos that move and record their matches."""
     if config.stop_ratio is not None and moving.any():
-        seen = np.concatenate([*w.accepted[-64:], best[moving]])  # recent rounds suffice
-        stopped = moving & (best > config.stop_ratio * max(float(np.median(seen)), floor))
+        stopped = moving & (best > config.stop_ratio * _scale(w, floor, best[moving]))
         w.active &= ~stopped
         moving &= ~stopped
     w.accepted.append(best[moving])
@@ -289,7 +309,7 @@ def uva_alignment(embeddings: list[np.ndarray], config: UVAConfig | None = None)
         ref = _reference(w, config.reference)
         if ref is None:
             break
-        nxt, moving, best = _select(w, ref, config)
+        nxt, moving, best = _select(w, ref, config, floor)
         _advance(w, step, nxt, moving, best, config, floor)
     return _result(w, embeddings, config, floor)
 
@@ -326,7 +346,7 @@ def uva_join(
         ref = _reference(w, config.reference)
         if ref is None:
             break
-        nxt, moving, best = _select(w, ref, config)
+        nxt, moving, best = _select(w, ref, config, floor)
         w.accepted.append(np.array([m[step] for m in moved if step in m]))
         _advance(w, step, nxt, moving & fresh, best, config, floor)
     for i, (st, fr, di) in enumerate(paths):  # the old demos' result is their recorded one

@@ -29,6 +29,7 @@ def align(
     lookahead: int = typer.Option(None, help="UVA: frames selection may look ahead (all)"),
     stop_ratio: float = typer.Option(3.0, help="UVA: end a walk this far off (<=0: never)"),
     gap_ratio: float = typer.Option(0.5, help="UVA: keep skipped frames this near the way"),
+    tie_ratio: float = typer.Option(None, help="UVA: take the first frame this near the best"),
     normalize: UVANormalize = typer.Option("none", help="UVA: demo: each demo's own range"),
     max_voters: int = typer.Option(64, help="UVA: demos proposing each round (<=0: all)"),
     force: bool = typer.Option(False, "--force"),
@@ -44,6 +45,7 @@ def align(
         lookahead=not_uva,
         stop_ratio=not_uva,
         gap_ratio=not_uva,
+        tie_ratio=not_uva,
         normalize=not_uva,
         max_voters=not_uva,
         reference_episode=None if reference is not None else "without --reference",
@@ -55,6 +57,7 @@ def align(
             "lookahead": lookahead,
             "stop_ratio": None if stop_ratio <= 0 else stop_ratio,  # NaN stays, and is refused
             "gap_ratio": gap_ratio,
+            "tie_ratio": tie_ratio,
             "normalize": normalize,
             "max_voters": max_voters if max_voters > 0 else None,
         }
