@@ -49,10 +49,11 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
   round [64; None: all]. Votes then cost O(max_voters x K x T) a round instead of
   O(K^2 x T): with K = 1000 demos, 64 voters still give each demo 64 votes.
 
-The distance scale of the three rules is the median distance of the selections to their reference
-(the stop rule: of the last 64 rounds), but at least the median distance between consecutive
-frames: with near-exact matches the selection median is ~0 and would otherwise stop every
-walk at the first bump and drop every frame of a curved path that a jump skips.
+The distance scale of the gap, stop and tie rules is the median distance of the selections to
+their reference (the stop and tie rules: of the last 64 rounds), but at least the median
+distance between consecutive frames: with near-exact matches the selection median is ~0 and
+would otherwise stop every walk at the first bump and drop every frame of a curved path that
+a jump skips.
 
 Finished demos keep voting from their last frame (they stand for "task done") but no longer
 move or take part in the reference. A single demo cannot vote: UVA needs at least two, and
