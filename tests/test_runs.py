@@ -286,3 +286,19 @@ def test_run_seed_derives_every_collection_seed_and_until_stops_early(tmp_path, 
     clash = (EVAL_SEED_BASE - 1000) // 3000  # a run seed whose perfect demos are evaluated on
     with pytest.raises(EilError, match="one of the evaluation seeds"):
         collection_seeds(clash, 1000)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--method", "nn", "--tie-ratio", "0.5"], "--tie-ratio does not apply to --method nn"),
+        (["--method", "dtw", "--lookahead", "5"], "--lookahead does not apply to --method dtw"),
+        (["--tie-ratio", "-1"], "UVA options"),
+    ],
+)
+def test_align_refuses_uva_options_that_do_not_apply_or_do_not_validate(
+    tmp_path, eil_cli, args, message
+):
+    r = eil_cli("align", "--data", tmp_path / "d.h5", "--out", tmp_path / "o", *args)
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()

@@ -36,11 +36,11 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
   (tests/test_uva.py, test_uva_keeps_the_task_of_demos_paced_unlike_the_others).
 - ``tie_ratio``: selection takes the earliest allowed frame whose distance to the reference
   is within ``tie_ratio`` x the distance scale of the nearest one [None: the nearest].
-  Where the embedding is flat (a stretch of the task whose frames look alike, as Push's
-  sliding does to a small encoder), the nearest frame is one of many near-equal ones up to
-  the look-ahead, and a walk that jumps to it drops the task frames in between; the
-  earliest near-equal frame keeps them, while an excursion, far from the reference, is
-  still jumped over.
+  Where the embedding is flat (a stretch of the task whose frames look alike, as the
+  middle of a Push demo does to the small encoders here), the nearest frame is one of many
+  near-equal ones up to the look-ahead, and a walk that jumps to it drops the task frames
+  in between; the earliest near-equal frame keeps them, while an excursion, far from the
+  reference, is still jumped over.
 - ``normalize``: ``"demo"`` rescales each demo's embeddings, dimension by dimension, so
   that its 5th to 95th percentile span 0 to 1 (spans under 1e-3 count as 1e-3) before
   anything else ["none"]. Features that differ in scale or offset between demos (how far
@@ -234,11 +234,12 @@ def _select(w: _Walk, ref: np.ndarray, config: UVAConfig, floor: float):
         if config.lookahead is not None:
             allowed &= frame_ids <= w.cur[:, None] + config.lookahead
         masked = np.where(allowed, d_ref, np.inf)
-        nxt = masked.argmin(1)
-        if tie is not None:
+        if tie is None:
+            nxt = masked.argmin(1)
+        else:
             dist = np.sqrt(np.maximum(masked, 0.0))
             near = dist <= dist.min(1, keepdims=True) + tie
-            nxt = near.argmax(1)  # the first near-nearest frame (inf rows: argmin's)
+            nxt = near.argmax(1)  # the first near-nearest frame (rows of inf: frame 0)
         moving = w.active & (nxt > w.cur)
         rows = np.arange(len(nxt))
         d_next = masked[rows, nxt]

@@ -35,33 +35,21 @@ def align(
     force: bool = typer.Option(False, "--force"),
 ) -> None:
     """Keep the frames the demos agree on, drop the extraneous ones (selection.npz)."""
-    from eil.stages.align import UVAConfig, report_table
     from eil.stages.align import align as run_align
+    from eil.stages.align import report_table
 
-    not_uva = None if method == "uva" else f"to --method {method} (UVA options)"
-    refuse_unused(
+    refuse_unused(ctx, reference_episode=None if reference is not None else "without --reference")
+    uva = _uva_options(
         ctx,
-        reference_stat=not_uva,
-        lookahead=not_uva,
-        stop_ratio=not_uva,
-        gap_ratio=not_uva,
-        tie_ratio=not_uva,
-        normalize=not_uva,
-        max_voters=not_uva,
-        reference_episode=None if reference is not None else "without --reference",
+        method,
+        reference_stat=reference_stat,
+        lookahead=lookahead,
+        stop_ratio=None if stop_ratio <= 0 else stop_ratio,  # NaN stays, and is refused
+        gap_ratio=gap_ratio,
+        tie_ratio=tie_ratio,
+        normalize=normalize,
+        max_voters=max_voters if max_voters > 0 else None,
     )
-    uva = None
-    if method == "uva":
-        values = {
-            "reference": reference_stat,
-            "lookahead": lookahead,
-            "stop_ratio": None if stop_ratio <= 0 else stop_ratio,  # NaN stays, and is refused
-            "gap_ratio": gap_ratio,
-            "tie_ratio": tie_ratio,
-            "normalize": normalize,
-            "max_voters": max_voters if max_voters > 0 else None,
-        }
-        uva = validate(UVAConfig, values, "UVA options")
     given = list(embeddings or [])
     report = run_align(
         data,
@@ -78,6 +66,18 @@ def align(
     if len(given) > 1:
         print(f"kept the alignment of {report['embeddings']} (eil/align/choose.py, no labels)")
     print(f"wrote {out}/selection.npz, report.json, alignment.png")
+
+
+def _uva_options(ctx: typer.Context, method: str, **given):
+    """UVA's options from ``eil align``'s (named as its parameters), validated; None for
+    the other methods, where giving any of them is an error."""
+    from eil.stages.align import UVAConfig
+
+    if method != "uva":
+        refuse_unused(ctx, **dict.fromkeys(given, f"to --method {method} (UVA options)"))
+        return None
+    given["reference"] = given.pop("reference_stat")
+    return validate(UVAConfig, given, "UVA options")
 
 
 @app.command("filter")
