@@ -12,7 +12,7 @@ from eil.seeding import episode_seeds
 from eil.sim import SimRobot
 from eil.sim.experts import PushExpert, ReachExpert, make_expert
 from eil.sim.tasks import Push, Reach, Stir, make_task
-from eil.stages.collect import EpisodeCollector, iter_episodes, make_config
+from eil.stages.collect import CollectConfig, EpisodeCollector, iter_episodes, make_config
 
 TASKS = ["reach", "push", "stir"]
 
@@ -30,6 +30,30 @@ def test_default_extraneous_share_in_paper_range(task, kind):
     for e in episodes:  # one contiguous labelled run per episode (count: 1)
         runs = np.flatnonzero(np.diff(np.r_[0, e.extraneous.astype(int), 0]) == 1)
         assert len(runs) == 1
+
+
+def _segment_ends(within: bool) -> list[int]:
+    """Task frames after the segment in each of 8 discrete Reach demos (about 17 moves,
+    segments drawn to start up to move 25), with segments drawn within the expert's own
+    task or by ``extraneous.start`` alone."""
+    task = load_task_config("reach")
+    extraneous = task.extraneous.model_copy(update={"start_within_task": within})
+    config = CollectConfig(
+        task=task.model_copy(update={"extraneous": extraneous}),
+        episodes=8,
+        action_space="discrete",
+        seed=1,
+    )
+    episodes = list(iter_episodes(config))
+    return [len(e) - 1 - int(np.flatnonzero(e.extraneous)[-1]) for e in episodes]
+
+
+def test_segments_start_within_the_experts_own_task():
+    """Every segment leaves the task and comes back to it, as the paper's segments are
+    inserted at random timesteps of a demo: drawn by ``start`` alone, a short demo whose
+    expert is done before the drawn start gets its segment at the very end."""
+    assert min(_segment_ends(within=True)) >= 1
+    assert _segment_ends(within=False).count(0) >= 2
 
 
 @pytest.mark.parametrize("task", TASKS)

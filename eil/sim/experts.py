@@ -302,19 +302,27 @@ class Demonstrator:
             return self.episode_steps
         return self.episode_steps + cfg.count * (sum(cfg.legs(self.space.kind)) + self.SETTLE_STEPS)
 
-    def reset(self, rng: np.random.Generator) -> None:
+    def reset(self, rng: np.random.Generator, task_steps: int | None = None) -> None:
+        """Start a demo. ``task_steps``: how many steps the expert alone takes in this scene
+        (``expert_steps``), where known; segments then start within them (``_plan``)."""
         self.rng = rng
         self.expert.reset()
         self.expert_steps = 0
         self.expert_done = False
         self.segment: dict | None = None
-        self.starts = self._plan(rng)
+        self.starts = self._plan(rng, task_steps)
 
-    def _plan(self, rng) -> list[int]:
+    def _plan(self, rng, task_steps: int | None = None) -> list[int]:
+        """Expert steps at which the segments start: drawn from ``extraneous.start``, and
+        with ``task_steps`` no later than its last step, so that each segment is followed by
+        at least one expert step (a demo shorter than ``start``'s low end draws its last)."""
         cfg = self.extraneous
         if cfg is None or cfg.count == 0:
             return []
-        lo, hi = cfg.start[0], min(cfg.start[1], self.episode_steps - 1)
+        hi = min(cfg.start[1], self.episode_steps - 1)
+        if task_steps is not None and cfg.start_within_task:
+            hi = min(hi, max(task_steps - 1, 0))
+        lo = min(cfg.start[0], hi)
         starts: list[int] = []
         for _ in range(1000):
             if len(starts) == cfg.count:

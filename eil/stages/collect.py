@@ -17,6 +17,7 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from pydantic import Field
 
 from eil import EilError
@@ -75,13 +76,25 @@ class EpisodeCollector:
         ).connect()
         extraneous = None if config.perfect else config.task.extraneous
         self.demonstrator = Demonstrator(self.robot, extraneous)
+        # the expert alone, whose dry run in each scene says how long its task is there
+        within = extraneous is not None and extraneous.count > 0 and extraneous.start_within_task
+        self.expert_alone = Demonstrator(self.robot, None) if within else None
         self.trace = TaskTrace(self.robot.task)
+
+    def task_steps(self, scene_seed: int) -> int:
+        """How many steps the expert alone takes in the scene of ``scene_seed``: a dry run,
+        its frames discarded."""
+        alone = self.expert_alone
+        obs = self.robot.reset(seed=scene_seed)
+        alone.reset(np.random.default_rng(0))  # draws nothing: it has no segments
+        return len(run_episode(self.robot, alone, obs, alone.max_steps))
 
     def collect(self, index: int) -> EpisodeData:
         cfg, robot, dem, trace = self.config, self.robot, self.demonstrator, self.trace
         scene_seed, inject_rng = episode_seeds(cfg.seed, index)
+        steps = None if self.expert_alone is None else self.task_steps(scene_seed)
         obs = robot.reset(seed=scene_seed)
-        dem.reset(inject_rng)
+        dem.reset(inject_rng, task_steps=steps)
         trace.start()
         log = run_episode(robot, dem, obs, dem.max_steps, on_step=trace.record)
         if len(log) == 0:
