@@ -272,9 +272,11 @@ def test_the_results_say_where_a_runs_scene_is_not_todays(tiny_run, tmp_path):
         f"Its scene differs from today's: goal_radius_m 0.025 (today {today['goal_radius_m']})"
         in said
     )
+    assert "older draw" not in alignment_studies_table([run])
     del info["task_config"]["extraneous"]["start_within_task"]  # collected before it was
     (run / "pipeline.json").write_text(json.dumps(info))
     assert "extraneous.start_within_task unrecorded (today True)" in run_section(run)
+    assert "(older draw)" in alignment_studies_table([run]).splitlines()[-1]
     del info["task_config"]
     (run / "pipeline.json").write_text(json.dumps(info))
     assert "Its scene was that of older runs: its goal drawn as a sphere of 2.5 cm" in run_section(

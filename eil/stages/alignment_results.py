@@ -27,6 +27,22 @@ OLDER_WALK = (
 )
 
 
+# Demos collected before ``extraneous.start_within_task`` drew a segment's start from
+# ``start`` alone: a demo whose expert was done first got the segment at its very end.
+OLDER_DRAW = (
+    "its demos' segments were drawn to start by `extraneous.start` alone, and a demo done "
+    "before its draw ended with the segment (today within the expert's own task; the same "
+    "draws where the expert always takes its whole episode, as on continuous Reach and Stir)"
+)
+
+
+def older_draw(info: dict) -> bool:
+    """Whether the run's demos (its pipeline.json: ``info``) were collected with the older
+    draw of segment starts (``OLDER_DRAW``)."""
+    extraneous = (info.get("task_config") or {}).get("extraneous") or {}
+    return info.get("data") is None and "start_within_task" not in extraneous
+
+
 def older_walk(folder: Path, report: dict) -> bool:
     """Whether the run's UVA alignment (its align/report.json: ``report``) was made with the
     older walk (``OLDER_WALK``)."""
@@ -223,7 +239,7 @@ def alignment_studies_table(folders: list[Path]) -> str:
         several = len(profile.embed_candidates)
         profile = profile.as_aligned(report)
         row = [
-            f"`{Path(f).name}`",
+            f"`{Path(f).name}`" + (" (older draw)" if older_draw(info) else ""),
             info["task"],
             profile.collect.action_space,
             str(info.get("seed", 0)),

@@ -19,6 +19,7 @@ from eil.config import load_task_config
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.alignment_results import (
+    OLDER_DRAW,
     OLDER_WALK,
     align_report,
     alignment_studies_table,
@@ -312,7 +313,8 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
             "consensus where there were several); where it chose between candidates, the last "
             "column is the one the labels rate best (task kept less extraneous left), which "
             "only scores the choice. Issue 17's bar: at most 5 % extraneous frames left, at "
-            f'least 85 % of the task kept. "older walk": {OLDER_WALK}.\n\n'
+            f'least 85 % of the task kept. "older walk": {OLDER_WALK}. "older draw": '
+            f"{OLDER_DRAW}.\n\n"
             f"{alignment_studies_table(aligned)}\n"
         )
     if tables:
