@@ -38,12 +38,14 @@ class ExtraneousConfig(Strict):
     # expert-phase step at which a segment may start, inclusive range
     start: tuple[int, int] = (5, 30)
     min_gap: int = Field(3, ge=0)
-    # draw each start within the expert's own steps in the demo's scene (a dry run of the
-    # expert measures them; scripted collection on the sim), so that every segment leaves
-    # the task and comes back to it, as the paper's are inserted at random timesteps of a
-    # demo (4.1.1). By ``start`` alone, a demo whose expert is done before a drawn start gets
-    # the segment at its end instead: 42 % of the extraneous frames of seed 1's discrete
-    # Reach demos (about 17 moves, start up to 25) and 15 % of Push's were such tails
+    # draw each start within the expert's own steps in the demo's scene (`eil collect` on
+    # the sim measures them with a dry run of the expert), so that every segment leaves the
+    # task and comes back to it, as the paper's are inserted at random timesteps of a demo
+    # (4.1.1). By ``start`` alone, a demo whose expert is done before a drawn start gets the
+    # segment at its end instead: 42 % of the extraneous frames of seed 1's discrete Reach
+    # demos (about 17 moves, start up to 25) and 15 % of Push's were such tails. The
+    # scripted operator of `--teleop script`, which may drive an arm, cannot make a dry run
+    # and draws by ``start`` alone
     start_within_task: bool = True
 
     @model_validator(mode="after")
