@@ -179,6 +179,19 @@ def _format_validation(err: ValidationError, source: str) -> str:
     return f"{source}: key '{key}': {first['msg']} (got {first.get('input')!r})"
 
 
+def dotted(settings: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested settings by dotted key (``{"extraneous": {"start": ...}}`` as
+    ``{"extraneous.start": ...}``): where two configurations differ, the key names the one
+    setting."""
+    out: dict[str, Any] = {}
+    for key, value in settings.items():
+        if isinstance(value, dict):
+            out.update(dotted(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
 def validate(model: type[BaseModel], data: dict[str, Any], source: str) -> BaseModel:
     """``model(**data)`` with errors that name ``source`` and the offending key."""
     try:

@@ -3,19 +3,10 @@
 import re
 from pathlib import Path
 
+from eil.config import dotted
 from eil.stages.profile import load_profile
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "profiles.md"
-
-
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in d.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
 
 
 def _differing() -> set[str]:
@@ -23,7 +14,7 @@ def _differing() -> set[str]:
     for kind in ("continuous", "discrete"):
         for task in ("reach", "push", "stir"):
             quick, paper = (
-                _flat(load_profile(n).with_action_space(kind).for_task(task).model_dump())
+                dotted(load_profile(n).with_action_space(kind).for_task(task).model_dump())
                 for n in ("quick", "paper")
             )
             for key in set(quick) | set(paper):

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from eil import EilError
-from eil.config import load_task_config
+from eil.config import dotted, load_task_config
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.alignment_results import (
@@ -202,26 +202,15 @@ def _scene(info: dict, task: str) -> str:
     if recorded is None:
         older = UNRECORDED_SCENE.get(task)
         return f" Its scene was that of older runs: {older}." if older else ""
-    today = _flat(load_task_config(task).model_dump(mode="json"))
-    recorded = _flat(recorded)
+    # by dotted key, so that a difference names the one setting that differs
+    today = dotted(load_task_config(task).model_dump(mode="json"))
+    recorded = dotted(recorded)
     changed = [
         f"{k} {recorded.get(k, 'unrecorded')} (today {v})"
         for k, v in today.items()
         if recorded.get(k) != v
     ]
     return f" Its scene differs from today's: {', '.join(changed)}." if changed else ""
-
-
-def _flat(config: dict, prefix: str = "") -> dict:
-    """A task configuration's settings by dotted key (``extraneous.start``), so that a
-    difference names the one setting that differs."""
-    out = {}
-    for k, v in config.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 def _walk(folder: Path, align: dict) -> str:
