@@ -82,12 +82,14 @@ class EpisodeCollector:
         self.trace = TaskTrace(self.robot.task)
 
     def task_steps(self, scene_seed: int) -> int:
-        """How many steps the expert alone takes in the scene of ``scene_seed``: a dry run,
-        its frames discarded."""
+        """How many steps the expert alone takes in the scene of ``scene_seed``, counted up
+        to one past the latest start ``extraneous.start`` allows (beyond it the count
+        changes no draw): a dry run, its frames discarded."""
         alone = self.expert_alone
+        enough = min(self.config.task.extraneous.start[1] + 1, alone.max_steps)
         obs = self.robot.reset(seed=scene_seed)
         alone.reset(np.random.default_rng(0))  # draws nothing: it has no segments
-        return len(run_episode(self.robot, alone, obs, alone.max_steps))
+        return len(run_episode(self.robot, alone, obs, enough))
 
     def collect(self, index: int) -> EpisodeData:
         cfg, robot, dem, trace = self.config, self.robot, self.demonstrator, self.trace
