@@ -78,6 +78,27 @@ def synthetic_demos(
     return embs, labels
 
 
+def recurring_excursions(k, seed, excursion=16, clean=16):
+    """Demos whose excursions all leave the task the same way at mid-task (a fumble every
+    demonstrator makes alike), so that each is supported by the others' excursions; and
+    ``clean`` more demos of the same task without one."""
+    embs, _ = synthetic_demos(k + clean, noise=0.01, excursion=0, seed=seed, length_jitter=0.3)
+    embs, spare = embs[:k], embs[k:]
+    rng = np.random.default_rng(seed)
+    direction = rng.normal(size=embs[0].shape[1])
+    direction /= np.linalg.norm(direction)
+    bump = np.sin(np.linspace(0, np.pi, excursion + 2)[1:-1])[:, None]
+    out, labels = [], []
+    for e in embs:
+        at = len(e) // 2
+        away = e[at] + 0.8 * bump * direction + 0.01 * rng.normal(size=(excursion, e.shape[1]))
+        out.append(np.concatenate([e[:at], away, e[at:]]).astype(np.float32))
+        labels.append(
+            np.r_[np.zeros(at, bool), np.ones(excursion, bool), np.zeros(len(e) - at, bool)]
+        )
+    return out, labels, spare
+
+
 def recall_and_task_kept(keep: list[np.ndarray], labels: list[np.ndarray]) -> tuple[float, float]:
     """A selection's recall of the extraneous frames and share of the task frames kept."""
     m = selection_metrics(keep, labels)["overall"]

@@ -165,6 +165,32 @@ def test_align_cli_chooses_between_encoders_without_labels(dataset, tmp_path, ei
     assert len(r.stderr.strip().splitlines()) == 1
 
 
+def test_align_cli_estimates_against_clean_demos(dataset, tmp_path, eil_cli):
+    """--clean: demos without an excursion (here the task frames of the same demos), whose
+    estimates the report, eil info and the choice take up; a dataset needs --encoder."""
+    emb = _embeddings_for(dataset, tmp_path / "e.npz")
+    with Dataset(dataset) as ds:
+        labels = [ds[i].extraneous for i in range(len(ds))]
+    z = np.load(emb)
+    clean = tmp_path / "clean.npz"
+    np.savez(clean, **{f"demo_{i}": z[f"demo_{i}"][~lab] for i, lab in enumerate(labels)})
+    out = tmp_path / "run"
+    r = eil_cli("align", "--data", dataset, "--embeddings", emb, "--clean", clean, "--out", out)
+    assert r.returncode == 0, r.stderr
+    assert "against the clean demos" in r.stdout, r.stdout
+    report = json.loads((out / "report.json").read_text())
+    q, m = report["quality"]["overall"], report["metrics"]["overall"]
+    assert abs(q["clean_extraneous_before"] - m["extraneous_share_before"]) <= 0.1, (q, m)
+    assert q["clean_task_kept"] >= 0.85 and report["clean"] == [str(clean)], q
+    r = eil_cli("info", dataset, "--selection", out / "selection.npz")
+    assert r.returncode == 0 and "against the clean demos" in r.stdout, r.stdout
+    r = eil_cli(
+        "align", "--data", dataset, "--embeddings", emb, "--clean", dataset, "--out", out, "--force"
+    )
+    assert r.returncode == 2 and "embedded with --encoder" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
 @pytest.mark.parametrize(
     "corrupt,message",
     [

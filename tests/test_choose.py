@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
-from synthetic_demos import synthetic_demos
+from synthetic_demos import recurring_excursions, synthetic_demos
 
 from eil import EilError
 from eil.align.choose import candidate_options, choose, label_free_score
 from eil.align.metrics import selection_metrics
-from eil.align.uva import UVAConfig
+from eil.align.uva import UVAConfig, uva_alignment
 
 
 def test_the_label_free_score_ranks_options_as_the_labels_do():
@@ -100,3 +100,20 @@ def test_with_one_encoder_the_choice_is_the_best_score():
     best, tried = choose([embs], options)
     assert best == int(np.argmax([c.score for c in tried]))
     assert tried[best].agreement == 1.0
+
+
+def test_clean_demos_turn_the_choice_from_a_selection_that_keeps_the_excursions():
+    """Excursions that every demo makes alike support each other, so support counts a
+    selection that keeps them (a huge gap_ratio) as clean and more complete; the clean
+    demos see them, and the choice goes to the one that drops them."""
+    embs, labels, clean = recurring_excursions(30, seed=3)
+    options = candidate_options(UVAConfig(), [{"gap_ratio": 8.0}, {}])
+    left = [
+        selection_metrics(uva_alignment(embs, o).keep, labels)["overall"]["extraneous_share_after"]
+        for o in options
+    ]
+    assert left[0] >= 0.15 and left[1] <= 0.02, left
+    assert choose([embs], options)[0] == 0  # blind support: the one that keeps them
+    assert choose([embs], options, clean=[clean])[0] == 1
+    with pytest.raises(EilError, match="2 encoders"):
+        choose([embs], options, clean=[clean, clean])

@@ -55,7 +55,9 @@ def _check_results_page(run, tmp_path, eil_cli, results):
     assert "conv net, not the paper's ResNet-18" in text  # the tiny profile's backbones
     assert "](run/align/alignment.png)" in text  # the figure, linked from the page's folder
     quality = results["alignment_quality"]
-    assert f"| {100 * quality['supported_kept']:.1f} % | {quality['stability']:.2f} |" in text
+    # estimated against the held-out perfect demos, the run's clean demos
+    kept = f"{100 * quality['clean_task_kept']:.1f} % (clean)"
+    assert f"| {kept} | {quality['stability']:.2f} |" in text
     # the two encoders and two sets of UVA options chosen between, each pair a row
     assert "Encoders and UVA options chosen between without labels" in text
     assert text.count("(chosen) |") == 1 and text.count("; normalize demo") == 2, text

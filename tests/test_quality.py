@@ -3,8 +3,9 @@ it estimates, on synthetic demos where both are known."""
 
 import numpy as np
 import pytest
-from synthetic_demos import synthetic_demos
+from synthetic_demos import recurring_excursions, synthetic_demos
 
+from eil import EilError
 from eil.align.metrics import selection_metrics
 from eil.align.quality import QualityConfig, frame_support, selection_quality
 from eil.align.uva import UVAConfig, uva_alignment
@@ -62,3 +63,40 @@ def test_quality_of_a_lone_demo_or_no_reruns():
     keep = uva_alignment(embs).keep
     q = selection_quality(embs, keep, UVAConfig(), QualityConfig(subsets=0))
     assert q.stability is None and "stability" not in q.summary(keep)["overall"]
+
+
+def _clean_demos(k=16, seed=4):
+    """Demos of ``synthetic_demos``' task for ``seed`` without an excursion."""
+    return synthetic_demos(k, noise=0.01, excursion=0, seed=seed, length_jitter=0.4)[0]
+
+
+def test_clean_demos_see_excursions_that_support_misses():
+    """Excursions every demo makes alike support each other; the clean demos, which hold
+    the task alone, still see them."""
+    embs, labels, clean = recurring_excursions(40, seed=3)
+    every = [np.ones(len(e), bool) for e in embs]
+    q = selection_quality(embs, every, clean=clean).summary(every)["overall"]
+    share = np.concatenate(labels).mean()
+    assert q["unsupported_kept_share"] <= 0.2 * share, q  # support is blind to them
+    assert abs(q["clean_extraneous_before"] - share) <= 0.05, (q, share)
+    assert q["clean_extraneous_left"] == q["clean_extraneous_before"]
+    assert q["clean_task_kept"] >= 0.95, q
+
+
+def test_clean_estimates_track_the_label_metrics():
+    embs, labels = synthetic_demos(40, noise=0.01, where="random", seed=4, length_jitter=0.4)
+    clean = _clean_demos()
+    for gap in (0.5, 4.0):  # a good selection, and one that keeps the excursions
+        config = UVAConfig(gap_ratio=gap)
+        keep = uva_alignment(embs, config).keep
+        q = selection_quality(embs, keep, config, clean=clean).summary(keep)["overall"]
+        m = selection_metrics(keep, labels)["overall"]
+        assert abs(q["clean_extraneous_left"] - m["extraneous_share_after"]) <= 0.03, (gap, q, m)
+        assert abs(q["clean_task_kept"] - m["task_kept"]) <= 0.05, (gap, q, m)
+
+
+def test_clean_estimates_need_two_clean_demos():
+    embs, _ = synthetic_demos(5, noise=0.01)
+    keep = uva_alignment(embs).keep
+    with pytest.raises(EilError, match="at least 2"):
+        selection_quality(embs, keep, clean=_clean_demos(1))

@@ -8,7 +8,11 @@ with the best label-free score (``eil/align/quality.py``) is kept:
     score = supported_kept - unsupported_kept_share - (1 - stability)
 
 the estimated share of task frames kept, less the estimated share of extraneous frames
-left, less the instability of the selection over subsets of the demos. Each term is a share
+left, less the instability of the selection over subsets of the demos. Where clean demos
+are given, the first two terms are their estimates instead (``clean_task_kept`` and
+``clean_extraneous_left``): support asks demos that hold extraneous stretches of their own
+and is blind to much of an excursion, the clean demos hold the task alone (measured in
+docs/results.md). Each term is a share
 in [0, 1] and counts alike: a set of options that drops a tenth more of the task, leaves a
 tenth more unsupported frames, or keeps a tenth different frames when a quarter of the
 demos is left out, loses as much. Each selection is judged in its own encoder's embedding
@@ -62,6 +66,8 @@ class Candidate:
 def label_free_score(overall: dict) -> float:
     """The module docstring's score of a selection's overall label-free figures."""
     stability = overall.get("stability", 1.0)
+    if "clean_task_kept" in overall:
+        return overall["clean_task_kept"] - overall["clean_extraneous_left"] - (1.0 - stability)
     return overall["supported_kept"] - overall["unsupported_kept_share"] - (1.0 - stability)
 
 
@@ -80,17 +86,22 @@ def choose(
     encodings: Sequence[list[np.ndarray]],
     options: list[UVAConfig],
     quality: QualityConfig | None = None,
+    clean: Sequence[list[np.ndarray]] | None = None,
 ) -> tuple[int, list[Candidate]]:
     """UVA with each set of ``options`` on each of ``encodings`` (per encoder, the demos'
-    embeddings): (the index of the best-scoring candidate, every candidate, encoder by
-    encoder)."""
+    embeddings; ``clean``: per encoder, the clean demos' embeddings): (the index of the
+    best-scoring candidate, every candidate, encoder by encoder)."""
     if not options or not encodings:
         raise EilError("no UVA options or no embeddings to choose between")
+    if clean is not None and len(clean) != len(encodings):
+        raise EilError(f"clean demos embedded by {len(clean)} encoders, demos by {len(encodings)}")
     out = []
     for e, embeddings in enumerate(encodings):
         for o in options:
             alignment = uva_alignment(embeddings, o)
-            q = selection_quality(embeddings, alignment.keep, o, quality)
+            q = selection_quality(
+                embeddings, alignment.keep, o, quality, None if clean is None else clean[e]
+            )
             summary = q.summary(alignment.keep)
             score = label_free_score(summary["overall"])
             out.append(Candidate(e, o, alignment, q, summary, score))

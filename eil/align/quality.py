@@ -16,7 +16,20 @@ serves the sim's; where labels exist they score the same selection beside it.
   stable, so stability judges the embedding and the walk, and the support estimates say how
   much was dropped.
 
-Both rest on the embedding: where the encoder maps an excursion onto the task's path, both
+- Clean demos (where given). Demos known to hold no extraneous stretch: in ``eil run`` the
+  held-out perfect demos the encoder is validated on; on the arm, a few demos a user
+  recorded with care. A frame's *distance to the clean demos* is the median, over them, of
+  its distance to each one's nearest frame, and the clean frames' own distances (each
+  against the other clean demos) set a threshold, their ``clean_quantile`` q. Task frames
+  lie beyond it about as often as clean ones do (1 - q); counting every extraneous frame
+  as beyond it, a share ``a`` of a set of frames beyond it estimates the set's extraneous
+  share as (a - (1 - q)) / q. Support asks the other demos, whose own extraneous stretches
+  cover much of the space an excursion passes through; the clean demos hold the task alone,
+  so they see more of it. An excursion frame near the task's path still counts as task: the
+  estimate of the extraneous share is low where the encoder maps an excursion onto the
+  task, as UVA keeps exactly those frames.
+
+All rest on the embedding: where the encoder maps an excursion onto the task's path, they
 miss it alike. They are estimates, and the results report them beside the label metrics.
 """
 
@@ -28,6 +41,7 @@ import numpy as np
 from pydantic import ConfigDict, Field
 from scipy.spatial.distance import cdist
 
+from eil import EilError
 from eil.align.uva import UVAConfig, uva_alignment
 from eil.config import Strict
 
@@ -43,15 +57,19 @@ class QualityConfig(Strict):
     quorum: float = Field(0.5, gt=0, le=1)  # share of those demos that must hold a match
     subsets: int = Field(8, ge=0)  # UVA reruns for stability; 0: none
     fraction: float = Field(0.75, gt=0, lt=1)  # of the demos, in each rerun
+    clean_quantile: float = Field(0.9, gt=0, lt=1)  # of the clean frames' own distances
     seed: int = 0
 
 
 @dataclass
 class Quality:
-    """Per demo the supported frames and (UVA) the stability of its selection."""
+    """Per demo the supported frames, (UVA) the stability of its selection and (with clean
+    demos) the frames beyond the clean demos' threshold."""
 
     supported: list[np.ndarray]  # (T_i,) bool
     stability: np.ndarray | None  # (K,) in [0, 1]; None: not computed
+    beyond: list[np.ndarray] | None = None  # (T_i,) bool; None: no clean demos given
+    clean_quantile: float = 0.9
 
     def summary(self, keep: list[np.ndarray]) -> dict:
         """Overall and per-demo figures for ``keep`` (JSON-ready)."""
@@ -66,6 +84,11 @@ class Quality:
         )
         if self.stability is not None:
             overall["stability_min"] = float(np.min(self.stability))
+        if self.beyond is not None:
+            q = self.clean_quantile
+            for k, b, figures in zip(keep, self.beyond, per_demo, strict=True):
+                figures["clean_extraneous_left"] = extraneous_estimate(b[k], q)
+            overall |= clean_figures(np.concatenate(keep), np.concatenate(self.beyond), q)
         return {"overall": overall, "per_demo": per_demo}
 
 
@@ -78,6 +101,47 @@ def _figures(keep: np.ndarray, supported: np.ndarray, stability) -> dict:
     if stability is not None:
         out["stability"] = float(stability)
     return out
+
+
+def extraneous_estimate(beyond: np.ndarray, quantile: float) -> float:
+    """The extraneous share of a set of frames, from which of them lie beyond the clean
+    demos' threshold (the module docstring's (a - (1 - q)) / q, within [0, 1]; 0 for none)."""
+    if len(beyond) == 0:
+        return 0.0
+    return float(np.clip((beyond.mean() - (1 - quantile)) / quantile, 0.0, 1.0))
+
+
+def clean_figures(keep: np.ndarray, beyond: np.ndarray, quantile: float) -> dict:
+    """The clean demos' estimates for a selection (every demo's frames, concatenated): the
+    extraneous share before and after it, and the share of the task frames it keeps (the
+    task frames it keeps, estimated, over those of all frames)."""
+    before = extraneous_estimate(beyond, quantile)
+    left = extraneous_estimate(beyond[keep], quantile)
+    task = (1.0 - before) * len(keep)
+    kept = (1.0 - left) * int(keep.sum())
+    return {
+        "clean_extraneous_before": before,
+        "clean_extraneous_left": left,
+        "clean_task_kept": float(min(kept / task, 1.0)) if task > 0 else 1.0,
+    }
+
+
+def clean_distance(embeddings: list[np.ndarray], clean: list[np.ndarray]) -> list[np.ndarray]:
+    """Per demo (T_i,): each frame's distance to the clean demos, the median over them of
+    its distance to each one's nearest frame."""
+    return [np.median(np.stack([cdist(e, c).min(1) for c in clean], 1), 1) for e in embeddings]
+
+
+def beyond_clean(
+    embeddings: list[np.ndarray], clean: list[np.ndarray], quantile: float
+) -> list[np.ndarray]:
+    """Per demo (T_i,) bool: the frames farther from the clean demos than the ``quantile``
+    of the clean frames' own distances (each clean demo against the others)."""
+    if len(clean) < 2:
+        raise EilError(f"clean demos: {len(clean)} given; the threshold needs at least 2")
+    own = [clean_distance([c], clean[:i] + clean[i + 1 :])[0] for i, c in enumerate(clean)]
+    threshold = float(np.quantile(np.concatenate(own), quantile))
+    return [d > threshold for d in clean_distance(embeddings, clean)]
 
 
 def frame_support(embeddings: list[np.ndarray], config: QualityConfig) -> list[np.ndarray]:
@@ -126,12 +190,15 @@ def selection_quality(
     keep: list[np.ndarray],
     uva: UVAConfig | None = None,
     config: QualityConfig | None = None,
+    clean: list[np.ndarray] | None = None,
 ) -> Quality:
-    """Support of every frame, and with ``uva`` (the options ``keep`` came from) the
-    stability of each demo's selection."""
+    """Support of every frame, with ``uva`` (the options ``keep`` came from) the stability
+    of each demo's selection, and with ``clean`` (the clean demos' embeddings, by the same
+    encoder) which frames lie beyond the clean demos' threshold."""
     config = config or QualityConfig()
     stability = None if uva is None else subset_stability(embeddings, keep, uva, config)
-    return Quality(frame_support(embeddings, config), stability)
+    beyond = None if clean is None else beyond_clean(embeddings, clean, config.clean_quantile)
+    return Quality(frame_support(embeddings, config), stability, beyond, config.clean_quantile)
 
 
 def quality_line(q: dict) -> str:
@@ -143,4 +210,10 @@ def quality_line(q: dict) -> str:
     )
     if "stability" in q:
         line += f", stability {q['stability']:.2f} (worst demo {q['stability_min']:.2f})"
+    if "clean_task_kept" in q:
+        line += (
+            f"; against the clean demos: {100 * q['clean_extraneous_left']:.1f} % extraneous "
+            f"left (at least; {100 * q['clean_extraneous_before']:.1f} % before), "
+            f"{100 * q['clean_task_kept']:.1f} % of the task kept"
+        )
     return line

@@ -25,6 +25,11 @@ def align(
     encoder: Path = typer.Option(None, help="encoder run: embed --data (and a .h5 reference)"),
     reference: Path = typer.Option(None, help="perfect reference demos (.h5 or .npz)"),
     reference_episode: int = typer.Option(0, help="which demo of --reference"),
+    clean: list[Path] = typer.Option(
+        None,
+        help="demos known to hold no extraneous stretch (.h5 with --encoder, or a .npz per "
+        "--embeddings): label-free estimates the choice goes by (eil/align/quality.py)",
+    ),
     reference_stat: UVAReference = typer.Option("mean", help="UVA: the virtual reference"),
     lookahead: int = typer.Option(None, help="UVA: frames selection may look ahead (all)"),
     stop_ratio: float = typer.Option(3.0, help="UVA: end a walk this far off (<=0: never)"),
@@ -61,6 +66,7 @@ def align(
         reference_episode=reference_episode,
         force=force,
         uva=uva,
+        clean=list(clean) if clean else None,
     )
     print(report_table(report))
     if len(given) > 1:

@@ -62,12 +62,34 @@ def reference_embedding(reference: Path, episode: int, encoder: Path | None) -> 
     return demos[episode]
 
 
-def _uva(encodings, uva: UVAConfig, candidates: list[UVAConfig] | None, labels) -> tuple:
+def _clean(clean: Path | list[Path] | None, paths: list, encoder: Path | None):
+    """The clean demos' embeddings, one list per encoding (None: no clean demos): a .npz
+    per embeddings file, in their order, or one .h5 embedded with ``encoder``."""
+    if clean is None:
+        return None
+    files = [Path(c) for c in (clean if isinstance(clean, list | tuple) else [clean])]
+    if len(files) == 1 and files[0].suffix != ".npz":
+        if encoder is None or len(paths) > 1:
+            raise EilError(
+                f"--clean {files[0]}: a dataset is embedded with --encoder; with "
+                "several --embeddings give each encoder's embeddings of it (.npz)"
+            )
+        return [encode(encoder, files[0])]
+    if len(files) != len(paths) or any(f.suffix != ".npz" for f in files):
+        raise EilError(
+            f"--clean: {len(files)} files for {len(paths)} encodings; give one "
+            ".npz per --embeddings, in their order, or one .h5 with --encoder"
+        )
+    return [load_embeddings(f) for f in files]
+
+
+def _uva(encodings, uva: UVAConfig, candidates: list[UVAConfig] | None, labels, clean) -> tuple:
     """UVA with ``uva``, or with the best of ``candidates``, on the best of ``encodings``
-    (per encoder, the demos' embeddings), by the label-free score (``eil/align/choose.py``):
-    (the chosen candidate, what each candidate scored; labels, where every demo has them,
-    score each candidate beside it)."""
-    best, tried = choose(encodings, candidates or [uva])
+    (per encoder, the demos' embeddings), by the label-free score (``eil/align/choose.py``;
+    ``clean``: per encoder the clean demos' embeddings, or None): (the chosen candidate,
+    what each candidate scored; labels, where every demo has them, score each candidate
+    beside it)."""
+    best, tried = choose(encodings, candidates or [uva], clean=clean)
     records = [
         {
             **({"encoder": c.encoder} if len(encodings) > 1 else {}),
@@ -114,14 +136,18 @@ def align(
     force: bool = False,
     uva: UVAConfig | None = None,
     candidates: list[UVAConfig] | None = None,
+    clean: Path | list[Path] | None = None,
 ) -> dict:
     """Align ``data`` and write selection.npz, report.json, alignment.png into ``out``;
     ``uva``: UVA's options (default ones if None), or ``candidates``: sets of them to choose
     between without labels; ``embeddings``: one file, or several encoders' embeddings of
-    ``data`` to choose between the same way (UVA only)."""
+    ``data`` to choose between the same way (UVA only); ``clean``: demos known to hold no
+    extraneous stretch, whose estimates the label-free quality adds and the choice then
+    goes by (``eil/align/quality.py``)."""
     data, paths = Path(data), _embeddings_files(method, embeddings, reference)
     several = isinstance(embeddings, list | tuple)
     encodings = [_embed(data, p, encoder, reference) for p in paths]
+    clean_encodings = _clean(clean, paths, encoder)
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
         robot = ds.attrs.get("robot", "sim")  # where the demos were collected
@@ -132,12 +158,17 @@ def align(
         warnings = [w for w in [few_demos_warning(len(encodings[0]))] if w]
         for w in warnings:
             print(f"warning: {w}", file=sys.stderr)
-        best, tried = _uva(encodings, uva or UVAConfig(), candidates, labels)
+        best, tried = _uva(encodings, uva or UVAConfig(), candidates, labels, clean_encodings)
         uva, alignment, quality, chosen = best.options, best.alignment, best.quality, best.encoder
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
         alignment = (nn_alignment if method == "nn" else dtw_alignment)(encodings[0], ref)
-        quality = selection_quality(encodings[0], alignment.keep)
+        quality = selection_quality(
+            encodings[0], alignment.keep, clean=clean_encodings and clean_encodings[0]
+        )
+    clean_files = (
+        [] if clean is None else list(clean if isinstance(clean, list | tuple) else [clean])
+    )
     report = {
         "method": method,
         "options": uva.model_dump() if method == "uva" else {},
@@ -152,11 +183,12 @@ def align(
         "encoder": str(encoder) if encoder else None,
         "reference": str(reference) if reference else None,
         "reference_episode": reference_episode if reference else None,
+        "clean": [str(c) for c in clean_files] or None,
         "warnings": warnings,
     }
     if tried:
         report["candidates"] = tried
-    inputs = (data, *paths, encoder, reference)
+    inputs = (data, *paths, encoder, reference, *clean_files)
     return write_alignment(out, data, alignment, quality, labels, report, inputs, force)
 
 

@@ -113,9 +113,7 @@ def candidates_table(report: dict, encoders: list[str] | None = None) -> str:
             name,
             f"{c['score']:.3f}",
             f"{c['agreement']:.3f}" if "agreement" in c else "-",
-            f"{100 * q['unsupported_kept_share']:.1f} %",
-            f"{100 * q['supported_kept']:.1f} %",
-            f"{q['stability']:.2f}" if "stability" in q else "-",
+            *_estimates(q),
             *labelled,
         ]
         lines.append("| " + " | ".join(row) + " |")
@@ -154,12 +152,17 @@ def is_aligned_run(folder: Path) -> bool:
 
 
 def _estimates(quality: dict | None) -> list[str]:
-    """The label-free figures' cells ("-" for a run made before eil computed them)."""
+    """The label-free figures' cells: the extraneous share left and the task kept as the
+    clean demos estimate them where there were clean demos (marked "clean"), else as
+    support does, and the stability ("-" for a run made before eil computed them)."""
     if quality is None:
         return ["-", "-", "-"]
+    left, kept, mark = "unsupported_kept_share", "supported_kept", ""
+    if "clean_task_kept" in quality:
+        left, kept, mark = "clean_extraneous_left", "clean_task_kept", " (clean)"
     return [
-        f"{100 * quality['unsupported_kept_share']:.1f} %",
-        f"{100 * quality['supported_kept']:.1f} %",
+        f"{100 * quality[left]:.1f} %{mark}",
+        f"{100 * quality[kept]:.1f} %{mark}",
         f"{quality['stability']:.2f}" if "stability" in quality else "-",
     ]
 

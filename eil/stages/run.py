@@ -6,7 +6,8 @@
                          (collected in the sim, or copied from ``--data``: eil/stages/given.py)
     embed/               encoder run (TCC)            embeddings.npz: every frame embedded
                          (the encoder and alignment folders only where a method reads
-                         them: eil, tcn, rl)
+                         them: eil, tcn, rl); heldout-embeddings.npz: the held-out demos',
+                         the clean demos of the alignment's estimates (eil/align/quality.py)
     temporal/            temporal head over the encoder (profiles with a ``temporal`` stage;
                          embeddings.npz is then the head's outputs)
     embed-c1/, temporal-c1/, embeddings-c1.npz, ...
@@ -258,24 +259,30 @@ class Pipeline:
                 encoder,
                 lambda: train_temporal(tcfg, encoder, force=True),
             )
-        out = self.path(f"embeddings{suffix}.npz")
-        self._stage(
-            f"embed{suffix} encode",
-            out,
-            lambda: save_embeddings(out, encode(encoder, data), data, encoder.name),
-        )
+        for name, demos in (("", data), ("heldout-", self.path("data", "heldout.h5"))):
+            out = self.path(f"{name}embeddings{suffix}.npz")
+            self._stage(
+                f"embed{suffix} encode" + (" heldout" if name else ""),
+                out,
+                lambda out=out, demos=demos: save_embeddings(
+                    out, encode(encoder, demos), demos, encoder.name
+                ),
+            )
 
     def align(self) -> None:
         for loss in self.settings.losses:
             out = self.path(f"align{loss}")
-            embeddings = [
-                self.path(f"embeddings{encoder_suffix(k, loss)}.npz")
-                for k in self.settings.candidates
-            ]
+            embeddings, clean = (
+                [
+                    self.path(f"{name}embeddings{encoder_suffix(k, loss)}.npz")
+                    for k in self.settings.candidates
+                ]
+                for name in ("", "heldout-")
+            )
             self._stage(
                 f"align{loss}",
                 out,
-                lambda out=out, embeddings=embeddings: align_stage(
+                lambda out=out, embeddings=embeddings, clean=clean: align_stage(
                     self.path("data", "extraneous.h5"),
                     out,
                     "uva",
@@ -285,6 +292,7 @@ class Pipeline:
                     candidates=candidate_options(self.profile.align, self.profile.align_candidates)
                     if self.profile.align_candidates
                     else None,
+                    clean=clean,
                 ),
             )
 
