@@ -7,6 +7,10 @@ an ``eil run`` and, beside them, for the recorded gripper position and the raw p
   extraneous frame lies farther from the other demos than every task frame). eil's
   label-free support estimate (eil/align/quality.py) and UVA's votes rest on this: an
   extraneous stretch is one demonstrator's, and recurs in few other demos.
+- clean-demo AUC: the same with the distance to the run's held-out perfect demos (their
+  embeddings, heldout-embeddings*.npz beside the run's own; data/heldout.h5 for the
+  position and the pixels), which eil's clean-demo estimates rest on: the held-out demos
+  hold no extraneous stretch of their own for an excursion to lie near.
 - loop closure in the gripper position: the frames between two frames of one demo that lie
   within ``LOOP_M`` of each other, with at least ``LOOP_PATH_M`` of travel between them. The
   sim's injected segments go out and come back to the very point they left
@@ -31,6 +35,7 @@ from scipy.stats import mannwhitneyu
 from study_table import print_table
 
 from eil.align.files import load_embeddings
+from eil.align.quality import clean_distance
 from eil.data.dataset import Dataset
 
 LOOP_M = 0.005  # two frames this near close a loop ...
@@ -69,6 +74,21 @@ def in_loops(position: np.ndarray) -> np.ndarray:
     return out
 
 
+def positions_and_pixels(data: Path) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per demo of ``data`` its gripper positions and its strided pixels in [0, 1]."""
+    with Dataset(data) as ds:
+        position = [ep.obs("ee_pos").astype(np.float64) for ep in ds]
+        pixels = [
+            ep.rgb[()][:, ::PIXEL_STRIDE, ::PIXEL_STRIDE].reshape(len(ep), -1) / 255.0 for ep in ds
+        ]
+    return position, pixels
+
+
+def clean_auc(y: np.ndarray, demos: list[np.ndarray], clean: list[np.ndarray] | None) -> str:
+    """The clean-demo AUC's cell ("-" without clean demos)."""
+    return "-" if clean is None else f"{auc(y, np.concatenate(clean_distance(demos, clean))):.2f}"
+
+
 def study(run: Path) -> list[str]:
     """Markdown rows for ``run``: one per representation, then the loop closure."""
     data = run / "data" / "extraneous.h5"
@@ -76,32 +96,45 @@ def study(run: Path) -> list[str]:
     with Dataset(data) as ds:
         task = ds.attrs["task"]
         labels = [ep.extraneous for ep in ds]
-        position = [ep.obs("ee_pos").astype(np.float64) for ep in ds]
-        pixels = [
-            ep.rgb[()][:, ::PIXEL_STRIDE, ::PIXEL_STRIDE].reshape(len(ep), -1) / 255.0 for ep in ds
-        ]
+    position, pixels = positions_and_pixels(data)
+    heldout = run / "data" / "heldout.h5"
+    clean_raw = positions_and_pixels(heldout) if heldout.is_file() else (None, None)
     y = np.concatenate(labels)
     chosen = report.get("encoder_candidate", 0)
     files = report.get("encoder_embeddings") or [report["embeddings"]]
     rows = []
     for k, path in enumerate(files):
         mark = " (chosen)" if k == chosen else ""
-        score = auc(y, recurrence(load_embeddings(Path(path), data)))
-        rows.append(f"| `{run.name}` | {task} | encoder {k}{mark} | {score:.2f} | |")
-    for name, demos in (("gripper position", position), ("pixels", pixels)):
-        rows.append(f"| | | {name} | {auc(y, recurrence(demos)):.2f} | |")
+        demos = load_embeddings(Path(path), data)
+        beside = Path(path).with_name("heldout-" + Path(path).name)
+        clean = load_embeddings(beside, heldout) if beside.is_file() else None
+        cells = f"{auc(y, recurrence(demos)):.2f} | {clean_auc(y, demos, clean)}"
+        rows.append(f"| `{run.name}` | {task} | encoder {k}{mark} | {cells} | |")
+    for name, demos, clean in (
+        ("gripper position", position, clean_raw[0]),
+        ("pixels", pixels, clean_raw[1]),
+    ):
+        cells = f"{auc(y, recurrence(demos)):.2f} | {clean_auc(y, demos, clean)}"
+        rows.append(f"| | | {name} | {cells} | |")
     keep = ~np.concatenate([in_loops(p) for p in position])
     left = y[keep].mean() if keep.any() else 0.0
     task_kept = (keep & ~y).sum() / max(int((~y).sum()), 1)
     rows.append(
-        f"| | | loop closure of the gripper position | | {100 * left:.1f} % left, "
+        f"| | | loop closure of the gripper position | | | {100 * left:.1f} % left, "
         f"{100 * task_kept:.1f} % of the task kept |"
     )
     return rows
 
 
 def main(runs: list[str]) -> None:
-    columns = ["run", "task", "representation", "recurrence AUC", "dropping closed loops"]
+    columns = [
+        "run",
+        "task",
+        "representation",
+        "recurrence AUC",
+        "clean-demo AUC",
+        "dropping closed loops",
+    ]
     print_table(columns, runs, study)
 
 

@@ -2,8 +2,8 @@
 reference progress; extraneous frames shaded red, kept frames solid, dropped ones dashed,
 and a strip at the right edge that is green where frames are kept (so the selection can be
 read against the red bands without following the path), orange where a kept frame lacks
-support in the other demos (``eil/align/quality.py``: label-free, a likely extraneous
-frame left in)."""
+support in the other demos, or with clean demos lies beyond their threshold
+(``eil/align/quality.py``: label-free, a likely extraneous frame left in)."""
 
 from __future__ import annotations
 
@@ -57,7 +57,8 @@ def plot_alignment(
             ax.axhspan(a - 0.5, b - 0.5, xmin=0.97, xmax=1.0, color="tab:green", lw=0)
         heading = f"demo {i}: kept {keep.sum()}/{len(keep)}"
         if quality is not None:
-            for a, b in _runs(keep & ~quality.supported[i]):
+            doubtful = ~quality.supported[i] if quality.beyond is None else quality.beyond[i]
+            for a, b in _runs(keep & doubtful):
                 ax.axhspan(a - 0.5, b - 0.5, xmin=0.97, xmax=1.0, color="tab:orange", lw=0)
             if quality.stability is not None:
                 heading += f", stability {quality.stability[i]:.2f}"
@@ -69,7 +70,8 @@ def plot_alignment(
         ax.tick_params(labelsize=7)
     handles = [Patch(color="tab:green", label="kept frames (right edge)")]
     if quality is not None:
-        handles.append(Patch(color="tab:orange", label="kept, no support in other demos"))
+        what = "no support in other demos" if quality.beyond is None else "far from clean demos"
+        handles.append(Patch(color="tab:orange", label=f"kept, {what}"))
     if extraneous is not None:
         handles.insert(0, Patch(color="tab:red", alpha=0.2, label="extraneous (labels)"))
     handles.append(Line2D([], [], color="tab:blue", ls="--", label="path over dropped"))
