@@ -100,3 +100,11 @@ def test_clean_estimates_need_two_clean_demos():
     keep = uva_alignment(embs).keep
     with pytest.raises(EilError, match="at least 2"):
         selection_quality(embs, keep, clean=_clean_demos(1))
+
+
+def test_clean_demos_of_another_encoder_are_refused():
+    embs, _ = synthetic_demos(5, noise=0.01)
+    keep = uva_alignment(embs).keep
+    narrow = [e[:, :8] for e in _clean_demos(3)]
+    with pytest.raises(EilError, match="width 8, the demos 32"):
+        selection_quality(embs, keep, clean=narrow)

@@ -12,7 +12,7 @@ left, less the instability of the selection over subsets of the demos. Where cle
 are given, the first two terms are their estimates instead (``clean_task_kept`` and
 ``clean_extraneous_left``): support asks demos that hold extraneous stretches of their own
 and is blind to much of an excursion, the clean demos hold the task alone (measured in
-docs/results.md). Each term is a share
+docs/measured/clean-demo-separability.md). Each term is a share
 in [0, 1] and counts alike: a set of options that drops a tenth more of the task, leaves a
 tenth more unsupported frames, or keeps a tenth different frames when a quarter of the
 demos is left out, loses as much. Each selection is judged in its own encoder's embedding

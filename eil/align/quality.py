@@ -42,7 +42,7 @@ from pydantic import ConfigDict, Field
 from scipy.spatial.distance import cdist
 
 from eil import EilError
-from eil.align.uva import UVAConfig, uva_alignment
+from eil.align.uva import UVAConfig, check_embeddings, uva_alignment
 from eil.config import Strict
 
 
@@ -139,6 +139,12 @@ def beyond_clean(
     of the clean frames' own distances (each clean demo against the others)."""
     if len(clean) < 2:
         raise EilError(f"clean demos: {len(clean)} given; the threshold needs at least 2")
+    clean = check_embeddings(clean, "clean demos")
+    if clean[0].shape[1] != embeddings[0].shape[1]:
+        raise EilError(
+            f"clean demos have width {clean[0].shape[1]}, the demos {embeddings[0].shape[1]}: "
+            "embed both with the same encoder"
+        )
     own = [clean_distance([c], clean[:i] + clean[i + 1 :])[0] for i, c in enumerate(clean)]
     threshold = float(np.quantile(np.concatenate(own), quantile))
     return [d > threshold for d in clean_distance(embeddings, clean)]
