@@ -8,6 +8,7 @@ import json
 import pytest
 
 from eil import EilError
+from eil.config import load_task_config
 from eil.stages.profile import Profile, load_profile
 from eil.stages.rerun import SHAPES, UNSHAPING, check_same_run, continued_run
 
@@ -76,3 +77,25 @@ def test_settings_this_version_cannot_read_are_refused(tmp_path, tiny):
     previous["profile"]["rilco"]["retired_option"] = 1
     with pytest.raises(EilError, match="settings this version cannot read"):
         check_same_run(previous, "reach", tiny, tmp_path, 0, None)
+
+
+def test_demos_collected_with_other_task_settings_are_not_reused(tmp_path, tiny):
+    """The task's own settings shape the demos: a folder whose data were drawn another way
+    (here before extraneous.start_within_task existed) refuses the rerun while its data are
+    there, naming the setting, and a run of given demos is not compared."""
+    previous = _previous(tiny)
+    now = load_task_config("reach").model_dump(mode="json")
+    older = json.loads(json.dumps(now))
+    del older["extraneous"]["start_within_task"]
+    previous["task_config"] = older
+    assert check_same_run(previous, "reach", tiny, tmp_path, 0, None) == []  # nothing made yet
+    (tmp_path / "data").mkdir()
+    with pytest.raises(EilError) as e:
+        check_same_run(previous, "reach", tiny, tmp_path, 0, None)
+    message = str(e.value)
+    assert f"{tmp_path}/data was made with other reach settings" in message
+    assert "extraneous.start_within_task unrecorded -> True" in message and "--force" in message
+    previous["task_config"] = now
+    assert check_same_run(previous, "reach", tiny, tmp_path, 0, None) == []
+    previous.update(task_config=older, data="/demos")
+    assert check_same_run(previous, "reach", tiny, tmp_path, 0, "/demos") == []

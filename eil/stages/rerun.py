@@ -5,7 +5,9 @@ settings may have moved on since (a longer RL budget, say) as long as nothing th
 settings shape exists yet in the folder: a section of the profile that changed refuses the
 rerun only where an output made from it, directly or through a later stage, is there
 (``SHAPES``). Outputs of unchanged sections are reused as they are; the folder's
-``pipeline.json`` then records the settings of now.
+``pipeline.json`` then records the settings of now. The task's own settings (its scene and
+how its extraneous segments are drawn, ``pipeline.json``'s ``task_config``) shape the demos
+the run collected, and so everything after them, as the profile's collect section does.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from eil import EilError
+from eil.config import dotted, load_task_config
 from eil.runs import read_json
 from eil.stages.profile import Profile, stored_profile
 
@@ -59,6 +62,17 @@ def changed_keys(section: str, before, now) -> list[str]:
     ]
 
 
+def task_changes(before: dict, now: dict) -> list[str]:
+    """``key before -> now`` for each dotted key of two task configs that differs (a key an
+    older run did not record: ``unrecorded``)."""
+    before, now = dotted(before), dotted(now)
+    return [
+        f"{key} {before.get(key, 'unrecorded')} -> {now.get(key, 'unrecorded')}"
+        for key in sorted(set(before) | set(now))
+        if before.get(key) != now.get(key)
+    ]
+
+
 def _listed(paths: list[str], most: int = 4) -> str:
     more = f" and {len(paths) - most} more" if len(paths) > most else ""
     return ", ".join(paths[:most]) + more
@@ -93,6 +107,17 @@ def check_same_run(
             f"{out} holds a run of the demos of {previous.get('data') or 'its own collection'}, "
             f"not {data or 'its own collection'} (pipeline.json); use --force or another --out"
         )
+    if data is None and "task_config" in previous:
+        scene = task_changes(
+            previous["task_config"], load_task_config(task).model_dump(mode="json")
+        )
+        made = made_outputs(out, "collect")
+        if scene and made:
+            raise EilError(
+                f"{out}/{made[0]} was made with other {task} settings than today's "
+                f"({'; '.join(scene)}; pipeline.json); move {_listed(made)} away to redo "
+                "them, or use --force or another --out"
+            )
     try:
         before = stored_profile(previous.get("profile") or {}, str(out))
     except EilError as e:  # settings this version no longer has
