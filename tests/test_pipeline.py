@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from eil.config import CONFIG_DIR, load_task_config
-from eil.stages.alignment_results import alignment_studies_table
+from eil.stages.alignment_results import alignment_studies_table, recipe_tables
 from eil.stages.results import run_section
 
 
@@ -298,3 +298,32 @@ def test_the_results_say_where_a_run_aligned_with_an_older_walk(tiny_run, tmp_pa
     marker.write_text(json.dumps({**made, "created": "2026-12-20T09:00:00"}))
     assert "It aligned with the walk of older runs: a stalled round" in run_section(run)
     assert "older walk" in alignment_studies_table([run]).splitlines()[-1]
+
+
+def test_one_recipe_over_tasks_gets_its_own_table(tiny_run, tmp_path):
+    """A profile's datasets of more than one task and action space are set side by side,
+    with how many meet issue 17's bar and the worst of them; a profile of one task is not;
+    for a dataset aligned twice the last folder given counts."""
+    runs = []
+    for name, task, space, left, kept in [
+        ("a", "reach", "continuous", 0.02, 0.9),
+        ("b", "push", "discrete", 0.12, 0.6),
+        ("c", "push", "discrete", 0.04, 0.88),  # the same dataset again
+    ]:
+        run = tmp_path / name
+        shutil.copytree(tiny_run, run, ignore=shutil.ignore_patterns("*.h5", "*.pt", "*.npz"))
+        info = json.loads((run / "pipeline.json").read_text())
+        info["task"] = task
+        info["profile"]["collect"]["action_space"] = space
+        (run / "pipeline.json").write_text(json.dumps(info))
+        report = json.loads((run / "align" / "report.json").read_text())
+        report["metrics"]["overall"].update(extraneous_share_after=left, task_kept=kept)
+        (run / "align" / "report.json").write_text(json.dumps(report))
+        runs.append(run)
+    assert recipe_tables(runs[:1]) == ""
+    table = recipe_tables(runs[:2])
+    assert "1 of 2 datasets meet the bar" in table and "the worst leaves 12.0 %" in table
+    assert "beyond issue 17's floor" in table
+    table = recipe_tables(runs)
+    assert "2 of 2 datasets meet the bar" in table and "`c`" in table and "`b`" not in table
+    assert "within issue 17's floor" in table

@@ -262,3 +262,54 @@ def alignment_studies_table(folders: list[Path]) -> str:
         ]
         lines.append("| " + " | ".join(row) + " |")
     return "\n".join(lines)
+
+
+# issue 17's bar for one recipe over the 12 datasets (3 tasks x 2 action spaces x 2 seeds)
+BAR_LEFT, BAR_KEPT = 0.05, 0.85
+FLOOR_LEFT, FLOOR_KEPT = 0.08, 0.75
+
+
+def recipe_tables(folders: list[Path]) -> str:
+    """Per profile that aligned datasets of more than one task and action space, one table
+    of its datasets (the last folder given for each task, action space and seed): the label
+    metrics, the label-free estimates beside them, and how many meet issue 17's bar; ""
+    when no profile did."""
+    groups: dict[str, dict[tuple, Path]] = {}
+    for f in folders:
+        info, profile = run_info(f)
+        if demos_robot(results_of(f), align_report(f)) != "sim":
+            continue
+        key = (info["task"], profile.collect.action_space, int(info.get("seed", 0)))
+        groups.setdefault(profile.name, {})[key] = Path(f)
+    out = []
+    for name, runs in groups.items():
+        if len({k[:2] for k in runs}) < 2:
+            continue
+        rows, good, worst_left, worst_kept = [], 0, 0.0, 1.0
+        for (task, space, seed), f in sorted(runs.items()):
+            report = align_report(f)
+            m, q = report["metrics"]["overall"], (report.get("quality") or {}).get("overall")
+            left, kept = m["extraneous_share_after"], m["task_kept"]
+            meets = left <= BAR_LEFT and kept >= BAR_KEPT
+            good += meets
+            worst_left, worst_kept = max(worst_left, left), min(worst_kept, kept)
+            draw = " (older draw)" if older_draw(run_info(f)[0]) else ""
+            rows.append(
+                f"| {task} | {space} | {seed} | `{f.name}`{draw} | {100 * left:.1f} % "
+                f"| {100 * kept:.1f} % | {'yes' if meets else 'no'} | "
+                + " | ".join(_estimates(q)[:2])
+                + " |"
+            )
+        floor = worst_left <= FLOOR_LEFT and worst_kept >= FLOOR_KEPT
+        out.append(
+            f"### Profile `{name}`\n\n"
+            f"{good} of {len(runs)} datasets meet the bar (at most {100 * BAR_LEFT:.0f} % "
+            f"extraneous left, at least {100 * BAR_KEPT:.0f} % of the task kept); the worst "
+            f"leaves {100 * worst_left:.1f} % and the worst keeps {100 * worst_kept:.1f} % "
+            f"({'within' if floor else 'beyond'} issue 17's floor of "
+            f"{100 * FLOOR_LEFT:.0f} % / {100 * FLOOR_KEPT:.0f} %).\n\n"
+            "| task | actions | seed | run | extraneous after | task kept | meets the bar "
+            "| est. extraneous after | est. task kept |\n"
+            "|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n"
+        )
+    return "\n".join(out)

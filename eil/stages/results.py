@@ -29,6 +29,7 @@ from eil.stages.alignment_results import (
     encoder_recipe,
     is_aligned_run,
     older_walk,
+    recipe_tables,
     run_info,
 )
 from eil.stages.differences import differences, encoder_differences
@@ -306,6 +307,18 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
             f"{OLDER_DRAW}.\n\n"
             f"{alignment_studies_table(aligned)}\n"
         )
+        recipes = recipe_tables(aligned)
+        if recipes:
+            sections.append(
+                "## One recipe over tasks and action spaces\n\n"
+                "Each profile that aligned the datasets of more than one task and action "
+                "space, its datasets side by side (from the table above; for a task, action "
+                "space and seed aligned more than once, the last folder given): issue 17 asks "
+                "one recipe to meet the bar on 11 of the 12 datasets (Reach, Push, Stir × "
+                "continuous, discrete × seeds 0 and 1). The estimates are those a user "
+                'without labels has ("clean": against the held-out perfect demos).\n\n'
+                f"{recipes}\n"
+            )
     if tables:
         sections.append(tables_section(tables))
     if evals:
