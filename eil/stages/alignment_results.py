@@ -5,6 +5,8 @@ the label-free figures a user without labels has beside the label metrics."""
 
 from __future__ import annotations
 
+import json
+from collections import Counter
 from pathlib import Path
 
 from eil.align.choose import label_free_score
@@ -267,22 +269,29 @@ def alignment_studies_table(folders: list[Path]) -> str:
 # issue 17's bar for one recipe over the 12 datasets (3 tasks x 2 action spaces x 2 seeds)
 BAR_LEFT, BAR_KEPT = 0.05, 0.85
 FLOOR_LEFT, FLOOR_KEPT = 0.08, 0.75
+# the sections of a resolved profile that make its alignment recipe: runs of one profile
+# name whose recipe changed between them are not one recipe
+RECIPE = ("embed", "embed_candidates", "temporal", "align", "align_candidates")
 
 
 def recipe_tables(folders: list[Path]) -> str:
-    """Per profile that aligned datasets of more than one task and action space, one table
-    of its datasets (the last folder given for each task, action space and seed): the label
-    metrics, the label-free estimates beside them, and how many meet issue 17's bar; ""
-    when no profile did."""
-    groups: dict[str, dict[tuple, Path]] = {}
+    """Per profile (per set of its recipe's settings, ``RECIPE``) that aligned datasets of
+    more than one task and action space, one table of its datasets (the last folder given
+    for each task, action space and seed): the label metrics, the label-free estimates
+    beside them, and how many meet issue 17's bar; "" when no profile did."""
+    groups: dict[tuple[str, str], dict[tuple, Path]] = {}
     for f in folders:
         info, profile = run_info(f)
         if demos_robot(results_of(f), align_report(f)) != "sim":
             continue
         key = (info["task"], profile.collect.action_space, int(info.get("seed", 0)))
-        groups.setdefault(profile.name, {})[key] = Path(f)
+        recipe = json.dumps([profile.model_dump(mode="json")[s] for s in RECIPE], sort_keys=True)
+        groups.setdefault((profile.name, recipe), {})[key] = Path(f)
+    variants = Counter(name for name, _ in groups)
+    seen: Counter = Counter()
     out = []
-    for name, runs in groups.items():
+    for (name, _), runs in groups.items():
+        seen[name] += 1
         if len({k[:2] for k in runs}) < 2:
             continue
         rows, good, worst_left, worst_kept = [], 0, 0.0, 1.0
@@ -301,8 +310,9 @@ def recipe_tables(folders: list[Path]) -> str:
                 + " |"
             )
         floor = worst_left <= FLOOR_LEFT and worst_kept >= FLOOR_KEPT
+        variant = f" (its settings {seen[name]} of {variants[name]})" if variants[name] > 1 else ""
         out.append(
-            f"### Profile `{name}`\n\n"
+            f"### Profile `{name}`{variant}\n\n"
             f"{good} of {len(runs)} datasets meet the bar (at most {100 * BAR_LEFT:.0f} % "
             f"extraneous left, at least {100 * BAR_KEPT:.0f} % of the task kept); the worst "
             f"leaves {100 * worst_left:.1f} % and the worst keeps {100 * worst_kept:.1f} % "
