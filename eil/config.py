@@ -192,6 +192,20 @@ def dotted(settings: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+UNRECORDED = "unrecorded"  # a setting one of two configurations does not hold
+
+
+def dotted_changes(before: dict[str, Any], now: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
+    """The settings of two nested configurations that differ, by dotted key (``dotted``):
+    (before, now), ``UNRECORDED`` where one of them lacks the key."""
+    before, now = dotted(before), dotted(now)
+    return {
+        key: (before.get(key, UNRECORDED), now.get(key, UNRECORDED))
+        for key in sorted(set(before) | set(now))
+        if before.get(key, UNRECORDED) != now.get(key, UNRECORDED)
+    }
+
+
 def validate(model: type[BaseModel], data: dict[str, Any], source: str) -> BaseModel:
     """``model(**data)`` with errors that name ``source`` and the offending key."""
     try:

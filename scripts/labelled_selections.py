@@ -21,15 +21,17 @@ from pathlib import Path
 import numpy as np
 
 from eil.align.files import load_selection, save_selection
+from eil.align.metrics import selection_metrics
 from eil.data.dataset import Dataset
 
 
 def shares(keep: list[np.ndarray], extraneous: list[np.ndarray]) -> str:
     """The extraneous share left and the task frames kept, as the label metrics count them."""
-    k, e = np.concatenate(keep), np.concatenate(extraneous)
-    left = (k & e).sum() / max(int(k.sum()), 1)
-    kept = (k & ~e).sum() / max(int((~e).sum()), 1)
-    return f"{100 * left:.1f} % extraneous left, {100 * kept:.1f} % of the task kept"
+    m = selection_metrics(keep, extraneous)["overall"]
+    return (
+        f"{100 * m['extraneous_share_after']:.1f} % extraneous left, "
+        f"{100 * m['task_kept']:.1f} % of the task kept"
+    )
 
 
 def main() -> None:

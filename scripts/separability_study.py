@@ -45,12 +45,10 @@ PIXEL_STRIDE = 4  # raw pixels: every 4th row and column
 
 def recurrence(demos: list[np.ndarray]) -> np.ndarray:
     """Per frame of every demo, in order: the median over the other demos of the distance to
-    their nearest frame."""
-    out = []
-    for i, x in enumerate(demos):
-        nearest = [cdist(x, y).min(1) for j, y in enumerate(demos) if j != i]
-        out.append(np.median(np.stack(nearest, 1), 1))
-    return np.concatenate(out)
+    their nearest frame (``clean_distance`` against all the others)."""
+    return np.concatenate(
+        [clean_distance([x], demos[:i] + demos[i + 1 :])[0] for i, x in enumerate(demos)]
+    )
 
 
 def auc(extraneous: np.ndarray, score: np.ndarray) -> float:

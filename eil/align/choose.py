@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from eil import EilError
-from eil.align.quality import Quality, QualityConfig, selection_quality
+from eil.align.quality import Quality, QualityConfig, frame_marks, selection_quality
 from eil.align.uva import Alignment, UVAConfig, uva_alignment
 from eil.config import validate
 
@@ -97,11 +97,10 @@ def choose(
         raise EilError(f"clean demos embedded by {len(clean)} encoders, demos by {len(encodings)}")
     out = []
     for e, embeddings in enumerate(encodings):
+        marks = frame_marks(embeddings, quality, None if clean is None else clean[e])
         for o in options:
             alignment = uva_alignment(embeddings, o)
-            q = selection_quality(
-                embeddings, alignment.keep, o, quality, None if clean is None else clean[e]
-            )
+            q = selection_quality(embeddings, alignment.keep, o, quality, marks=marks)
             summary = q.summary(alignment.keep)
             score = label_free_score(summary["overall"])
             out.append(Candidate(e, o, alignment, q, summary, score))

@@ -191,20 +191,43 @@ def subset_stability(
     return np.array([np.mean(s) if s else 1.0 for s in scores])
 
 
+@dataclass
+class FrameMarks:
+    """What the quality knows of each frame whatever the selection: its support and (with
+    clean demos) whether it lies beyond their threshold; computed once per encoder's
+    embeddings and shared by every selection judged in them."""
+
+    supported: list[np.ndarray]
+    beyond: list[np.ndarray] | None
+
+
+def frame_marks(
+    embeddings: list[np.ndarray],
+    config: QualityConfig | None = None,
+    clean: list[np.ndarray] | None = None,
+) -> FrameMarks:
+    """Support of every frame, and with ``clean`` (the clean demos' embeddings, by the same
+    encoder) which frames lie beyond the clean demos' threshold."""
+    config = config or QualityConfig()
+    beyond = None if clean is None else beyond_clean(embeddings, clean, config.clean_quantile)
+    return FrameMarks(frame_support(embeddings, config), beyond)
+
+
 def selection_quality(
     embeddings: list[np.ndarray],
     keep: list[np.ndarray],
     uva: UVAConfig | None = None,
     config: QualityConfig | None = None,
     clean: list[np.ndarray] | None = None,
+    marks: FrameMarks | None = None,
 ) -> Quality:
-    """Support of every frame, with ``uva`` (the options ``keep`` came from) the stability
-    of each demo's selection, and with ``clean`` (the clean demos' embeddings, by the same
-    encoder) which frames lie beyond the clean demos' threshold."""
+    """The frames' marks (``frame_marks``, or ``marks`` already made from the same
+    embeddings and ``clean``), and with ``uva`` (the options ``keep`` came from) the
+    stability of each demo's selection."""
     config = config or QualityConfig()
+    marks = marks or frame_marks(embeddings, config, clean)
     stability = None if uva is None else subset_stability(embeddings, keep, uva, config)
-    beyond = None if clean is None else beyond_clean(embeddings, clean, config.clean_quantile)
-    return Quality(frame_support(embeddings, config), stability, beyond, config.clean_quantile)
+    return Quality(marks.supported, stability, marks.beyond, config.clean_quantile)
 
 
 def quality_line(q: dict) -> str:

@@ -62,12 +62,11 @@ def reference_embedding(reference: Path, episode: int, encoder: Path | None) -> 
     return demos[episode]
 
 
-def _clean(clean: Path | list[Path] | None, paths: list, encoder: Path | None):
+def _clean(files: list[Path], paths: list, encoder: Path | None):
     """The clean demos' embeddings, one list per encoding (None: no clean demos): a .npz
     per embeddings file, in their order, or one .h5 embedded with ``encoder``."""
-    if clean is None:
+    if not files:
         return None
-    files = [Path(c) for c in (clean if isinstance(clean, list | tuple) else [clean])]
     if len(files) == 1 and files[0].suffix != ".npz":
         if encoder is None or len(paths) > 1:
             raise EilError(
@@ -124,6 +123,16 @@ def _embeddings_files(method: str, embeddings, reference) -> list[Path | None]:
     return list(embeddings)
 
 
+def _by_uva(encodings, uva, candidates, labels, clean) -> tuple:
+    """UVA's alignment of ``encodings`` (``_uva``), with the warning of a small demo set:
+    (options, alignment, quality, chosen encoder, candidates' records, warnings)."""
+    warnings = [w for w in [few_demos_warning(len(encodings[0]))] if w]
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    best, tried = _uva(encodings, uva or UVAConfig(), candidates, labels, clean)
+    return best.options, best.alignment, best.quality, best.encoder, tried, warnings
+
+
 def align(
     data: Path,
     out: Path,
@@ -138,37 +147,31 @@ def align(
     candidates: list[UVAConfig] | None = None,
     clean: Path | list[Path] | None = None,
 ) -> dict:
-    """Align ``data`` and write selection.npz, report.json, alignment.png into ``out``;
-    ``uva``: UVA's options (default ones if None), or ``candidates``: sets of them to choose
-    between without labels; ``embeddings``: one file, or several encoders' embeddings of
-    ``data`` to choose between the same way (UVA only); ``clean``: demos known to hold no
-    extraneous stretch, whose estimates the label-free quality adds and the choice then
-    goes by (``eil/align/quality.py``)."""
+    """Align ``data`` into ``out`` (selection.npz, report.json, alignment.png); ``uva``:
+    UVA's options, or ``candidates`` to choose between without labels; ``embeddings``: one
+    file, or several encoders' to choose between (UVA); ``clean``: demos with no extraneous
+    stretch, whose estimates the quality adds and the choice goes by (quality.py)."""
     data, paths = Path(data), _embeddings_files(method, embeddings, reference)
     several = isinstance(embeddings, list | tuple)
     encodings = [_embed(data, p, encoder, reference) for p in paths]
-    clean_encodings = _clean(clean, paths, encoder)
+    given = [] if clean is None else clean if isinstance(clean, list | tuple) else [clean]
+    clean_files = [Path(c) for c in given]
+    clean_encodings = _clean(clean_files, paths, encoder)
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
         robot = ds.attrs.get("robot", "sim")  # where the demos were collected
     labels = labels if all(lab is not None for lab in labels) else None
-    tried, warnings = [], []
-    chosen = 0
     if method == "uva":
-        warnings = [w for w in [few_demos_warning(len(encodings[0]))] if w]
-        for w in warnings:
-            print(f"warning: {w}", file=sys.stderr)
-        best, tried = _uva(encodings, uva or UVAConfig(), candidates, labels, clean_encodings)
-        uva, alignment, quality, chosen = best.options, best.alignment, best.quality, best.encoder
+        uva, alignment, quality, chosen, tried, warnings = _by_uva(
+            encodings, uva, candidates, labels, clean_encodings
+        )
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
         alignment = (nn_alignment if method == "nn" else dtw_alignment)(encodings[0], ref)
         quality = selection_quality(
             encodings[0], alignment.keep, clean=clean_encodings and clean_encodings[0]
         )
-    clean_files = (
-        [] if clean is None else list(clean if isinstance(clean, list | tuple) else [clean])
-    )
+        chosen, tried, warnings = 0, [], []
     report = {
         "method": method,
         "options": uva.model_dump() if method == "uva" else {},

@@ -280,6 +280,7 @@ def recipe_tables(folders: list[Path]) -> str:
     for each task, action space and seed): the label metrics, the label-free estimates
     beside them, and how many meet issue 17's bar; "" when no profile did."""
     groups: dict[tuple[str, str], dict[tuple, Path]] = {}
+    infos: dict[Path, dict] = {}
     for f in folders:
         info, profile = run_info(f)
         if demos_robot(results_of(f), align_report(f)) != "sim":
@@ -287,6 +288,7 @@ def recipe_tables(folders: list[Path]) -> str:
         key = (info["task"], profile.collect.action_space, int(info.get("seed", 0)))
         recipe = json.dumps([profile.model_dump(mode="json")[s] for s in RECIPE], sort_keys=True)
         groups.setdefault((profile.name, recipe), {})[key] = Path(f)
+        infos[Path(f)] = info
     variants = Counter(name for name, _ in groups)
     seen: Counter = Counter()
     out = []
@@ -302,7 +304,7 @@ def recipe_tables(folders: list[Path]) -> str:
             meets = left <= BAR_LEFT and kept >= BAR_KEPT
             good += meets
             worst_left, worst_kept = max(worst_left, left), min(worst_kept, kept)
-            draw = " (older draw)" if older_draw(run_info(f)[0]) else ""
+            draw = " (older draw)" if older_draw(infos[f]) else ""
             rows.append(
                 f"| {task} | {space} | {seed} | `{f.name}`{draw} | {100 * left:.1f} % "
                 f"| {100 * kept:.1f} % | {'yes' if meets else 'no'} | "

@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from eil import EilError
-from eil.config import dotted, load_task_config
+from eil.config import dotted_changes, load_task_config
 from eil.runs import read_json
 from eil.stages.profile import Profile, stored_profile
 
@@ -62,17 +62,6 @@ def changed_keys(section: str, before, now) -> list[str]:
     ]
 
 
-def task_changes(before: dict, now: dict) -> list[str]:
-    """``key before -> now`` for each dotted key of two task configs that differs (a key an
-    older run did not record: ``unrecorded``)."""
-    before, now = dotted(before), dotted(now)
-    return [
-        f"{key} {before.get(key, 'unrecorded')} -> {now.get(key, 'unrecorded')}"
-        for key in sorted(set(before) | set(now))
-        if before.get(key) != now.get(key)
-    ]
-
-
 def _listed(paths: list[str], most: int = 4) -> str:
     more = f" and {len(paths) - most} more" if len(paths) > most else ""
     return ", ".join(paths[:most]) + more
@@ -108,9 +97,11 @@ def check_same_run(
             f"not {data or 'its own collection'} (pipeline.json); use --force or another --out"
         )
     if data is None and "task_config" in previous:
-        scene = task_changes(
-            previous["task_config"], load_task_config(task).model_dump(mode="json")
-        )
+        now = load_task_config(task).model_dump(mode="json")
+        scene = [
+            f"{k} {then} -> {today}"
+            for k, (then, today) in dotted_changes(previous["task_config"], now).items()
+        ]
         made = made_outputs(out, "collect")
         if scene and made:
             raise EilError(

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from eil import EilError
-from eil.config import dotted, load_task_config
+from eil.config import UNRECORDED, dotted_changes, load_task_config
 from eil.files import atomic_output
 from eil.runs import read_json, read_marker, require_complete
 from eil.stages.alignment_results import (
@@ -204,12 +204,11 @@ def _scene(info: dict, task: str) -> str:
         older = UNRECORDED_SCENE.get(task)
         return f" Its scene was that of older runs: {older}." if older else ""
     # by dotted key, so that a difference names the one setting that differs
-    today = dotted(load_task_config(task).model_dump(mode="json"))
-    recorded = dotted(recorded)
+    today = load_task_config(task).model_dump(mode="json")
     changed = [
-        f"{k} {recorded.get(k, 'unrecorded')} (today {v})"
-        for k, v in today.items()
-        if recorded.get(k) != v
+        f"{k} {then} (today {now})"
+        for k, (then, now) in dotted_changes(recorded, today).items()
+        if now != UNRECORDED  # a setting retired since is not today's scene
     ]
     return f" Its scene differs from today's: {', '.join(changed)}." if changed else ""
 
@@ -282,6 +281,39 @@ def tables_section(folders: list[Path]) -> str:
     )
 
 
+def _alignment_sections(aligned: list[Path]) -> list[str]:
+    """The table of every alignment and, where a profile aligned more than one task and
+    action space, its one-recipe tables (none for a single aligned run)."""
+    if len(aligned) < 2:
+        return []
+    out = [
+        "## Every alignment\n\n"
+        "Each run's dataset of demos with extraneous segments, aligned as its profile "
+        "aligns (a run stopped with `--until align` included), scored by its labels "
+        "beside the label-free figures a user without labels has and what eil chooses "
+        "by (eil/align/choose.py: the score, plus the agreement with the encoders' "
+        "consensus where there were several); where it chose between candidates, the last "
+        "column is the one the labels rate best (task kept less extraneous left), which "
+        "only scores the choice. Issue 17's bar: at most 5 % extraneous frames left, at "
+        f'least 85 % of the task kept. "older walk": {OLDER_WALK}. "older draw": '
+        f"{OLDER_DRAW}.\n\n"
+        f"{alignment_studies_table(aligned)}\n"
+    ]
+    recipes = recipe_tables(aligned)
+    if recipes:
+        out.append(
+            "## One recipe over tasks and action spaces\n\n"
+            "Each profile that aligned the datasets of more than one task and action "
+            "space, its datasets side by side (from the table above; for a task, action "
+            "space and seed aligned more than once, the last folder given): issue 17 asks "
+            "one recipe to meet the bar on 11 of the 12 datasets (Reach, Push, Stir × "
+            "continuous, discrete × seeds 0 and 1). The estimates are those a user "
+            'without labels has ("clean": against the held-out perfect demos).\n\n'
+            f"{recipes}\n"
+        )
+    return out
+
+
 def results_page(folders: list[Path], command: str, page_dir: Path | None = None) -> str:
     """The whole page: a header saying how it was made, one section per run, then one
     table of the evaluation folders among ``folders`` (studies of single policies)."""
@@ -293,32 +325,7 @@ def results_page(folders: list[Path], command: str, page_dir: Path | None = None
     deployed = [f for f in folders if is_deploy_folder(f)]
     evals = [f for f in folders if f not in runs + aligned + tables + deployed]
     sections = [run_section(f, page_dir) for f in runs]
-    if len(aligned) > 1:
-        sections.append(
-            "## Every alignment\n\n"
-            "Each run's dataset of demos with extraneous segments, aligned as its profile "
-            "aligns (a run stopped with `--until align` included), scored by its labels "
-            "beside the label-free figures a user without labels has and what eil chooses "
-            "by (eil/align/choose.py: the score, plus the agreement with the encoders' "
-            "consensus where there were several); where it chose between candidates, the last "
-            "column is the one the labels rate best (task kept less extraneous left), which "
-            "only scores the choice. Issue 17's bar: at most 5 % extraneous frames left, at "
-            f'least 85 % of the task kept. "older walk": {OLDER_WALK}. "older draw": '
-            f"{OLDER_DRAW}.\n\n"
-            f"{alignment_studies_table(aligned)}\n"
-        )
-        recipes = recipe_tables(aligned)
-        if recipes:
-            sections.append(
-                "## One recipe over tasks and action spaces\n\n"
-                "Each profile that aligned the datasets of more than one task and action "
-                "space, its datasets side by side (from the table above; for a task, action "
-                "space and seed aligned more than once, the last folder given): issue 17 asks "
-                "one recipe to meet the bar on 11 of the 12 datasets (Reach, Push, Stir × "
-                "continuous, discrete × seeds 0 and 1). The estimates are those a user "
-                'without labels has ("clean": against the held-out perfect demos).\n\n'
-                f"{recipes}\n"
-            )
+    sections += _alignment_sections(aligned)
     if tables:
         sections.append(tables_section(tables))
     if evals:
