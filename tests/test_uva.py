@@ -9,7 +9,7 @@ from uva_naive import uva_loop
 from eil import EilError
 from eil.align import UVAConfig, uva, uva_alignment
 from eil.align.metrics import selection_metrics
-from eil.align.uva import FEW_DEMOS, few_demos_warning, uva_join
+from eil.align.uva import FEW_DEMOS, few_demos_warning, otsu_split, short_jump_split, uva_join
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -57,6 +57,42 @@ def test_tie_rule_keeps_a_flat_stretch_of_the_task(seed):
     recall, kept = recall_and_task_kept(uva(embs, lookahead=20, tie_ratio=0.5), labels)
     assert kept_nearest < 0.85, kept_nearest
     assert recall >= 0.9 and kept >= 0.95, (recall, kept)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_short_jumps_keep_what_a_slow_noisy_walk_skips(seed):
+    """Demos paced from 0.4 to 1.6 times the mean, in noise the gap rule's "on the way"
+    does not see through: slow demos skip task frames every round and only 51-59 % of the
+    task is kept; the frames of the short jumps (against each demo's pace) are task frames,
+    the excursions' jumps are long."""
+    embs, labels = synthetic_demos(
+        20, length=40, where="random", length_jitter=0.6, noise=0.05, seed=seed
+    )
+    before = selection_metrics(uva(embs, lookahead=20), labels)["overall"]
+    after = selection_metrics(uva(embs, lookahead=20, keep_short_jumps=True), labels)["overall"]
+    assert before["task_kept"] < 0.65, before
+    assert after["task_kept"] >= 0.95 and after["extraneous_share_after"] <= 0.03, after
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_short_jumps_are_none_when_no_walk_skips_a_task_frame(seed):
+    """Near-exact embeddings: the only skips are the excursions, and a split among them alone
+    would call the shorter excursions short (15-18 % extraneous kept); with the walks' plain
+    steps beside them no skip falls with the steps, so nothing is filled."""
+    embs, labels = synthetic_demos(20, length=40, where="random", length_jitter=0.3, seed=seed)
+    alignment = uva_alignment(embs, UVAConfig(lookahead=20))
+    skips = [np.diff(f)[np.diff(f) > 1] / np.diff(f).mean() for f in alignment.frames]
+    assert otsu_split(np.log(np.concatenate(skips))) is not None
+    assert short_jump_split(alignment.frames) is None
+    filled = uva(embs, lookahead=20, keep_short_jumps=True)
+    assert all((a == b).all() for a, b in zip(filled, alignment.keep, strict=True))
+
+
+def test_otsu_split_parts_two_groups_and_refuses_one_value():
+    x = np.array([1.0, 1.1, 0.9, 1.0, 5.0, 5.2, 4.9])
+    assert otsu_split(x) == 1.1
+    assert otsu_split(np.ones(5)) is None
+    assert short_jump_split([np.arange(10), np.arange(12)]) is None  # no walk skips
 
 
 @pytest.mark.parametrize("where", ["start", "end"])

@@ -20,6 +20,19 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
   selected frames' embeddings [0.5; 0: never]. All demos advance one round at a time, so a
   demo slower than the others skips frames each round; those are task frames and lie on the
   way, while an extraneous stretch leaves it and is dropped.
+- ``keep_short_jumps``: the frames a walk skips in a *short* jump are kept too [False].
+  A demo slower than the reference skips a few task frames every round, a walk over an
+  excursion skips many at once, and the two differ most against the demo's own pace (the
+  frames its walk advanced per move, on average). Every jump that skips a frame, over all
+  demos, is divided by its demo's pace, and Otsu's split of the log ratios (the one
+  threshold that leaves the least spread within the two groups: nothing to set) parts the
+  short jumps from the long ones; but only when some skip is as short as the walks' plain
+  one-frame steps are (a second split, with one step per walk among the skips): where no
+  walk skips a task frame, the skips are all excursions, and a split among them alone
+  would keep the shorter excursions. Unlike the gap rule it does not ask the skipped frames to
+  lie on the way in embedding space, where an encoder's flat, noisy stretches (the middle
+  of a Push demo) scatter them; a split is taken even without excursions, and then only
+  fills the shorter of the task's own jumps.
 - ``stop_ratio``: a demo's walk ends (its remaining frames are dropped) when its best next
   frame is farther from the reference than ``stop_ratio`` x the distance scale [3.0; None:
   every walk runs to the demo's last frame]. This is what ends a walk at an extraneous tail
@@ -130,6 +143,7 @@ class UVAConfig(Strict):
     reference: UVAReference = "mean"
     lookahead: int | None = Field(None, ge=1)  # frames; None: to the end of the demo
     gap_ratio: float = Field(0.5, ge=0)  # 0: never keep a skipped frame
+    keep_short_jumps: bool = False
     stop_ratio: float | None = Field(3.0, gt=0)  # None: every walk runs to the last frame
     tie_ratio: float | None = Field(None, gt=0)  # None: the nearest frame, ties or not
     normalize: UVANormalize = "none"
@@ -279,6 +293,9 @@ def _result(w: _Walk, embeddings: list[np.ndarray], config: UVAConfig, floor: fl
     distances = np.concatenate(w.accepted) if w.accepted else np.zeros(0)
     scale = max(float(np.median(distances)) if len(distances) else 0.0, floor)
     keep, steps, frames, dists = [], [], [], []
+    split = None
+    if config.keep_short_jumps:
+        split = short_jump_split([np.array([f for _, f, _ in path]) for path in w.paths])
     for i, path in enumerate(w.paths):
         p = np.array(path)
         f = p[:, 1].astype(np.int64)
@@ -286,6 +303,8 @@ def _result(w: _Walk, embeddings: list[np.ndarray], config: UVAConfig, floor: fl
         mask[f] = True
         if config.gap_ratio > 0:
             _keep_on_the_way(embeddings[i], f, config.gap_ratio * scale, mask)
+        if split is not None:
+            _keep_short_jumps(f, split, mask)
         keep.append(mask)
         steps.append(p[:, 0].astype(np.int64))
         frames.append(f)
@@ -397,6 +416,61 @@ def _keep_on_the_way(e: np.ndarray, selected: np.ndarray, tol: float, mask: np.n
         s = np.clip(x @ seg / max(float(seg @ seg), 1e-12), 0.0, 1.0)
         off = np.linalg.norm(x - s[:, None] * seg, axis=1)
         mask[a + 1 : b] |= off <= tol
+
+
+def _jump_ratios(frames: np.ndarray) -> tuple[float, np.ndarray]:
+    """One walk's plain step (one frame) and its jumps that skip a frame, each over the walk's
+    mean advance per move."""
+    d = np.diff(frames)
+    if len(d) == 0:
+        return np.nan, np.zeros(0)
+    return 1.0 / d.mean(), d[d > 1] / d.mean()
+
+
+def short_jump_split(frames: list[np.ndarray]) -> float | None:
+    """The longest jump, relative to its demo's pace, that counts as short (None: no walk
+    skips a task frame at its pace, or too few jumps to split). Two Otsu splits of log
+    ratios: with each walk's plain step among the skips, whether any skip falls with the
+    steps (without them, a walk that skips no task frame would have its excursions split in
+    two); then among the skips alone, where the short ones end."""
+    steps, skips = zip(*map(_jump_ratios, frames), strict=True)
+    steps = np.array(steps)[np.isfinite(steps)]
+    skips = np.concatenate(skips)
+    if len(skips) == 0:
+        return None
+    with_steps = otsu_split(np.log(np.concatenate([steps, skips])))
+    if with_steps is None or not (np.log(skips) <= with_steps).any():
+        return None
+    split = otsu_split(np.log(skips))
+    return None if split is None else float(np.exp(split))
+
+
+def otsu_split(x: np.ndarray) -> float | None:
+    """Otsu's threshold of 1-D values, exactly (no histogram): the largest value of the lower
+    group of the two-way split with the largest between-group variance (None: all equal)."""
+    x = np.sort(np.asarray(x, dtype=np.float64))
+    last_low = np.flatnonzero(np.diff(x) > 0)  # splits after these indices
+    if len(last_low) == 0:
+        return None
+    n_low = last_low + 1.0
+    n_high = len(x) - n_low
+    total = np.cumsum(x)
+    mean_low = total[last_low] / n_low
+    mean_high = (total[-1] - total[last_low]) / n_high
+    between = n_low * n_high * (mean_low - mean_high) ** 2
+    return float(x[last_low[between.argmax()]])
+
+
+def _keep_short_jumps(frames: np.ndarray, split: float, mask: np.ndarray) -> None:
+    """Mark the frames skipped by each of one walk's jumps no longer than ``split`` times its
+    mean advance per move (in place)."""
+    d = np.diff(frames)
+    if len(d) == 0:
+        return
+    pace = d.mean()
+    for a, b in zip(frames[:-1], frames[1:], strict=True):
+        if 1 < b - a <= split * pace * (1 + 1e-9):  # the split came through log and exp
+            mask[a + 1 : b] = True
 
 
 def uva(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:

@@ -35,6 +35,9 @@ def align(
     stop_ratio: float = typer.Option(3.0, help="UVA: end a walk this far off (<=0: never)"),
     gap_ratio: float = typer.Option(0.5, help="UVA: keep skipped frames this near the way"),
     tie_ratio: float = typer.Option(None, help="UVA: take the first frame this near the best"),
+    keep_short_jumps: bool = typer.Option(
+        False, "--keep-short-jumps", help="UVA: keep what a walk skips in a short jump"
+    ),
     normalize: UVANormalize = typer.Option("none", help="UVA: demo: each demo's own range"),
     max_voters: int = typer.Option(64, help="UVA: demos proposing each round (<=0: all)"),
     force: bool = typer.Option(False, "--force"),
@@ -52,6 +55,7 @@ def align(
         stop_ratio=None if stop_ratio <= 0 else stop_ratio,  # NaN stays, and is refused
         gap_ratio=gap_ratio,
         tie_ratio=tie_ratio,
+        keep_short_jumps=keep_short_jumps,
         normalize=normalize,
         max_voters=max_voters if max_voters > 0 else None,
     )
