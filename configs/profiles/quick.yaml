@@ -14,6 +14,10 @@ embed:
   backbone: conv
   inputs: image-action
   steps: 1500
+  # eil's default batches (8 videos x 32 frames) cost three times the time: with three
+  # encoder candidates, more than the 30 minutes a whole run has here
+  batch_videos: 4
+  frames: 20
 # the encoder recipes eil chooses between, for every task and action space alike, without
 # labels (eil/align/choose.py: the score that chooses the UVA options below, plus agreement
 # with the encoders' consensus): each is trained, UVA runs with each set of options on each

@@ -46,8 +46,12 @@ class EmbedTrainConfig(Strict):
     backbone_weights: Path | None = None
     embed_dim: int = Field(32, ge=2)
     steps: int = Field(1500, ge=1)
-    batch_videos: int = Field(4, ge=2)
-    frames: int = Field(20, ge=4)
+    # TCC's soft nearest neighbours over more videos and more frames of each: with 8 x 32
+    # instead of 4 x 20, pure TCC on Push reaches held-out tau 0.51 and 0.57 (seeds 0, 1)
+    # instead of 0.46, where more steps of 4 x 20 do not (it plateaus from step 500), for
+    # about 2.9 times the time (docs/results.md)
+    batch_videos: int = Field(8, ge=2)
+    frames: int = Field(32, ge=4)
     lr: float = Field(1e-3, gt=0)
     temperature: float = Field(0.1, gt=0)
     # training frames cropped and recoloured (eil.nets.augment), one draw per video so its

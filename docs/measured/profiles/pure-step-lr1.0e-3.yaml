@@ -11,6 +11,9 @@ collect:
   action_space: continuous
   workers: 2
 embed:
+  # TCC's batches as eil's defaults had them when these runs were made (now 8 x 32)
+  batch_videos: 4
+  frames: 20
   backbone: conv
   inputs: image-action
   steps: 1500
