@@ -3,7 +3,8 @@
 # without labels) with TCC's batches as the paper's profile has them in number of videos (8,
 # not 4) and 32 frames a video, not 20: held-out tau on Push 0.46 -> 0.51 (seed 0) and
 # 0.57 (seed 1), for 11.5 minutes of training on this CPU instead of 4. The file the
-# docs/measured/pure-tcc-b8f32-* runs were made with
+# docs/measured/pure-tcc-b8f32-* runs were made with (the pure-tcc-b8f32-no-jumps-* ones
+# with its first eight align_candidates only: the batches alone)
 # The light conv backbone stands in for ResNet-18 (the paper profile uses ResNet-18).
 name: pure-state-tie-b8f32
 collect:
