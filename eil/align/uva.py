@@ -29,10 +29,10 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
   short jumps from the long ones; but only when some skip is as short as the walks' plain
   one-frame steps are (a second split, with one step per walk among the skips): where no
   walk skips a task frame, the skips are all excursions, and a split among them alone
-  would keep the shorter excursions. Unlike the gap rule it does not ask the skipped frames to
-  lie on the way in embedding space, where an encoder's flat, noisy stretches (the middle
-  of a Push demo) scatter them; a split is taken even without excursions, and then only
-  fills the shorter of the task's own jumps.
+  would keep the shorter excursions. Unlike the gap rule it does not ask the skipped
+  frames to lie on the way in embedding space, where an encoder's flat, noisy stretches
+  (the middle of a Push demo) scatter them; a split is taken even without excursions, and
+  then only fills the shorter of the task's own jumps.
 - ``stop_ratio``: a demo's walk ends (its remaining frames are dropped) when its best next
   frame is farther from the reference than ``stop_ratio`` x the distance scale [3.0; None:
   every walk runs to the demo's last frame]. This is what ends a walk at an extraneous tail
