@@ -11,7 +11,7 @@ from eil.stages.alignment_results import encoder_recipe
 from eil.stages.evaluate import EvalConfig
 from eil.stages.paper import INPUTS
 from eil.stages.profile import Profile
-from eil.stages.tables import _same_eval, paper_count, row_labels
+from eil.stages.tables import _same_eval, paper_count, row_labels, uva_lowest
 
 
 def test_paper_count_counts_every_reference_frames_match():
@@ -65,6 +65,19 @@ def test_runs_of_one_task_are_told_apart_by_their_folder():
         {"task": "reach", "run": "/c/reach-pure"},
     ]
     assert row_labels(runs) == ["stir (`stir-pure`)", "stir (`stir-quick`)", "reach"]
+
+
+def test_table6_says_where_uva_keeps_less_extraneous_than_dtw_and_nn():
+    reach = {"uva": (2, 100), "dtw": (20, 100), "nn": (7, 100)}
+    stir = {"uva": (3, 1930), "dtw": (149, 2000), "nn": (0, 2000)}
+    runs = [
+        {"task": "reach", "run": "/a/r", "table6": reach},
+        {"task": "stir", "run": "/b/s", "table6": stir},
+    ]
+    assert uva_lowest(runs) == (
+        "UVA's extraneous share is below DTW's and NN's on reach; "
+        "not below on stir (UVA 0.2 %, NN 0.0 %)."
+    )
 
 
 def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):

@@ -325,5 +325,32 @@ def tables_markdown(results: list[dict]) -> str:
                 rows.append(["task frames kept"] + [_task_kept(r[name], k) for k in keys])
             for row in rows:
                 lines.append(f"| {run} | " + " | ".join(row) + " |")
+        if number == 6:
+            lines += ["", uva_lowest(results)]
         parts.append("\n".join(lines))
     return "\n\n".join(parts) + "\n"
+
+
+def uva_lowest(results: list[dict]) -> str:
+    """Where UVA's extraneous share of Table 6 is below both DTW's and NN's, as in the
+    paper, and where it is not, with the shares that make it so."""
+
+    def share(pair):
+        return pair[0] / pair[1] if pair[1] else float("nan")
+
+    below, not_below = [], []
+    for r, run in zip(results, row_labels(results), strict=True):
+        t = r["table6"]
+        uva = share(t["uva"])
+        over = [m for m in ("dtw", "nn") if not uva < share(t[m])]
+        if not over:
+            below.append(run)
+            continue
+        what = ", ".join(f"{m.upper()} {100 * share(t[m]):.1f} %" for m in over)
+        not_below.append(f"{run} (UVA {100 * uva:.1f} %, {what})")
+    said = (
+        [f"UVA's extraneous share is below DTW's and NN's on {', '.join(below)}"] if below else []
+    )
+    if not_below:
+        said.append(f"not below on {'; '.join(not_below)}")
+    return "; ".join(said) + "."
