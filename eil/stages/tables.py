@@ -342,15 +342,13 @@ def uva_lowest(results: list[dict]) -> str:
     for r, run in zip(results, row_labels(results), strict=True):
         t = r["table6"]
         uva = share(t["uva"])
-        over = [m for m in ("dtw", "nn") if not uva < share(t[m])]
+        over = [m for m in METHODS[1:] if not uva < share(t[m])]
         if not over:
             below.append(run)
             continue
         what = ", ".join(f"{m.upper()} {100 * share(t[m]):.1f} %" for m in over)
         not_below.append(f"{run} (UVA {100 * uva:.1f} %, {what})")
-    said = (
-        [f"UVA's extraneous share is below DTW's and NN's on {', '.join(below)}"] if below else []
-    )
+    said = [f"below DTW's and NN's on {', '.join(below)}"] if below else []
     if not_below:
         said.append(f"not below on {'; '.join(not_below)}")
-    return "; ".join(said) + "."
+    return "UVA's extraneous share is " + "; ".join(said) + "."
