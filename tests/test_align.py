@@ -117,6 +117,7 @@ def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path, eil_cli):
     assert overall["recall"] >= 0.8 and overall["task_kept"] >= 0.9, overall
     assert len(report["quality"]["per_demo"]) == 4
     assert report["robot"] == "sim"  # where the demos came from: the paper's table to set beside
+    assert report["short_jump_split"] is None  # keep_short_jumps is off by default
     assert report["quality"]["overall"]["supported_kept"] >= 0.8, report["quality"]
     r = eil_cli("info", dataset, "--selection", tmp_path / "run" / "selection.npz")
     assert r.returncode == 0 and "task frames kept" in r.stdout and "label-free:" in r.stdout

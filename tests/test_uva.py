@@ -8,8 +8,9 @@ from uva_naive import uva_loop
 
 from eil import EilError
 from eil.align import UVAConfig, uva, uva_alignment
+from eil.align.fill import otsu_split, short_jump_split
 from eil.align.metrics import selection_metrics
-from eil.align.uva import FEW_DEMOS, few_demos_warning, otsu_split, short_jump_split, uva_join
+from eil.align.uva import FEW_DEMOS, few_demos_warning, uva_join
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -69,8 +70,10 @@ def test_short_jumps_keep_what_a_slow_noisy_walk_skips(seed):
         20, length=40, where="random", length_jitter=0.6, noise=0.05, seed=seed
     )
     before = selection_metrics(uva(embs, lookahead=20), labels)["overall"]
-    after = selection_metrics(uva(embs, lookahead=20, keep_short_jumps=True), labels)["overall"]
+    filled = uva_alignment(embs, UVAConfig(lookahead=20, keep_short_jumps=True))
+    after = selection_metrics(filled.keep, labels)["overall"]
     assert before["task_kept"] < 0.65, before
+    assert filled.jump_split is not None and filled.jump_split > 1, filled.jump_split
     assert after["task_kept"] >= 0.95 and after["extraneous_share_after"] <= 0.03, after
 
 
@@ -84,8 +87,9 @@ def test_short_jumps_are_none_when_no_walk_skips_a_task_frame(seed):
     skips = [np.diff(f)[np.diff(f) > 1] / np.diff(f).mean() for f in alignment.frames]
     assert otsu_split(np.log(np.concatenate(skips))) is not None
     assert short_jump_split(alignment.frames) is None
-    filled = uva(embs, lookahead=20, keep_short_jumps=True)
-    assert all((a == b).all() for a, b in zip(filled, alignment.keep, strict=True))
+    filled = uva_alignment(embs, UVAConfig(lookahead=20, keep_short_jumps=True))
+    assert filled.jump_split is None
+    assert all((a == b).all() for a, b in zip(filled.keep, alignment.keep, strict=True))
 
 
 def test_otsu_split_parts_two_groups_and_refuses_one_value():

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from eil.align.uva import UVAConfig, _keep_on_the_way, normalize_demo, step_scale
+from eil.align.fill import keep_on_the_way
+from eil.align.uva import UVAConfig, normalize_demo, step_scale
 
 
 def _nearest(frames: np.ndarray, x: np.ndarray, start: int = 0, stop: int | None = None):
@@ -112,6 +113,6 @@ def uva_loop(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:
         mask = np.zeros(len(e[j]), bool)
         mask[selected[j]] = True
         if gap_ratio > 0:
-            _keep_on_the_way(e[j], np.array(selected[j]), gap_ratio * scale, mask)
+            keep_on_the_way(e[j], np.array(selected[j]), gap_ratio * scale, mask)
         keep.append(mask)
     return keep

@@ -84,6 +84,7 @@ import numpy as np
 from pydantic import ConfigDict, Field
 
 from eil import EilError
+from eil.align.fill import keep_on_the_way, keep_short_jumps, short_jump_split
 from eil.choices import UVANormalize, UVAReference
 from eil.config import Strict, validate
 
@@ -98,6 +99,9 @@ class Alignment:
     steps: list[np.ndarray]  # (P_i,) int
     frames: list[np.ndarray]  # (P_i,) int
     distances: list[np.ndarray]  # (P_i,) float
+    # keep_short_jumps' split (jumps up to this many times their demo's pace are short);
+    # None where the rule is off or found no split
+    jump_split: float | None = None
 
 
 def check_embeddings(embeddings: list[np.ndarray], what: str = "embeddings") -> list[np.ndarray]:
@@ -302,14 +306,14 @@ def _result(w: _Walk, embeddings: list[np.ndarray], config: UVAConfig, floor: fl
         mask = np.zeros(w.lengths[i], bool)
         mask[f] = True
         if config.gap_ratio > 0:
-            _keep_on_the_way(embeddings[i], f, config.gap_ratio * scale, mask)
+            keep_on_the_way(embeddings[i], f, config.gap_ratio * scale, mask)
         if split is not None:
-            _keep_short_jumps(f, split, mask)
+            keep_short_jumps(f, split, mask)
         keep.append(mask)
         steps.append(p[:, 0].astype(np.int64))
         frames.append(f)
         dists.append(p[:, 2])
-    return Alignment(keep, steps, frames, dists)
+    return Alignment(keep, steps, frames, dists, split)
 
 
 def uva_alignment(embeddings: list[np.ndarray], config: UVAConfig | None = None) -> Alignment:
@@ -403,74 +407,6 @@ def step_scale(embeddings: list[np.ndarray]) -> float:
     """Median distance between consecutive frames: the floor of the stop rule's scale."""
     steps = [np.linalg.norm(np.diff(e, axis=0), axis=1) for e in embeddings if len(e) > 1]
     return float(np.median(np.concatenate(steps))) if steps else 0.0
-
-
-def _keep_on_the_way(e: np.ndarray, selected: np.ndarray, tol: float, mask: np.ndarray) -> None:
-    """Mark the frames between consecutive selections a -> b that lie within ``tol`` of the
-    segment from e[a] to e[b] (in place)."""
-    for a, b in zip(selected[:-1], selected[1:], strict=True):
-        if b - a < 2:
-            continue
-        seg = e[b] - e[a]
-        x = e[a + 1 : b] - e[a]
-        s = np.clip(x @ seg / max(float(seg @ seg), 1e-12), 0.0, 1.0)
-        off = np.linalg.norm(x - s[:, None] * seg, axis=1)
-        mask[a + 1 : b] |= off <= tol
-
-
-def _jump_ratios(frames: np.ndarray) -> tuple[float, np.ndarray]:
-    """One walk's plain step (one frame) and its jumps that skip a frame, each over the walk's
-    mean advance per move."""
-    d = np.diff(frames)
-    if len(d) == 0:
-        return np.nan, np.zeros(0)
-    return 1.0 / d.mean(), d[d > 1] / d.mean()
-
-
-def short_jump_split(frames: list[np.ndarray]) -> float | None:
-    """The longest jump, relative to its demo's pace, that counts as short (None: no walk
-    skips a task frame at its pace, or too few jumps to split). Two Otsu splits of log
-    ratios: with each walk's plain step among the skips, whether any skip falls with the
-    steps (without them, a walk that skips no task frame would have its excursions split in
-    two); then among the skips alone, where the short ones end."""
-    steps, skips = zip(*map(_jump_ratios, frames), strict=True)
-    steps = np.array(steps)[np.isfinite(steps)]
-    skips = np.concatenate(skips)
-    if len(skips) == 0:
-        return None
-    with_steps = otsu_split(np.log(np.concatenate([steps, skips])))
-    if with_steps is None or not (np.log(skips) <= with_steps).any():
-        return None
-    split = otsu_split(np.log(skips))
-    return None if split is None else float(np.exp(split))
-
-
-def otsu_split(x: np.ndarray) -> float | None:
-    """Otsu's threshold of 1-D values, exactly (no histogram): the largest value of the lower
-    group of the two-way split with the largest between-group variance (None: all equal)."""
-    x = np.sort(np.asarray(x, dtype=np.float64))
-    last_low = np.flatnonzero(np.diff(x) > 0)  # splits after these indices
-    if len(last_low) == 0:
-        return None
-    n_low = last_low + 1.0
-    n_high = len(x) - n_low
-    total = np.cumsum(x)
-    mean_low = total[last_low] / n_low
-    mean_high = (total[-1] - total[last_low]) / n_high
-    between = n_low * n_high * (mean_low - mean_high) ** 2
-    return float(x[last_low[between.argmax()]])
-
-
-def _keep_short_jumps(frames: np.ndarray, split: float, mask: np.ndarray) -> None:
-    """Mark the frames skipped by each of one walk's jumps no longer than ``split`` times its
-    mean advance per move (in place)."""
-    d = np.diff(frames)
-    if len(d) == 0:
-        return
-    pace = d.mean()
-    for a, b in zip(frames[:-1], frames[1:], strict=True):
-        if 1 < b - a <= split * pace * (1 + 1e-9):  # the split came through log and exp
-            mask[a + 1 : b] = True
 
 
 def uva(embeddings: list[np.ndarray], **options) -> list[np.ndarray]:

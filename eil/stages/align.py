@@ -175,6 +175,8 @@ def align(
     report = {
         "method": method,
         "options": uva.model_dump() if method == "uva" else {},
+        # keep_short_jumps' split: the jumps up to this many times their demo's pace kept
+        **({"short_jump_split": alignment.jump_split} if method == "uva" else {}),
         "data": str(data),
         "robot": robot,
         "embeddings": str(paths[chosen]) if paths[chosen] else None,

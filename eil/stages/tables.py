@@ -213,11 +213,16 @@ def _same_policy(folder: Path, cfg: BCTrainConfig) -> bool:
     return len(mine) == len(other) and all(map(np.array_equal, mine, other))
 
 
+def _share(pair) -> float:
+    """The extraneous share of an (extraneous, total) count (nan where nothing is kept)."""
+    return pair[0] / pair[1] if pair[1] else float("nan")
+
+
 def _cells(ours: dict, paper: dict | None, keys) -> list[list[str]]:
     """The rows extraneous / total / extraneous % over ``keys``, ours with the paper's."""
 
     def share(pair):
-        return f"{100 * pair[0] / pair[1]:.1f} %" if pair[1] else "-"
+        return f"{100 * _share(pair):.1f} %" if pair[1] else "-"
 
     rows = []
     for label, fmt in (("extraneous", lambda p: str(p[0])), ("total", lambda p: str(p[1]))):
@@ -334,19 +339,15 @@ def tables_markdown(results: list[dict]) -> str:
 def uva_lowest(results: list[dict]) -> str:
     """Where UVA's extraneous share of Table 6 is below both DTW's and NN's, as in the
     paper, and where it is not, with the shares that make it so."""
-
-    def share(pair):
-        return pair[0] / pair[1] if pair[1] else float("nan")
-
     below, not_below = [], []
     for r, run in zip(results, row_labels(results), strict=True):
         t = r["table6"]
-        uva = share(t["uva"])
-        over = [m for m in METHODS[1:] if not uva < share(t[m])]
+        uva = _share(t["uva"])
+        over = [m for m in METHODS[1:] if not uva < _share(t[m])]
         if not over:
             below.append(run)
             continue
-        what = ", ".join(f"{m.upper()} {100 * share(t[m]):.1f} %" for m in over)
+        what = ", ".join(f"{m.upper()} {100 * _share(t[m]):.1f} %" for m in over)
         not_below.append(f"{run} (UVA {100 * uva:.1f} %, {what})")
     said = [f"below DTW's and NN's on {', '.join(below)}"] if below else []
     if not_below:
