@@ -1,6 +1,5 @@
-# quick: the whole pipeline on this 2-core CPU machine in 25-40 minutes (seed 0: Stir 25,
-# Push 27, Reach 40; its three encoder candidates take 13-17 minutes of it, each of the three
-# policies 3-7).
+# quick: the whole pipeline on this 2-core CPU machine in about 30 minutes a task; its one
+# encoder takes 11-12 minutes of it, each of the three policies 4-5.
 # The light conv backbone stands in for ResNet-18 (the paper profile uses ResNet-18).
 name: quick
 collect:
@@ -10,50 +9,17 @@ collect:
   image_size: 84
   action_space: continuous
   workers: 2
+# the paper's pure action-conditioned TCC (no auxiliary, no temporal head) with the gripper
+# state as an input (the paper's psi_I,A,S), in eil's default batches (8 videos x 32
+# frames), the action's length kept and lr 1e-3 (eil's defaults): the one recipe for every
+# task and action space (issues 17 and 18; measured in docs/results.md, "One recipe over
+# tasks and action spaces"). The per-task encoders this profile offered before (auxiliary
+# targets, a GRU head) each cost an encoder's training and were each picked by the label
+# metrics of one dataset
 embed:
   backbone: conv
-  inputs: image-action
+  inputs: image-action-state
   steps: 1500
-  # eil's default batches (8 videos x 32 frames) cost three times the time: with three
-  # encoder candidates, more than the 30 minutes a whole run has here
-  batch_videos: 4
-  frames: 20
-# the encoder recipes eil chooses between, for every task and action space alike, without
-# labels (eil/align/choose.py: the score that chooses the UVA options below, plus agreement
-# with the encoders' consensus): each is trained, UVA runs with each set of options on each
-# one's embeddings, and the best pair is kept. The first is the paper's pure action-conditioned TCC (psi_I,A; the action's length
-# kept and lr 1e-3, eil's defaults). The others are the per-task recipes this profile had
-# (each picked by the label metrics of one seed-0 dataset: here only candidates that any
-# task may take), as they were measured, with psi_A's unit actions and lr 3e-4. Stir's
-# (TCC + the hindsight displacement) is not offered: pure TCC scored above it on Stir
-# seed 0 by the same label-free score (0.936 / 0.780), and each candidate costs an
-# encoder's training (about 8 minutes here)
-embed_candidates:
-  - {}
-  # the gripper state as an input, and the hindsight displacement from where each frame's
-  # action leads, read from the embedding's own first three dimensions (Reach's)
-  - embed:
-      inputs: image-action-state
-      aux: hindsight-next
-      aux_weight: 100.0
-      aux_readout: embedding
-      action_norm: unit
-      lr: 3.0e-4
-  # the gripper state as an input, the fraction of its way still to go read from the
-  # embedding itself, and a causal GRU (eil/embed/temporal.py) over each demo's frame
-  # embeddings and gripper state fitted to the contact target (eil/embed/targets.py; from
-  # recorded proprioception, no labels): what tells an excursion's way back from the first
-  # approach to the cube is the demo's past, which no single frame shows (Push's)
-  - embed:
-      inputs: image-action-state
-      aux: remaining
-      aux_weight: 10.0
-      aux_readout: embedding
-      action_norm: unit
-      lr: 3.0e-4
-    temporal:
-      target: contact
-      inputs: embedding-state
 align:
   # a bounded look-ahead, as long as the longest extraneous stretch of Reach and Stir (20
   # and 19 frames) and under a third of a demo: unbounded, a walk can jump far ahead on a
@@ -61,14 +27,26 @@ align:
   lookahead: 20
 # the same sets of UVA options for every task, each over `align` above; eil keeps the one
 # with the best label-free score (eil/align/choose.py), so no task's section picks its own.
-# They are the per-task settings the quick profile had (picked by the label metrics of the
-# seed-0 datasets): Reach's per-demo normalisation, Push's unbounded walks without a stop
-# rule (its temporal head matches near-exactly), and the stop rule alone lifted
+# Per-demo normalisation, walks without a stop rule or without a look-ahead bound, a
+# near-tie rule, and each of those with the frames a slow demo's walk skips kept
+# (keep_short_jumps): a UVA run costs a second, an option set a few
 align_candidates:
   - {}
   - {normalize: demo}
   - {stop_ratio: null}
   - {lookahead: null, stop_ratio: null}
+  - {tie_ratio: 0.5}
+  - {normalize: demo, tie_ratio: 0.5}
+  - {stop_ratio: null, tie_ratio: 0.5}
+  - {lookahead: null, stop_ratio: null, tie_ratio: 0.5}
+  - {keep_short_jumps: true}
+  - {normalize: demo, keep_short_jumps: true}
+  - {stop_ratio: null, keep_short_jumps: true}
+  - {lookahead: null, stop_ratio: null, keep_short_jumps: true}
+  - {tie_ratio: 0.5, keep_short_jumps: true}
+  - {normalize: demo, tie_ratio: 0.5, keep_short_jumps: true}
+  - {stop_ratio: null, tie_ratio: 0.5, keep_short_jumps: true}
+  - {lookahead: null, stop_ratio: null, tie_ratio: 0.5, keep_short_jumps: true}
 policy:
   backbone: conv
   # the same number of updates for BC, EIL and the Oracle (about 80 epochs of the Oracle's
