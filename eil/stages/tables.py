@@ -16,7 +16,8 @@ one), only the inputs changed, in ``RUN/tables/<inputs>/``; that encoder serves 
 inputs. The reference is the first of the run's perfect
 demos, embedded by the same encoder. UVA runs as the run's alignment does: with the
 profile's options, or the candidate among its ``align_candidates`` that scores best
-without labels (``eil/align/choose.py``).
+without labels (``eil/align/choose.py``), with the run's held-out perfect demos, embedded by
+the same encoder, as the clean demos of the score's estimates where the run has them.
 
 Counting as the paper counts: UVA's total is the frames it keeps; NN and DTW match one demo
 frame per reference frame in every demo, and a frame matched twice counts twice (the paper's
@@ -101,7 +102,9 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
     profile = profile.with_encoder(chosen_encoder(run))
     task = info["task"]
     settings = RunSettings(task, profile, run, "auto", info.get("collection_seeds", {}), (), 1)
-    data, perfect = run / "data" / "extraneous.h5", run / "data" / "perfect.h5"
+    data, perfect, heldout = (
+        run / "data" / f"{n}.h5" for n in ("extraneous", "perfect", "heldout")
+    )
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
     if any(lab is None for lab in labels):
@@ -113,9 +116,9 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
         encoder = _encoder(settings, inputs, say)
         say(f"[tables {inputs}] aligning ...")
         embeddings = encode(encoder, data)
-        best, tried = choose(
-            [embeddings], candidate_options(profile.align, profile.align_candidates)
-        )
+        clean = [encode(encoder, heldout)] if heldout.is_file() else None
+        options = candidate_options(profile.align, profile.align_candidates)
+        best, tried = choose([embeddings], options, clean=clean)
         alignment = tried[best].alignment
         table5[inputs] = paper_count(alignment, labels, "uva")
         if inputs == "image-action":
