@@ -78,6 +78,11 @@ def test_table6_says_where_uva_keeps_less_extraneous_than_dtw_and_nn():
         "UVA's extraneous share is below DTW's and NN's on reach; "
         "not below on stir (UVA 0.2 %, NN 0.0 %)."
     )
+    # where measured, what each kept of the task beside it
+    runs[1]["table6_task_kept"] = {"uva": 0.96, "dtw": 0.7, "nn": 0.5}
+    assert uva_lowest(runs).endswith(
+        "not below on stir (UVA 0.2 %, NN 0.0 %; task frames kept: UVA 96.0 %, NN 50.0 %)."
+    )
 
 
 def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
@@ -99,6 +104,9 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
         reference_length = len(ds[0])
     # NN and DTW: one match per reference frame in each of the 4 demos
     assert counts["table6"]["nn"][1] == counts["table6"]["dtw"][1] == 4 * reference_length
+    # and the share of the task each method keeps, each frame once: UVA's as Table 5's
+    kept6 = counts["table6_task_kept"]
+    assert set(kept6) == {"uva", "dtw", "nn"} and all(0 <= v <= 1 for v in kept6.values())
     md = (tmp_path / "tables" / "tables.md").read_text()
     assert "### Table 5" in md and "### Table 6" in md and "| reach | extraneous % |" in md
     assert "(28.4 %)" in md and "(6.8 %)" in md and "(11.6 %)" in md  # the paper's, beside
@@ -106,6 +114,10 @@ def test_tables_of_a_tiny_run(tiny_run, tmp_path, eil_cli):
     ext, total = counts["table5"][own]
     kept = 100 * (total - ext) / (overall["frames"] - overall["extraneous"])
     assert "| reach | task frames kept | 100.0 % | " in md and f" {kept:.1f} % " in md, md
+    ext6, total6 = counts["table6"]["uva"]
+    uva6 = 100 * (total6 - ext6) / (overall["frames"] - overall["extraneous"])
+    assert abs(100 * kept6["uva"] - uva6) < 1e-9, (kept6, uva6)
+    assert md.count("| reach | task frames kept | 100.0 % |") == 2, md  # Tables 5 and 6
     r = eil_cli("results", tmp_path / "tables")  # the results page renders them
     assert r.returncode == 0 and "## Tables 5 and 6" in r.stdout and "(6.8 %)" in r.stdout
     assert "Where these encoders and UVA differ from the paper's" in r.stdout

@@ -74,6 +74,14 @@ def paper_count(alignment: Alignment, labels: list[np.ndarray], method: str) -> 
     return int(sum(k.sum() for k in kept)), int(sum(len(k) for k in kept))
 
 
+def task_kept(alignment: Alignment, labels: list[np.ndarray]) -> float:
+    """The share of the demos' task frames a selection keeps, each frame once (NN and DTW:
+    the frames matched at least once)."""
+    task = sum(int((~lab).sum()) for lab in labels)
+    kept = sum(int((k & ~lab).sum()) for k, lab in zip(alignment.keep, labels, strict=True))
+    return kept / task if task else float("nan")
+
+
 def _encoder(run: RunSettings, inputs: str, say: Callable[[str], None]) -> Path:
     """The final encoder (temporal head, where the profile has one) for ``inputs``: the
     run's own where it has those inputs, else one trained alike in RUN/tables/INPUTS/."""
@@ -110,7 +118,7 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
     if any(lab is None for lab in labels):
         raise EilError(f"{data}: has no extraneous labels to count the tables by")
     original = (int(sum(lab.sum() for lab in labels)), int(sum(len(lab) for lab in labels)))
-    table5, table6 = {"original": original}, {"original": original}
+    table5, table6, table6_task = {"original": original}, {"original": original}, {}
     selections = {}
     for inputs in INPUTS:
         encoder = _encoder(settings, inputs, say)
@@ -123,9 +131,14 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
         table5[inputs] = paper_count(alignment, labels, "uva")
         if inputs == "image-action":
             reference = encode(encoder, perfect)[0]
-            table6["uva"] = table5[inputs]
-            table6["dtw"] = paper_count(dtw_alignment(embeddings, reference), labels, "dtw")
-            table6["nn"] = paper_count(nn_alignment(embeddings, reference), labels, "nn")
+            by_method = {
+                "uva": alignment,
+                "dtw": dtw_alignment(embeddings, reference),
+                "nn": nn_alignment(embeddings, reference),
+            }
+            for method, a in by_method.items():
+                table6[method] = paper_count(a, labels, method)
+            table6_task = {m: task_kept(a, labels) for m, a in by_method.items()}
         if with_policies:
             selections[inputs] = run / "tables" / inputs / "selection.npz"
             selections[inputs].parent.mkdir(parents=True, exist_ok=True)
@@ -136,6 +149,7 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
         "profile": profile.model_dump(mode="json"),  # with the encoder the run kept
         "table5": table5,
         "table6": table6,
+        "table6_task_kept": table6_task,
     }
     if with_policies:
         out["table3"] = _table3(settings, selections, say)
@@ -241,6 +255,10 @@ def _task_kept(table: dict, key: str) -> str:
     return f"{100 * (total - ext) / (total0 - ext0):.1f} %" if total0 > ext0 else "-"
 
 
+def _percent(share: float) -> str:
+    return f"{100 * share:.1f} %"
+
+
 def _beside(value: str, paper: dict | None, key: str, fmt) -> str:
     return value if paper is None or key not in paper else f"{value} ({fmt(paper[key])})"
 
@@ -331,6 +349,11 @@ def tables_markdown(results: list[dict]) -> str:
             rows = _cells(r[name], paper_of.get(r["task"]), keys)
             if number == 5:  # UVA keeps each frame once: what share of the task it kept
                 rows.append(["task frames kept"] + [_task_kept(r[name], k) for k in keys])
+            elif "table6_task_kept" in r:  # NN and DTW count repeats: their frames once
+                kept = r["table6_task_kept"]
+                rows.append(
+                    ["task frames kept"] + ["100.0 %"] + [_percent(kept[m]) for m in METHODS]
+                )
             for row in rows:
                 lines.append(f"| {run} | " + " | ".join(row) + " |")
         if number == 6:
@@ -341,7 +364,8 @@ def tables_markdown(results: list[dict]) -> str:
 
 def uva_lowest(results: list[dict]) -> str:
     """Where UVA's extraneous share of Table 6 is below both DTW's and NN's, as in the
-    paper, and where it is not, with the shares that make it so."""
+    paper, and where it is not, with the shares that make it so and, where measured, the
+    share of the task each keeps."""
     below, not_below = [], []
     for r, run in zip(results, row_labels(results), strict=True):
         t = r["table6"]
@@ -350,8 +374,12 @@ def uva_lowest(results: list[dict]) -> str:
         if not over:
             below.append(run)
             continue
-        what = ", ".join(f"{m.upper()} {100 * _share(t[m]):.1f} %" for m in over)
-        not_below.append(f"{run} (UVA {100 * uva:.1f} %, {what})")
+        what = ", ".join(f"{m.upper()} {_percent(_share(t[m]))}" for m in over)
+        kept = r.get("table6_task_kept")
+        if kept:
+            of = ", ".join(f"{m.upper()} {_percent(kept[m])}" for m in ("uva", *over))
+            what += f"; task frames kept: {of}"
+        not_below.append(f"{run} (UVA {_percent(uva)}, {what})")
     said = [f"below DTW's and NN's on {', '.join(below)}"] if below else []
     if not_below:
         said.append(f"not below on {'; '.join(not_below)}")
