@@ -13,9 +13,11 @@ collect:
 # state as an input (the paper's psi_I,A,S), in eil's default batches (8 videos x 32
 # frames), the action's length kept and lr 1e-3 (eil's defaults): the one recipe for every
 # task and action space (issues 17 and 18; measured in docs/results.md, "One recipe over
-# tasks and action spaces"). The per-task encoders this profile offered before (auxiliary
-# targets, a GRU head) each cost an encoder's training and were each picked by the label
-# metrics of one dataset
+# tasks and action spaces"). The gripper state because, without labels, it orders held-out
+# perfect demos best: tau 0.84 / 0.51 / 0.99 on Reach / Push / Stir seed 0, psi_I,A 0.48 /
+# 0.26 / 0.99 (docs/profiles.md). The per-task encoders this profile offered before
+# (auxiliary targets, a GRU head) each cost an encoder's training and were each picked by
+# the label metrics of one dataset
 embed:
   backbone: conv
   inputs: image-action-state
