@@ -35,6 +35,7 @@ import numpy as np
 from eil import EilError
 from eil.align.choose import candidate_options, choose
 from eil.align.files import load_selection, save_selection
+from eil.align.metrics import selection_metrics
 from eil.align.reference import dtw_alignment, nn_alignment
 from eil.align.uva import Alignment
 from eil.data.dataset import Dataset
@@ -72,14 +73,6 @@ def paper_count(alignment: Alignment, labels: list[np.ndarray], method: str) -> 
     else:
         kept = [lab[f] for f, lab in zip(alignment.frames, labels, strict=True)]
     return int(sum(k.sum() for k in kept)), int(sum(len(k) for k in kept))
-
-
-def task_kept(alignment: Alignment, labels: list[np.ndarray]) -> float:
-    """The share of the demos' task frames a selection keeps, each frame once (NN and DTW:
-    the frames matched at least once)."""
-    task = sum(int((~lab).sum()) for lab in labels)
-    kept = sum(int((k & ~lab).sum()) for k, lab in zip(alignment.keep, labels, strict=True))
-    return kept / task if task else float("nan")
 
 
 def _encoder(run: RunSettings, inputs: str, say: Callable[[str], None]) -> Path:
@@ -138,7 +131,11 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
             }
             for method, a in by_method.items():
                 table6[method] = paper_count(a, labels, method)
-            table6_task = {m: task_kept(a, labels) for m, a in by_method.items()}
+            # each frame once (NN and DTW: the frames matched at least once)
+            table6_task = {
+                m: selection_metrics(a.keep, labels)["overall"]["task_kept"]
+                for m, a in by_method.items()
+            }
         if with_policies:
             selections[inputs] = run / "tables" / inputs / "selection.npz"
             selections[inputs].parent.mkdir(parents=True, exist_ok=True)
