@@ -32,7 +32,7 @@ align:
 # with the best label-free score (eil/align/choose.py), so no task's section picks its own.
 # Per-demo normalisation, walks without a stop rule or without a look-ahead bound, a
 # near-tie rule, and each of those with the frames a slow demo's walk skips kept
-# (keep_short_jumps): a UVA run costs a second, an option set a few
+# (keep_short_jumps): the 16 UVA runs take under half a minute here
 align_candidates:
   - {}
   - {normalize: demo}
