@@ -133,6 +133,13 @@ def _by_uva(encodings, uva, candidates, labels, clean) -> tuple:
     return best.options, best.alignment, best.quality, best.encoder, tried, warnings
 
 
+def _by_reference(method: str, embeddings, reference, clean) -> tuple:
+    """NN's or DTW's alignment of ``embeddings`` to the reference demo's, and its label-free
+    quality (``clean``: per encoder the clean demos' embeddings, or None)."""
+    alignment = (nn_alignment if method == "nn" else dtw_alignment)(embeddings, reference)
+    return alignment, selection_quality(embeddings, alignment.keep, clean=clean and clean[0])
+
+
 def align(
     data: Path,
     out: Path,
@@ -167,10 +174,7 @@ def align(
         )
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
-        alignment = (nn_alignment if method == "nn" else dtw_alignment)(encodings[0], ref)
-        quality = selection_quality(
-            encodings[0], alignment.keep, clean=clean_encodings and clean_encodings[0]
-        )
+        alignment, quality = _by_reference(method, encodings[0], ref, clean_encodings)
         chosen, tried, warnings = 0, [], []
     report = {
         "method": method,
