@@ -9,7 +9,7 @@ import yaml
 
 from eil.config import CONFIG_DIR, load_task_config
 from eil.stages.alignment_results import alignment_studies_table, recipe_tables
-from eil.stages.results import run_section
+from eil.stages.results import run_section, summary_table
 
 
 @pytest.mark.parametrize(
@@ -332,3 +332,18 @@ def test_one_recipe_over_tasks_gets_its_own_table(tiny_run, tmp_path):
     info["profile"]["align"]["lookahead"] = 7  # another recipe under the same name
     (runs[1] / "pipeline.json").write_text(json.dumps(info))
     assert recipe_tables(runs[:2]) == ""
+
+
+def test_the_results_name_a_run_made_with_an_earlier_shipped_profile(tiny_run, tmp_path):
+    """A run whose recorded profile is no longer the shipped profile of its name is named
+    as made with an earlier one, in its section and in the README's table; today's is not."""
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run, ignore=shutil.ignore_patterns("*.h5", "*.pt", "*.npz"))
+    assert "as it was then" not in run_section(run)
+    assert "| reach (tiny) |" in summary_table([run])
+    info = json.loads((run / "pipeline.json").read_text())
+    info["profile"]["embed"]["steps"] += 1
+    info["profile"]["policy"]["mirror"] = not info["profile"]["policy"]["mirror"]  # not it
+    (run / "pipeline.json").write_text(json.dumps(info))
+    assert "Made with `tiny` as it was then: its embed settings differ" in run_section(run)
+    assert "| reach (earlier tiny) |" in summary_table([run])

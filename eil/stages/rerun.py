@@ -17,7 +17,7 @@ from pathlib import Path
 from eil import EilError
 from eil.config import dotted_changes, load_task_config
 from eil.runs import read_json
-from eil.stages.profile import Profile, stored_profile
+from eil.stages.profile import Profile, load_profile, stored_profile
 
 # the outputs of the TCC and TCN encoders and of their selections, and of what learns from them
 _ENCODED = ("embed*", "embeddings*.npz", "temporal*", "align*")
@@ -60,6 +60,26 @@ def changed_keys(section: str, before, now) -> list[str]:
         for key in sorted(set(before) | set(now))
         if before.get(key) != now.get(key)
     ]
+
+
+def changed_since(profile: Profile, task: str) -> list[str]:
+    """The sections (``SHAPES``) in which a run's resolved ``profile`` differs from the
+    shipped profile of its name as it is today, resolved the same way: a run made with an
+    earlier ``quick`` is then not read as today's. ``policy.mirror`` is left out, as a run
+    turns it off where its demos are not symmetric; none for a profile eil does not ship."""
+    try:
+        now = load_profile(profile.name)
+    except EilError:  # a user's YAML: nothing shipped to compare with
+        return []
+    now = now.with_action_space(profile.collect.action_space).for_task(task)
+    changed = []
+    for section in SHAPES:
+        before, today = _dumped(getattr(profile, section)), _dumped(getattr(now, section))
+        if section == "policy":
+            before, today = ({**p, "mirror": None} for p in (before, today))
+        if before != today:
+            changed.append(section)
+    return changed
 
 
 def _listed(paths: list[str], most: int = 4) -> str:

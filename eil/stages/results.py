@@ -43,6 +43,7 @@ from eil.stages.paper import (
 )
 from eil.stages.policy_results import deployments_table, evaluations_table, is_deploy_folder
 from eil.stages.profile import Profile, stored_profile
+from eil.stages.rerun import changed_since
 from eil.stages.tables import row_labels, tables_markdown
 
 # What older runs' scenes were, where it is not today's: their pipeline.json records no task
@@ -167,6 +168,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
     task = results["task"]
     made = (read_marker(folder) or {}).get("created", "?")
     align = align_report(folder)
+    earlier = _earlier(profile.name, changed_since(profile, task))
     encoders = [
         encoder_recipe(profile.with_encoder(k)) for k in range(len(profile.embed_candidates))
     ]
@@ -186,6 +188,7 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         "actions)\n\n"
         f"Run folder `{folder.name}`, made {made}, {_demos(info, results, profile)}, "
         f"{profile.eval.seeds} × {profile.eval.episodes} evaluation episodes."
+        f"{earlier}"
         f"{_scene(info, task)}{_walk(folder, align)}\n\n"
         f"{method_table(task, results['methods'])}\n\n"
         f"{_alignment(task, results, real)}"
@@ -194,6 +197,17 @@ def run_section(folder: Path, page_dir: Path | None = None) -> str:
         f"{_return_ends(results)}"
         f"{_reward_checks(results)}"
         f"Where this setting differs from the paper's:\n\n{bullets}\n"
+    )
+
+
+def _earlier(name: str, changed: list[str]) -> str:
+    """A sentence for a run made with an earlier version of shipped profile ``name``
+    (``changed``: the sections that differ from today's); empty for today's."""
+    if not changed:
+        return ""
+    return (
+        f" Made with `{name}` as it was then: its {', '.join(changed)} settings differ from "
+        "today's (pipeline.json has them)."
     )
 
 
@@ -361,20 +375,22 @@ def summary_table(folders: list[Path]) -> str:
         raise EilError("eil results --readme: no eil run folder among the folders given")
     common = Path(os.path.commonpath([f.resolve().parent for f in runs]))
     rows = [read_json(f / "results.json") for f in runs]
-    kinds = [run_info(f)[1].collect.action_space for f in runs]
+    profiles = [run_info(f)[1] for f in runs]
     names = in_paper_order(n for r in rows for n in r["methods"])
     lines = [
         "| task (profile) | run | " + " | ".join(names) + " |",
         "|" + "---|" * (len(names) + 2),
     ]
-    for f, r, kind in zip(runs, rows, kinds, strict=True):
+    for f, r, profile in zip(runs, rows, profiles, strict=True):
+        kind = profile.collect.action_space
         cells = []
         for name in names:
             m = r["methods"].get(name)
             paper = PAPER_SUCCESS.get(r["task"], {}).get(name)
             ours = "-" if m is None else f"{100 * m['success_rate']['mean']:.0f}"
             cells.append(ours + ("" if paper is None else f" ({paper[0]})"))
-        label = r["profile"] + ("" if kind == "continuous" else f", {kind}")
+        label = ("earlier " if changed_since(profile, r["task"]) else "") + r["profile"]
+        label += "" if kind == "continuous" else f", {kind}"
         if demos_robot(r) != "sim":  # the arm's demos, their policies in the sim
             label += f", {demos_robot(r)} demos"
         where = f.resolve().relative_to(common).as_posix()
