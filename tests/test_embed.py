@@ -357,10 +357,11 @@ def test_temporal_head_on_state_alone_and_its_errors(data, tmp_path, eil_cli):
     assert "target" in r.stderr and not (tmp_path / "y").exists()
 
 
-def _magnitude_videos(path, demos=12, t=20, size=16, seed=0):
+def _magnitude_videos(path, demos=12, t=20, size=16, seed=0, jitter=0.0):
     """Videos whose frames are all one image and whose actions all point one way (a fixed
     direction per video): only the action's length, shrinking over each video as a
-    proportional expert's does, tells how far along a frame is."""
+    proportional expert's does, tells how far along a frame is; ``jitter``: each length
+    also scaled by exp(jitter x a standard normal draw), a noisy cue frame by frame."""
     rng = np.random.default_rng(seed)
     with h5py.File(path, "w") as f:
         f.attrs.update(
@@ -378,6 +379,8 @@ def _magnitude_videos(path, demos=12, t=20, size=16, seed=0):
             direction = rng.normal(size=3)
             direction /= np.linalg.norm(direction)
             length = np.linspace(1.0, 0.05, t) * rng.uniform(0.8, 1.2)
+            if jitter:
+                length = length * np.exp(jitter * rng.normal(size=t))
             g.create_dataset("actions", data=(length[:, None] * direction).astype(np.float32))
             g.attrs["success"] = True
     return path
@@ -395,3 +398,23 @@ def test_tcc_learns_progress_from_the_action_length_only_with_action_norm_step(t
     # the length kept, after 600 steps tau 0.35 / 0.95 / 0.69 for training seeds 0 / 1 / 2
     # (measured on 2026-12-19's machine, where 300 steps of seed 0 gave only 0.12)
     assert tau["step"] > 0.2 and abs(tau["unit"]) < 0.1, tau
+
+
+def test_tcc_orders_a_noisy_cue_better_in_the_default_8_x_32_batches_than_in_4_x_20(tmp_path):
+    """eil's default TCC batches (8 videos x 32 frames) against the 4 x 20 of before, at the
+    same number of updates: where each frame's cue to progress is noisy, the soft nearest
+    neighbours over more frames of more videos average the noise out."""
+    data = _magnitude_videos(tmp_path / "m.h5", demos=16, t=40, jitter=0.3)
+    default = EmbedTrainConfig(data=data)
+    assert (default.batch_videos, default.frames) == (8, 32)
+    tau = {}
+    for batch in ((4, 20), (8, 32)):
+        for seed in (0, 1, 2):
+            cfg = _cfg(data, inputs="image-action", val_demos=4, seed=seed)
+            more = {"steps": 300, "batch_videos": batch[0], "frames": batch[1]}
+            cfg = cfg.model_copy(update={**more, "eval_every": 300, "checkpoint_every": 300})
+            tau[batch, seed] = train(cfg, tmp_path / f"{batch}-{seed}")["val"]["kendall_tau"]
+    mean = {b: np.mean([tau[b, s] for s in (0, 1, 2)]) for b in ((4, 20), (8, 32))}
+    # held-out tau, training seeds 0 / 1 / 2: 4 x 20 0.13 / 0.21 / 0.25, 8 x 32 0.30 / 0.62 /
+    # 0.45 (2026-12-25's machine); at 200 updates seed 0 still had 4 x 20 ahead (0.37 / 0.34)
+    assert mean[8, 32] > mean[4, 20] + 0.1, tau
