@@ -301,10 +301,10 @@ def test_the_results_say_where_a_run_aligned_with_an_older_walk(tiny_run, tmp_pa
 
 
 def test_one_recipe_over_tasks_gets_its_own_table(tiny_run, tmp_path):
-    """A profile's datasets of more than one task and action space are set side by side,
-    with how many meet issue 17's bar and the worst of them; a profile of one task is not,
-    nor are runs of one profile name whose recipe differs; for a dataset aligned twice the
-    last folder given counts."""
+    """A recipe's datasets of more than one task and action space are set side by side,
+    with how many meet issue 17's bar and the worst of them, whatever the names of the
+    profiles that ran it; a recipe of one task is not, nor are runs of one profile name
+    whose recipe differs; for a dataset aligned twice the last folder given counts."""
     runs = []
     for name, task, space, left, kept in [
         ("a", "reach", "continuous", 0.02, 0.9),
@@ -327,8 +327,12 @@ def test_one_recipe_over_tasks_gets_its_own_table(tiny_run, tmp_path):
     assert "beyond issue 17's floor" in table
     table = recipe_tables(runs)
     assert "2 of 2 datasets meet the bar" in table and "`c`" in table and "`b`" not in table
-    assert "within issue 17's floor" in table
+    assert "within issue 17's floor" in table and "### Profile `tiny`\n" in table
     info = json.loads((runs[1] / "pipeline.json").read_text())
+    info["profile"]["name"] = "mine"  # the same recipe under another name: one table
+    (runs[1] / "pipeline.json").write_text(json.dumps(info))
+    table = recipe_tables(runs[:2])
+    assert "### Profiles `tiny` and `mine` (one recipe)" in table and "of 2 datasets" in table
     info["profile"]["align"]["lookahead"] = 7  # another recipe under the same name
     (runs[1] / "pipeline.json").write_text(json.dumps(info))
     assert recipe_tables(runs[:2]) == ""

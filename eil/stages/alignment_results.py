@@ -274,12 +274,26 @@ FLOOR_LEFT, FLOOR_KEPT = 0.08, 0.75
 RECIPE = ("embed", "embed_candidates", "temporal", "align", "align_candidates")
 
 
+def _recipe_title(names: list[str], seen: Counter, variants: Counter) -> str:
+    """The title of a recipe's table: its profile's name, or the names it ran under (one
+    recipe in profiles of other names); a name whose runs hold other recipes too says which
+    of them this is."""
+
+    def named(n: str) -> str:
+        return f"`{n}`" + (f" (its settings {seen[n]} of {variants[n]})" if variants[n] > 1 else "")
+
+    if len(names) == 1:
+        return f"Profile {named(names[0])}"
+    return f"Profiles {', '.join(named(n) for n in names[:-1])} and {named(names[-1])} (one recipe)"
+
+
 def recipe_tables(folders: list[Path]) -> str:
-    """Per profile (per set of its recipe's settings, ``RECIPE``) that aligned datasets of
-    more than one task and action space, one table of its datasets (the last folder given
-    for each task, action space and seed): the label metrics, the label-free estimates
-    beside them, and how many meet issue 17's bar; "" when no profile did."""
-    groups: dict[tuple[str, str], dict[tuple, Path]] = {}
+    """Per recipe (the settings ``RECIPE`` of a profile, whatever its name) that aligned
+    datasets of more than one task and action space, one table of its datasets (the last
+    folder given for each task, action space and seed): the label metrics, the label-free
+    estimates beside them, and how many meet issue 17's bar; "" when no recipe did."""
+    groups: dict[str, dict[tuple, Path]] = {}
+    names: dict[str, list[str]] = {}
     infos: dict[Path, dict] = {}
     for f in folders:
         info, profile = run_info(f)
@@ -287,13 +301,15 @@ def recipe_tables(folders: list[Path]) -> str:
             continue
         key = (info["task"], profile.collect.action_space, int(info.get("seed", 0)))
         recipe = json.dumps([profile.model_dump(mode="json")[s] for s in RECIPE], sort_keys=True)
-        groups.setdefault((profile.name, recipe), {})[key] = Path(f)
+        groups.setdefault(recipe, {})[key] = Path(f)
+        names.setdefault(recipe, [])
+        names[recipe] += [] if profile.name in names[recipe] else [profile.name]
         infos[Path(f)] = info
-    variants = Counter(name for name, _ in groups)
+    variants = Counter(n for ns in names.values() for n in ns)
     seen: Counter = Counter()
     out = []
-    for (name, _), runs in groups.items():
-        seen[name] += 1
+    for recipe, runs in groups.items():
+        seen.update(names[recipe])
         if len({k[:2] for k in runs}) < 2:
             continue
         rows, good, worst_left, worst_kept = [], 0, 0.0, 1.0
@@ -312,9 +328,8 @@ def recipe_tables(folders: list[Path]) -> str:
                 + " |"
             )
         floor = worst_left <= FLOOR_LEFT and worst_kept >= FLOOR_KEPT
-        variant = f" (its settings {seen[name]} of {variants[name]})" if variants[name] > 1 else ""
         out.append(
-            f"### Profile `{name}`{variant}\n\n"
+            f"### {_recipe_title(names[recipe], seen, variants)}\n\n"
             f"{good} of {len(runs)} datasets meet the bar (at most {100 * BAR_LEFT:.0f} % "
             f"extraneous left, at least {100 * BAR_KEPT:.0f} % of the task kept); the worst "
             f"leaves {100 * worst_left:.1f} % and the worst keeps {100 * worst_kept:.1f} % "
