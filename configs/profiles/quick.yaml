@@ -1,6 +1,6 @@
 # quick: the whole pipeline on this 2-core CPU machine in about 30 minutes a task (seed 0
-# from a clean clone: Push 31.2, Reach 32.1, each partly beside other work); its one encoder
-# takes 11-14 minutes of it, each of the three policies 4-5.
+# from a clean clone: Push 31.2, Reach 32.1, Stir 30.1, each partly beside other work); its
+# one encoder takes 11-14 minutes of it, each of the three policies 4-5.
 # The light conv backbone stands in for ResNet-18 (the paper profile uses ResNet-18).
 name: quick
 collect:
