@@ -62,24 +62,23 @@ def changed_keys(section: str, before, now) -> list[str]:
     ]
 
 
+def changed_sections(before: Profile, now: Profile) -> list[str]:
+    """The sections (``SHAPES``) in which two resolved profiles differ."""
+    return [s for s in SHAPES if getattr(before, s) != getattr(now, s)]
+
+
 def changed_since(profile: Profile, task: str) -> list[str]:
-    """The sections (``SHAPES``) in which a run's resolved ``profile`` differs from the
-    shipped profile of its name as it is today, resolved the same way: a run made with an
-    earlier ``quick`` is then not read as today's. ``policy.mirror`` is left out, as a run
+    """The sections in which a run's resolved ``profile`` differs from the shipped profile
+    of its name as it is today, resolved the same way: a run made with an earlier ``quick``
+    is then not read as today's. ``policy.mirror`` is taken as the run had it, as a run
     turns it off where its demos are not symmetric; none for a profile eil does not ship."""
     try:
         now = load_profile(profile.name)
     except EilError:  # a user's YAML: nothing shipped to compare with
         return []
     now = now.with_action_space(profile.collect.action_space).for_task(task)
-    changed = []
-    for section in SHAPES:
-        before, today = _dumped(getattr(profile, section)), _dumped(getattr(now, section))
-        if section == "policy":
-            before, today = ({**p, "mirror": None} for p in (before, today))
-        if before != today:
-            changed.append(section)
-    return changed
+    policy = now.policy.model_copy(update={"mirror": profile.policy.mirror})
+    return changed_sections(profile, now.model_copy(update={"policy": policy}))
 
 
 def _listed(paths: list[str], most: int = 4) -> str:
@@ -136,7 +135,7 @@ def check_same_run(
             f"{out} holds a {task} run of settings this version cannot read ({e}); "
             "use --force or another --out"
         ) from e
-    changed = [s for s in SHAPES if getattr(before, s) != getattr(profile, s)]
+    changed = changed_sections(before, profile)
     for section in changed:
         made = made_outputs(out, section)
         if made:
