@@ -32,7 +32,11 @@ align:
 # with the best label-free score (eil/align/choose.py), so no task's section picks its own.
 # Per-demo normalisation, walks without a stop rule or without a look-ahead bound, a
 # near-tie rule, and each of those with the frames a slow demo's walk skips kept
-# (keep_short_jumps): the 16 UVA runs take under half a minute here
+# (keep_short_jumps): the 16 UVA runs take under half a minute here. Beside them the demos'
+# returns (eil/align/returns.py: the stretches after which the gripper is back where it
+# was, found from its path, no labels), dropped with every other frame kept, or cut out
+# before the walk: an excursion that goes and comes back along the task's own moves looks
+# like the task to the encoder and to UVA, not to the gripper's path
 align_candidates:
   - {}
   - {normalize: demo}
@@ -50,6 +54,8 @@ align_candidates:
   - {normalize: demo, tie_ratio: 0.5, keep_short_jumps: true}
   - {stop_ratio: null, tie_ratio: 0.5, keep_short_jumps: true}
   - {lookahead: null, stop_ratio: null, tie_ratio: 0.5, keep_short_jumps: true}
+  - {returns: only}
+  - {returns: cut}
 policy:
   backbone: conv
   # the same number of updates for BC, EIL and the Oracle (about 80 epochs of the Oracle's

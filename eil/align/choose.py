@@ -87,10 +87,12 @@ def choose(
     options: list[UVAConfig],
     quality: QualityConfig | None = None,
     clean: Sequence[list[np.ndarray]] | None = None,
+    returns: list[np.ndarray] | None = None,
 ) -> tuple[int, list[Candidate]]:
     """UVA with each set of ``options`` on each of ``encodings`` (per encoder, the demos'
-    embeddings; ``clean``: per encoder, the clean demos' embeddings): (the index of the
-    best-scoring candidate, every candidate, encoder by encoder)."""
+    embeddings; ``clean``: per encoder, the clean demos' embeddings; ``returns``: per demo
+    its frames in returns, for options that use them): (the index of the best-scoring
+    candidate, every candidate, encoder by encoder)."""
     if not options or not encodings:
         raise EilError("no UVA options or no embeddings to choose between")
     if clean is not None and len(clean) != len(encodings):
@@ -99,8 +101,10 @@ def choose(
     for e, embeddings in enumerate(encodings):
         marks = frame_marks(embeddings, quality, None if clean is None else clean[e])
         for o in options:
-            alignment = uva_alignment(embeddings, o)
-            q = selection_quality(embeddings, alignment.keep, o, quality, marks=marks)
+            alignment = uva_alignment(embeddings, o, returns)
+            q = selection_quality(
+                embeddings, alignment.keep, o, quality, marks=marks, returns=returns
+            )
             summary = q.summary(alignment.keep)
             score = label_free_score(summary["overall"])
             out.append(Candidate(e, o, alignment, q, summary, score))

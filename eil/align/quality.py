@@ -172,9 +172,11 @@ def subset_stability(
     keep: list[np.ndarray],
     uva: UVAConfig,
     config: QualityConfig,
+    returns: list[np.ndarray] | None = None,
 ) -> np.ndarray | None:
     """Per demo the mean IoU of its kept frames over UVA reruns on random subsets with
-    ``keep`` (None: no reruns asked for, or too few demos for a subset to vote)."""
+    ``keep`` (None: no reruns asked for, or too few demos for a subset to vote;
+    ``returns``: per demo its frames in returns, for UVA's ``returns`` option)."""
     k = len(embeddings)
     size = int(round(config.fraction * k))
     if config.subsets == 0 or size < 2 or size >= k:
@@ -183,7 +185,8 @@ def subset_stability(
     scores: list[list[float]] = [[] for _ in range(k)]
     for _ in range(config.subsets):
         subset = np.sort(rng.choice(k, size, replace=False))
-        again = uva_alignment([embeddings[i] for i in subset], uva).keep
+        cut = None if returns is None else [returns[i] for i in subset]
+        again = uva_alignment([embeddings[i] for i in subset], uva, cut).keep
         for i, a in zip(subset, again, strict=True):
             union = int((a | keep[i]).sum())
             scores[i].append(int((a & keep[i]).sum()) / union if union else 1.0)
@@ -220,13 +223,14 @@ def selection_quality(
     config: QualityConfig | None = None,
     clean: list[np.ndarray] | None = None,
     marks: FrameMarks | None = None,
+    returns: list[np.ndarray] | None = None,
 ) -> Quality:
     """The frames' marks (``frame_marks``, or ``marks`` already made from the same
-    embeddings and ``clean``), and with ``uva`` (the options ``keep`` came from) the
-    stability of each demo's selection."""
+    embeddings and ``clean``), and with ``uva`` (the options ``keep`` came from; ``returns``
+    for its ``returns`` option) the stability of each demo's selection."""
     config = config or QualityConfig()
     marks = marks or frame_marks(embeddings, config, clean)
-    stability = None if uva is None else subset_stability(embeddings, keep, uva, config)
+    stability = None if uva is None else subset_stability(embeddings, keep, uva, config, returns)
     return Quality(marks.supported, stability, marks.beyond, config.clean_quantile)
 
 

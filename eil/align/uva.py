@@ -58,6 +58,11 @@ Choices the paper leaves open, as the fields of ``UVAConfig`` (defaults in brack
   that its 5th to 95th percentile span 0 to 1 (spans under 1e-3 count as 1e-3) before
   anything else ["none"]. Features that differ in scale or offset between demos (how far
   this demo's goal is, say) then compare as fractions of the demo's own range.
+- ``returns``: what to do with the demos' *returns*, the stretches after which the gripper
+  is back where it was (eil/align/returns.py: extraneous whatever their frames look like)
+  ["off": UVA sees every frame, as the paper's does; "cut": the walk runs over each demo with
+  its returns cut out; "only": the returns are dropped and every other frame kept, no walk].
+  Either needs each demo's returns (``uva_alignment``'s ``returns``).
 - ``max_voters``: at most this many demos (a fixed random subset, ``seed``) propose in each
   round [64; None: all]. Votes then cost O(max_voters x K x T) a round instead of
   O(K^2 x T): with K = 1000 demos, 64 voters still give each demo 64 votes.
@@ -85,7 +90,7 @@ from pydantic import ConfigDict, Field
 
 from eil import EilError
 from eil.align.fill import keep_on_the_way, keep_short_jumps, short_jump_split
-from eil.choices import UVANormalize, UVAReference
+from eil.choices import UVANormalize, UVAReference, UVAReturns
 from eil.config import Strict, validate
 
 
@@ -151,6 +156,7 @@ class UVAConfig(Strict):
     stop_ratio: float | None = Field(3.0, gt=0)  # None: every walk runs to the last frame
     tie_ratio: float | None = Field(None, gt=0)  # None: the nearest frame, ties or not
     normalize: UVANormalize = "none"
+    returns: UVAReturns = "off"
     max_voters: int | None = Field(64, ge=1)  # None: every demo votes
     wait: bool = True
     seed: int = 0  # which demos vote, when not all do
@@ -316,10 +322,17 @@ def _result(w: _Walk, embeddings: list[np.ndarray], config: UVAConfig, floor: fl
     return Alignment(keep, steps, frames, dists, split)
 
 
-def uva_alignment(embeddings: list[np.ndarray], config: UVAConfig | None = None) -> Alignment:
-    """UVA with its matched paths; see the module docstring for the options."""
+def uva_alignment(
+    embeddings: list[np.ndarray],
+    config: UVAConfig | None = None,
+    returns: list[np.ndarray] | None = None,
+) -> Alignment:
+    """UVA with its matched paths; see the module docstring for the options (``returns``:
+    per demo its frames in returns, for the ``returns`` option)."""
     config = config or UVAConfig()
     embeddings = check_embeddings(embeddings)
+    if config.returns != "off":
+        return _around_returns(embeddings, config, returns)
     if len(embeddings) < 2:
         raise EilError(
             "UVA needs at least two demos to vote (got one); use nn or dtw with a reference"
@@ -339,11 +352,48 @@ def uva_alignment(embeddings: list[np.ndarray], config: UVAConfig | None = None)
     return _result(w, embeddings, config, floor)
 
 
+def _around_returns(
+    embeddings: list[np.ndarray], config: UVAConfig, returns: list[np.ndarray] | None
+) -> Alignment:
+    """The ``returns`` option: every frame outside the returns kept ("only"; the path of a
+    demo is then its own kept frames in order), or UVA over the demos with their returns cut
+    out, mapped back to their frames ("cut"). A demo that is all returns is kept ("only")
+    or walked ("cut") whole."""
+    if returns is None or len(returns) != len(embeddings):
+        got = "none" if returns is None else len(returns)
+        raise EilError(
+            f"UVA option returns={config.returns!r} needs each demo's returns "
+            f"(eil.align.returns.dataset_returns): got {got} for {len(embeddings)} demos"
+        )
+    rest = []
+    for i, (e, r) in enumerate(zip(embeddings, returns, strict=True)):
+        r = np.asarray(r, bool)
+        if r.shape != (len(e),):
+            raise EilError(f"returns of demo_{i}: shape {r.shape}, its embeddings {len(e)} frames")
+        rest.append(np.flatnonzero(~r) if (~r).any() else np.arange(len(e)))
+    if config.returns == "only":
+        keep = [np.isin(np.arange(len(e)), i) for e, i in zip(embeddings, rest, strict=True)]
+        steps = [np.arange(len(i)) for i in rest]
+        return Alignment(keep, steps, rest, [np.zeros(len(i)) for i in rest])
+    inner = uva_alignment(
+        [e[i] for e, i in zip(embeddings, rest, strict=True)],
+        config.model_copy(update={"returns": "off"}),
+    )
+    keep = []
+    for e, i, k in zip(embeddings, rest, inner.keep, strict=True):
+        full = np.zeros(len(e), bool)
+        full[i[k]] = True
+        keep.append(full)
+    frames = [i[f] for i, f in zip(rest, inner.frames, strict=True)]
+    return Alignment(keep, inner.steps, frames, inner.distances, inner.jump_split)
+
+
 def uva_join(
     old: list[np.ndarray],
     paths: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
     new: list[np.ndarray],
     config: UVAConfig,
+    returns: list[np.ndarray] | None = None,
 ) -> Alignment:
     """New demos joined to a finished UVA without moving the old demos: the walk is run again
     over old and new together, every old demo's voting frame at each round taken from its
@@ -351,7 +401,16 @@ def uva_join(
     ``Alignment`` holds them) instead of chosen anew, so the old selections stay as they
     were while the new demos propose, vote and walk as in UVA (the old demos voting for
     them as before). Returns the new demos' alignment. Costs one UVA walk over all the
-    embeddings, which the old run already holds: nothing old is embedded again."""
+    embeddings, which the old run already holds: nothing old is embedded again. With the
+    ``returns`` option "only" no walk is needed (``returns``: the new demos'); with "cut"
+    the old paths run over cut demos, which a join does not rebuild: refused."""
+    if config.returns == "only":
+        return _around_returns(check_embeddings(new), config, returns)
+    if config.returns == "cut":
+        raise EilError(
+            "joining demos to an alignment made with returns='cut' is not supported: "
+            "align the old and new demos together"
+        )
     if len(paths) != len(old):
         raise EilError(f"{len(paths)} recorded paths for {len(old)} old demos")
     embeddings = check_embeddings([*old, *new])

@@ -11,16 +11,17 @@ import numpy as np
 
 from eil import EilError
 from eil.align.choose import choose
-from eil.align.files import load_embeddings, save_selection
+from eil.align.files import load_embeddings, read_demo_arrays, save_selection
 from eil.align.metrics import format_table, selection_metrics
 from eil.align.plot import plot_alignment
 from eil.align.quality import quality_line, selection_quality
 from eil.align.reference import dtw_alignment, nn_alignment
+from eil.align.returns import dataset_returns
 from eil.align.uva import UVAConfig, few_demos_warning
 from eil.choices import AlignMethod
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
-from eil.files import atomic_output
+from eil.files import atomic_output, checksum
 from eil.runs import RunDir
 
 METHODS = get_args(AlignMethod)
@@ -82,13 +83,13 @@ def _clean(files: list[Path], paths: list, encoder: Path | None):
     return [load_embeddings(f) for f in files]
 
 
-def _uva(encodings, uva: UVAConfig, candidates: list[UVAConfig] | None, labels, clean) -> tuple:
-    """UVA with ``uva``, or with the best of ``candidates``, on the best of ``encodings``
-    (per encoder, the demos' embeddings), by the label-free score (``eil/align/choose.py``;
-    ``clean``: per encoder the clean demos' embeddings, or None): (the chosen candidate,
-    what each candidate scored; labels, where every demo has them, score each candidate
-    beside it)."""
-    best, tried = choose(encodings, candidates or [uva], clean=clean)
+def _uva(encodings, options: list[UVAConfig], labels, clean, returns) -> tuple:
+    """UVA with the best of ``options`` on the best of ``encodings`` (per encoder, the demos'
+    embeddings), by the label-free score (``eil/align/choose.py``; ``clean``: per encoder
+    the clean demos' embeddings, or None; ``returns``: per demo its frames in returns, or
+    None): (the chosen candidate, what each candidate scored; labels, where every demo has
+    them, score each candidate beside it)."""
+    best, tried = choose(encodings, options, clean=clean, returns=returns)
     records = [
         {
             **({"encoder": c.encoder} if len(encodings) > 1 else {}),
@@ -104,7 +105,7 @@ def _uva(encodings, uva: UVAConfig, candidates: list[UVAConfig] | None, labels, 
         }
         for c in tried
     ]
-    return tried[best], records if candidates or len(encodings) > 1 else []
+    return tried[best], records
 
 
 def _embeddings_files(method: str, embeddings, reference) -> list[Path | None]:
@@ -123,14 +124,38 @@ def _embeddings_files(method: str, embeddings, reference) -> list[Path | None]:
     return list(embeddings)
 
 
-def _by_uva(encodings, uva, candidates, labels, clean) -> tuple:
-    """UVA's alignment of ``encodings`` (``_uva``), with the warning of a small demo set:
-    (options, alignment, quality, chosen encoder, candidates' records, warnings)."""
-    warnings = [w for w in [few_demos_warning(len(encodings[0]))] if w]
+def clean_dataset(files: list[Path]) -> Path | None:
+    """The clean demos' dataset, which sets how loosely a return may close: the .h5 given,
+    or the dataset the first clean embeddings file was made from, where it is still there as
+    it was (its checksum)."""
+    if not files:
+        return None
+    if files[0].suffix != ".npz":
+        return files[0]
+    _, meta = read_demo_arrays(files[0])
+    path = Path(meta.get("dataset_path", ""))
+    if path.is_file() and checksum(path) == meta.get("dataset_sha256"):
+        return path
+    return None
+
+
+def _by_uva(data: Path, encodings, uva, candidates, labels, clean, clean_data) -> tuple:
+    """UVA's alignment of ``encodings`` (``_uva``), with the warning of a small demo set
+    and, where an option asks for them, the demos' returns found in ``data`` (their closure
+    set by the clean demos of ``clean_data``): (options, alignment, quality, chosen encoder,
+    candidates' records, warnings, the returns' report or None)."""
+    options = candidates or [uva or UVAConfig()]
+    returns = None
+    if any(o.returns != "off" for o in options):
+        returns = dataset_returns(data, clean=clean_data)
+    warnings = [few_demos_warning(len(encodings[0])), returns and returns.warning]
+    warnings = [w for w in warnings if w]
     for w in warnings:
         print(f"warning: {w}", file=sys.stderr)
-    best, tried = _uva(encodings, uva or UVAConfig(), candidates, labels, clean)
-    return best.options, best.alignment, best.quality, best.encoder, tried, warnings
+    best, tried = _uva(encodings, options, labels, clean, returns and returns.masks)
+    tried = tried if candidates or len(encodings) > 1 else []
+    found = returns and returns.report()
+    return best.options, best.alignment, best.quality, best.encoder, tried, warnings, found
 
 
 def _by_reference(method: str, embeddings, reference, clean) -> tuple:
@@ -153,11 +178,14 @@ def align(
     uva: UVAConfig | None = None,
     candidates: list[UVAConfig] | None = None,
     clean: Path | list[Path] | None = None,
+    clean_data: Path | None = None,
 ) -> dict:
     """Align ``data`` into ``out`` (selection.npz, report.json, alignment.png); ``uva``:
     UVA's options, or ``candidates`` to choose between without labels; ``embeddings``: one
     file, or several encoders' to choose between (UVA); ``clean``: demos with no extraneous
-    stretch, whose estimates the quality adds and the choice goes by (quality.py)."""
+    stretch, whose estimates the quality adds and the choice goes by (quality.py);
+    ``clean_data``: their dataset, which sets how loosely a return may close (returns.py;
+    default: ``clean_dataset``)."""
     data, paths = Path(data), _embeddings_files(method, embeddings, reference)
     several = isinstance(embeddings, list | tuple)
     encodings = [_embed(data, p, encoder, reference) for p in paths]
@@ -169,18 +197,21 @@ def align(
         robot = ds.attrs.get("robot", "sim")  # where the demos were collected
     labels = labels if all(lab is not None for lab in labels) else None
     if method == "uva":
-        uva, alignment, quality, chosen, tried, warnings = _by_uva(
-            encodings, uva, candidates, labels, clean_encodings
+        clean_data = clean_data or clean_dataset(clean_files)
+        uva, alignment, quality, chosen, tried, warnings, returns = _by_uva(
+            data, encodings, uva, candidates, labels, clean_encodings, clean_data
         )
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
         alignment, quality = _by_reference(method, encodings[0], ref, clean_encodings)
-        chosen, tried, warnings = 0, [], []
+        chosen, tried, warnings, returns = 0, [], [], None
     report = {
         "method": method,
         "options": uva.model_dump() if method == "uva" else {},
         # keep_short_jumps' split: the jumps up to this many times their demo's pace kept
         **({"short_jump_split": alignment.jump_split} if method == "uva" else {}),
+        # the frames in returns (eil/align/returns.py), where an option asked for them
+        **({"returns": returns} if returns else {}),
         "data": str(data),
         "robot": robot,
         "embeddings": str(paths[chosen]) if paths[chosen] else None,

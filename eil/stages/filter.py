@@ -16,6 +16,7 @@ from pathlib import Path
 from eil import EilError
 from eil.align.files import load_embeddings
 from eil.align.quality import selection_quality
+from eil.align.returns import ReturnsConfig, dataset_returns
 from eil.align.uva import UVAConfig, uva_join
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
@@ -62,7 +63,13 @@ def filter_demos(aligned: Path, data: Path, out: Path, force: bool = False) -> d
     uva = UVAConfig(**old_report["options"])
     data = Path(data)
     new = encode(encoder, data)
-    alignment = uva_join(old, paths, new, uva)
+    returns = None
+    if uva.returns != "off":
+        # the closure the old alignment's returns were found with
+        closure = old_report.get("returns", {}).get("closure")
+        config = ReturnsConfig(closures=(closure,)) if closure else ReturnsConfig()
+        returns = dataset_returns(data, config).masks
+    alignment = uva_join(old, paths, new, uva, returns)
     with Dataset(data) as ds:
         labels = [ep.extraneous for ep in ds]
     labels = labels if all(lab is not None for lab in labels) else None

@@ -269,6 +269,11 @@ class Pipeline:
                 ),
             )
 
+    def heldout(self) -> Path | None:
+        """The held-out perfect demos' dataset, where the run collected one."""
+        path = self.path("data", "heldout.h5")
+        return path if path.is_file() else None
+
     def align(self) -> None:
         for loss in self.settings.losses:
             out = self.path(f"align{loss}")
@@ -293,6 +298,7 @@ class Pipeline:
                     if self.profile.align_candidates
                     else None,
                     clean=clean,
+                    clean_data=self.heldout(),
                 ),
             )
 

@@ -37,6 +37,7 @@ from eil.align.choose import candidate_options, choose
 from eil.align.files import load_selection, save_selection
 from eil.align.metrics import selection_metrics
 from eil.align.reference import dtw_alignment, nn_alignment
+from eil.align.returns import dataset_returns
 from eil.align.uva import Alignment
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
@@ -119,7 +120,11 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
         embeddings = encode(encoder, data)
         clean = [encode(encoder, heldout)] if heldout.is_file() else None
         options = candidate_options(profile.align, profile.align_candidates)
-        best, tried = choose([embeddings], options, clean=clean)
+        returns = None
+        if any(o.returns != "off" for o in options):
+            found = dataset_returns(data, clean=heldout if heldout.is_file() else None)
+            returns = found.masks
+        best, tried = choose([embeddings], options, clean=clean, returns=returns)
         alignment = tried[best].alignment
         table5[inputs] = paper_count(alignment, labels, "uva")
         if inputs == "image-action":
