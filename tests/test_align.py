@@ -143,6 +143,20 @@ def test_align_cli_writes_selection_report_and_plot(dataset, tmp_path, eil_cli):
     assert r.returncode == 0, r.stderr
 
 
+def test_align_cli_drops_the_sims_excursions_by_their_returns(dataset, tmp_path, eil_cli):
+    """--returns only: the sim demonstrator's excursions, found from the gripper's path
+    alone (here with embeddings that know nothing of them), and the count in the report."""
+    emb = _embeddings_for(dataset, tmp_path / "e.npz", "noise")
+    out = tmp_path / "run"
+    r = eil_cli("align", "--data", dataset, "--embeddings", emb, "--returns", "only", "--out", out)
+    assert r.returncode == 0, r.stderr
+    report = json.loads((out / "report.json").read_text())
+    m = report["metrics"]["overall"]
+    assert m["recall"] >= 0.9 and m["task_kept"] >= 0.95, m
+    assert report["options"]["returns"] == "only" and report["returns"]["frames"] > 0
+    assert report["returns"]["closure"] == 0.2 and report["returns"]["clean_share"] is None
+
+
 def test_align_cli_chooses_between_encoders_without_labels(dataset, tmp_path, eil_cli):
     """Several --embeddings: UVA aligns each, and the one whose selection scores best
     without labels is kept (here the encoder that follows the task, not the noise)."""

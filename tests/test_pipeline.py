@@ -304,17 +304,19 @@ def test_one_recipe_over_tasks_gets_its_own_table(tiny_run, tmp_path):
     """A recipe's datasets of more than one task and action space are set side by side,
     with how many meet issue 17's bar and the worst of them, whatever the names of the
     profiles that ran it; a recipe of one task is not, nor are runs of one profile name
-    whose recipe differs; for a dataset aligned twice the last folder given counts."""
+    whose recipe differs; for a dataset aligned twice the last folder given counts; a seed
+    other than issue 17's two is counted apart."""
     runs = []
-    for name, task, space, left, kept in [
-        ("a", "reach", "continuous", 0.02, 0.9),
-        ("b", "push", "discrete", 0.12, 0.6),
-        ("c", "push", "discrete", 0.04, 0.88),  # the same dataset again
+    for name, task, space, left, kept, seed in [
+        ("a", "reach", "continuous", 0.02, 0.9, 0),
+        ("b", "push", "discrete", 0.12, 0.6, 0),
+        ("c", "push", "discrete", 0.04, 0.88, 0),  # the same dataset again
+        ("d", "stir", "continuous", 0.01, 0.95, 2),
     ]:
         run = tmp_path / name
         shutil.copytree(tiny_run, run, ignore=shutil.ignore_patterns("*.h5", "*.pt", "*.npz"))
         info = json.loads((run / "pipeline.json").read_text())
-        info["task"] = task
+        info["task"], info["seed"] = task, seed
         info["profile"]["collect"]["action_space"] = space
         (run / "pipeline.json").write_text(json.dumps(info))
         report = json.loads((run / "align" / "report.json").read_text())
@@ -323,10 +325,13 @@ def test_one_recipe_over_tasks_gets_its_own_table(tiny_run, tmp_path):
         runs.append(run)
     assert recipe_tables(runs[:1]) == ""
     table = recipe_tables(runs[:2])
-    assert "1 of 2 datasets meet the bar" in table and "the worst leaves 12.0 %" in table
-    assert "beyond issue 17's floor" in table
+    assert "1 of 2 datasets of seeds 0 and 1 meet the bar" in table
+    assert "the worst leaves 12.0 %" in table and "beyond issue 17's floor" in table
+    assert "tuned on nothing" not in table and "| UVA |" in table
     table = recipe_tables(runs)
-    assert "2 of 2 datasets meet the bar" in table and "`c`" in table and "`b`" not in table
+    assert "2 of 2 datasets of seeds 0 and 1 meet the bar" in table
+    assert "on seeds tuned on nothing, 1 of 1;" in table
+    assert "`c`" in table and "`b`" not in table and "`d`" in table
     assert "within issue 17's floor" in table and "### Profile `tiny`\n" in table
     info = json.loads((runs[1] / "pipeline.json").read_text())
     info["profile"]["name"] = "mine"  # the same recipe under another name: one table

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from eil.choices import AlignMethod, UVANormalize, UVAReference
+from eil.choices import AlignMethod, UVANormalize, UVAReference, UVAReturns
 from eil.cli import app, refuse_unused
 from eil.config import validate
 
@@ -39,6 +39,9 @@ def align(
         False, "--keep-short-jumps", help="UVA: keep what a walk skips in a short jump"
     ),
     normalize: UVANormalize = typer.Option("none", help="UVA: demo: each demo's own range"),
+    returns: UVAReturns = typer.Option(
+        "off", help="UVA: drop the stretches the gripper comes back from (only), or cut them first"
+    ),
     max_voters: int = typer.Option(64, help="UVA: demos proposing each round (<=0: all)"),
     force: bool = typer.Option(False, "--force"),
 ) -> None:
@@ -57,6 +60,7 @@ def align(
         tie_ratio=tie_ratio,
         keep_short_jumps=keep_short_jumps,
         normalize=normalize,
+        returns=returns,
         max_voters=max_voters if max_voters > 0 else None,
     )
     given = list(embeddings or [])

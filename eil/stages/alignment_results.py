@@ -269,6 +269,7 @@ def alignment_studies_table(folders: list[Path]) -> str:
 # issue 17's bar for one recipe over the 12 datasets (3 tasks x 2 action spaces x 2 seeds)
 BAR_LEFT, BAR_KEPT = 0.05, 0.85
 FLOOR_LEFT, FLOOR_KEPT = 0.08, 0.75
+ISSUE_SEEDS = (0, 1)  # the run seeds of issue 17's twelve datasets
 # the sections of a resolved profile that make its alignment recipe: runs of one profile
 # name whose recipe changed between them are not one recipe
 RECIPE = ("embed", "embed_candidates", "temporal", "align", "align_candidates")
@@ -285,6 +286,16 @@ def _recipe_title(names: list[str], seen: Counter, variants: Counter) -> str:
     if len(names) == 1:
         return f"Profile {named(names[0])}"
     return f"Profiles {', '.join(named(n) for n in names[:-1])} and {named(names[-1])} (one recipe)"
+
+
+def _selection(report: dict) -> str:
+    """What made a run's selection: UVA, the returns alone or UVA over the demos with their
+    returns cut (eil/align/returns.py), with the share of the clean demos' frames that lie in
+    returns where they were found (a return there is a false one)."""
+    how = {"off": "UVA", "only": "returns", "cut": "returns, then UVA"}
+    chosen = how[(report.get("options") or {}).get("returns", "off")]
+    share = (report.get("returns") or {}).get("clean_share")
+    return chosen + ("" if share is None else f" ({100 * share:.1f} % of clean in returns)")
 
 
 def recipe_tables(folders: list[Path]) -> str:
@@ -312,31 +323,36 @@ def recipe_tables(folders: list[Path]) -> str:
         seen.update(names[recipe])
         if len({k[:2] for k in runs}) < 2:
             continue
-        rows, good, worst_left, worst_kept = [], 0, 0.0, 1.0
+        rows, worst_left, worst_kept = [], 0.0, 1.0
+        counts = {True: [0, 0], False: [0, 0]}  # seeds of issue 17, others: (meet, all)
         for (task, space, seed), f in sorted(runs.items()):
             report = align_report(f)
             m, q = report["metrics"]["overall"], (report.get("quality") or {}).get("overall")
             left, kept = m["extraneous_share_after"], m["task_kept"]
             meets = left <= BAR_LEFT and kept >= BAR_KEPT
-            good += meets
             worst_left, worst_kept = max(worst_left, left), min(worst_kept, kept)
             draw = " (older draw)" if older_draw(infos[f]) else ""
             rows.append(
-                f"| {task} | {space} | {seed} | `{f.name}`{draw} | {100 * left:.1f} % "
-                f"| {100 * kept:.1f} % | {'yes' if meets else 'no'} | "
+                f"| {task} | {space} | {seed} | `{f.name}`{draw} | {_selection(report)} "
+                f"| {100 * left:.1f} % | {100 * kept:.1f} % | {'yes' if meets else 'no'} | "
                 + " | ".join(_estimates(q)[:2])
                 + " |"
             )
+            issue_seed = seed in ISSUE_SEEDS
+            counts[issue_seed] = [counts[issue_seed][0] + meets, counts[issue_seed][1] + 1]
         floor = worst_left <= FLOOR_LEFT and worst_kept >= FLOOR_KEPT
+        (good, of), (other, others) = counts[True], counts[False]
+        more = f"; on seeds tuned on nothing, {other} of {others}" if others else ""
         out.append(
             f"### {_recipe_title(names[recipe], seen, variants)}\n\n"
-            f"{good} of {len(runs)} datasets meet the bar (at most {100 * BAR_LEFT:.0f} % "
-            f"extraneous left, at least {100 * BAR_KEPT:.0f} % of the task kept); the worst "
-            f"leaves {100 * worst_left:.1f} % and the worst keeps {100 * worst_kept:.1f} % "
+            f"{good} of {of} datasets of seeds {' and '.join(map(str, ISSUE_SEEDS))} meet the "
+            f"bar (at most {100 * BAR_LEFT:.0f} % extraneous left, at least "
+            f"{100 * BAR_KEPT:.0f} % of the task kept){more}; the worst leaves "
+            f"{100 * worst_left:.1f} % and the worst keeps {100 * worst_kept:.1f} % "
             f"({'within' if floor else 'beyond'} issue 17's floor of "
             f"{100 * FLOOR_LEFT:.0f} % / {100 * FLOOR_KEPT:.0f} %).\n\n"
-            "| task | actions | seed | run | extraneous after | task kept | meets the bar "
-            "| est. extraneous after | est. task kept |\n"
-            "|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n"
+            "| task | actions | seed | run | selection | extraneous after | task kept "
+            "| meets the bar | est. extraneous after | est. task kept |\n"
+            "|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n"
         )
     return "\n".join(out)
