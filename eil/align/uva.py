@@ -162,6 +162,14 @@ class UVAConfig(Strict):
     seed: int = 0  # which demos vote, when not all do
 
 
+def made_by(options: dict) -> str:
+    """What made a UVA selection, from its options as a report holds them: UVA's walk, the
+    returns alone, or the walk over the demos with their returns cut out."""
+    return {"only": "the returns", "cut": "the returns, then UVA"}.get(
+        options.get("returns", "off"), "UVA"
+    )
+
+
 # UVA as the paper words it (section 3.2.3): every demo moves to a later frame every round
 # ("a causal restriction to select only in frames after the current voting frame"), nothing
 # is said of keeping skipped frames, ending a walk early or bounding the look-ahead, and

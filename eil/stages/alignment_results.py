@@ -10,7 +10,7 @@ from collections import Counter
 from pathlib import Path
 
 from eil.align.choose import label_free_score
-from eil.align.uva import UVAConfig
+from eil.align.uva import UVAConfig, made_by
 from eil.runs import read_json, read_marker
 from eil.stages.differences import reads_action_length
 from eil.stages.layout import chosen_encoder, encoder_suffix
@@ -292,8 +292,7 @@ def _selection(report: dict) -> str:
     """What made a run's selection: UVA, the returns alone or UVA over the demos with their
     returns cut (eil/align/returns.py), with the share of the clean demos' frames that lie in
     returns where they were found (a return there is a false one)."""
-    how = {"off": "UVA", "only": "returns", "cut": "returns, then UVA"}
-    chosen = how[(report.get("options") or {}).get("returns", "off")]
+    chosen = made_by(report.get("options") or {})
     share = (report.get("returns") or {}).get("clean_share")
     return chosen + ("" if share is None else f" ({100 * share:.1f} % of clean in returns)")
 

@@ -322,7 +322,14 @@ def _alignment_sections(aligned: list[Path]) -> list[str]:
             "space and seed aligned more than once, the last folder given): issue 17 asks "
             "one recipe to meet the bar on 11 of the 12 datasets (Reach, Push, Stir × "
             "continuous, discrete × seeds 0 and 1). The estimates are those a user "
-            'without labels has ("clean": against the held-out perfect demos).\n\n'
+            'without labels has ("clean": against the held-out perfect demos). '
+            '"selection" says what made it, of the candidates the profile offers: UVA\'s '
+            "walk, the returns (eil/align/returns.py: the stretches after which the "
+            "gripper is back where it was), or UVA over the demos with their returns cut "
+            "out, and the share of the clean demos' frames that lie in returns (every "
+            "such return is a false one). The clean demos' estimates count a dropped "
+            "return whose frames look like the task's as task dropped, so beside the "
+            "returns they read low.\n\n"
             f"{recipes}\n"
         )
     return out

@@ -38,6 +38,7 @@ from typing import Any, get_args
 
 from eil import EilError
 from eil.align.choose import candidate_options
+from eil.align.uva import made_by
 from eil.choices import DEFAULT_METHODS, MethodName, Until
 from eil.config import load_task_config
 from eil.data.dataset import Dataset
@@ -367,7 +368,8 @@ class Pipeline:
             alignments[f"alignment{loss.replace('-', '_')}"] = overall
             if not loss:
                 align = report
-                head += f"; UVA kept {100 * overall['task_kept']:.1f} % of task frames"
+                by = made_by(report.get("options") or {})
+                head += f"; {by} kept {100 * overall['task_kept']:.1f} % of task frames"
         text = f"{head}\n\n{format_results(reports, shares)}\n"
         with atomic_output(self.path("results.md"), replace=True) as f:
             f.write(text.encode())
