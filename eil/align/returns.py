@@ -14,8 +14,9 @@ A *return* is a stretch ``[i, j)`` whose end ``j`` is back within a closure rati
 the gripper went from frame ``i`` in between, after going at least ``away_steps`` x the demo's
 median step away, within ``longest`` x the demo's frames. Of overlapping returns the one that
 closes nearest (relative to how far it went) is taken first, and then widened a frame either
-side while the wider pair still closes within ``slack_steps`` median steps of it: a leg that
-goes and comes back along the same cells closes at every pair of frames inside it, the
+side while the wider pair still closes within ``slack_steps`` median steps of it, and by one
+more frame on one side where that holds (the arm lags a leg's first or last move): a leg
+that goes and comes back along the same cells closes at every pair of frames inside it, the
 outermost pair is where it left. The path includes the position after a demo's last move
 (the commanded move, scaled by the demo's median ratio of realised to commanded step), so a
 segment that ends a demo closes too.
@@ -52,19 +53,19 @@ class ReturnsConfig(Strict):
 
     model_config = ConfigDict(frozen=True)
 
-    @field_validator("closures")
-    @classmethod
-    def _ratios(cls, v: tuple[float, ...]) -> tuple[float, ...]:
-        if not v or any(not 0 < c < 1 for c in v):
-            raise ValueError(f"closures must be ratios in (0, 1), at least one; got {list(v)}")
-        return tuple(sorted(v))
-
     # back within this share of how far it went: the loosest the clean demos allow
     closures: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5)
     clean_share: float = Field(0.01, ge=0, lt=1)  # of the clean frames allowed in returns
     away_steps: float = Field(2.0, gt=0)  # went at least this many median steps away
     longest: float = Field(0.5, gt=0, le=1)  # share of the demo's frames a return may span
     slack_steps: float = Field(0.5, ge=0)  # how much widening may loosen a closure
+
+    @field_validator("closures")
+    @classmethod
+    def _ratios(cls, v: tuple[float, ...]) -> tuple[float, ...]:
+        if not v or any(not 0 < c < 1 for c in v):
+            raise ValueError(f"closures must be ratios in (0, 1), at least one; got {list(v)}")
+        return tuple(sorted(v))
 
 
 def end_point(path: np.ndarray, moves: np.ndarray) -> np.ndarray:

@@ -323,13 +323,16 @@ def recipe_tables(folders: list[Path]) -> str:
         if len({k[:2] for k in runs}) < 2:
             continue
         rows, worst_left, worst_kept = [], 0.0, 1.0
-        counts = {True: [0, 0], False: [0, 0]}  # seeds of issue 17, others: (meet, all)
+        meet, count = Counter(), Counter()  # by whether the seed is one of issue 17's
         for (task, space, seed), f in sorted(runs.items()):
             report = align_report(f)
             m, q = report["metrics"]["overall"], (report.get("quality") or {}).get("overall")
             left, kept = m["extraneous_share_after"], m["task_kept"]
             meets = left <= BAR_LEFT and kept >= BAR_KEPT
-            worst_left, worst_kept = max(worst_left, left), min(worst_kept, kept)
+            ours = seed in ISSUE_SEEDS
+            meet[ours], count[ours] = meet[ours] + meets, count[ours] + 1
+            if ours:  # the floor is of the twelve
+                worst_left, worst_kept = max(worst_left, left), min(worst_kept, kept)
             draw = " (older draw)" if older_draw(infos[f]) else ""
             rows.append(
                 f"| {task} | {space} | {seed} | `{f.name}`{draw} | {_selection(report)} "
@@ -337,16 +340,16 @@ def recipe_tables(folders: list[Path]) -> str:
                 + " | ".join(_estimates(q)[:2])
                 + " |"
             )
-            issue_seed = seed in ISSUE_SEEDS
-            counts[issue_seed] = [counts[issue_seed][0] + meets, counts[issue_seed][1] + 1]
         floor = worst_left <= FLOOR_LEFT and worst_kept >= FLOOR_KEPT
-        (good, of), (other, others) = counts[True], counts[False]
-        more = f"; on seeds tuned on nothing, {other} of {others}" if others else ""
+        more = (
+            f"; on seeds tuned on nothing, {meet[False]} of {count[False]}" if count[False] else ""
+        )
         out.append(
             f"### {_recipe_title(names[recipe], seen, variants)}\n\n"
-            f"{good} of {of} datasets of seeds {' and '.join(map(str, ISSUE_SEEDS))} meet the "
-            f"bar (at most {100 * BAR_LEFT:.0f} % extraneous left, at least "
-            f"{100 * BAR_KEPT:.0f} % of the task kept){more}; the worst leaves "
+            f"{meet[True]} of {count[True]} datasets of seeds "
+            f"{' and '.join(map(str, ISSUE_SEEDS))} meet the bar (at most "
+            f"{100 * BAR_LEFT:.0f} % extraneous left, at least {100 * BAR_KEPT:.0f} % of the "
+            f"task kept){more}; on those two seeds the worst leaves "
             f"{100 * worst_left:.1f} % and the worst keeps {100 * worst_kept:.1f} % "
             f"({'within' if floor else 'beyond'} issue 17's floor of "
             f"{100 * FLOOR_LEFT:.0f} % / {100 * FLOOR_KEPT:.0f} %).\n\n"
