@@ -17,7 +17,7 @@ from eil.align.plot import plot_alignment
 from eil.align.quality import quality_line, selection_quality
 from eil.align.reference import dtw_alignment, nn_alignment
 from eil.align.returns import dataset_returns
-from eil.align.uva import UVAConfig, few_demos_warning
+from eil.align.uva import UVAConfig, few_demos_warning, made_by
 from eil.choices import AlignMethod
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
@@ -259,12 +259,20 @@ def write_alignment(out, data, alignment, quality, labels, report, inputs, force
             alignment,
             run.file("alignment.png"),
             labels,
-            title=f"{method.upper()} on {Path(data).name}",
+            title=f"{_made_by(report)} on {Path(data).name}",
             quality=quality,
         )
         run.log(f"aligned {data} with {method}: kept {report['kept_frames']}/{report['frames']}")
         run.mark_complete()
     return report
+
+
+def _made_by(report: dict) -> str:
+    """The method of an alignment as its picture names it (UVA: what made the selection)."""
+    if report["method"] != "uva":
+        return report["method"].upper()
+    by = made_by(report["options"])
+    return by[0].upper() + by[1:]
 
 
 def save_paths(path: Path, alignment) -> None:
