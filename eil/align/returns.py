@@ -45,7 +45,7 @@ from pydantic import ConfigDict, Field, field_validator
 from eil import EilError
 from eil.config import Strict
 from eil.data.dataset import Dataset
-from eil.robots.actions import ActionSpace
+from eil.robots.actions import DEFAULT_STEP_M, ActionSpace
 
 
 class ReturnsConfig(Strict):
@@ -148,12 +148,12 @@ def find_returns(
 
 def gripper_paths(data: Path) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per demo of the dataset at ``data``: its gripper positions (T, 3) and the moves its
-    actions commanded (T, 3), in its own action space."""
+    actions commanded (T, 3), in its own action space. Only their direction and relative
+    size matter (``end_point`` scales them by what the arm realised), so a dataset without
+    ``step_m`` gets the default step."""
     with Dataset(data) as ds:
-        kind, step = ds.attrs.get("action_space"), ds.attrs.get("step_m")
-        if kind is None or step is None:
-            raise EilError(f"{data}: no action_space / step_m attribute, so no commanded moves")
-        space = ActionSpace(str(kind), float(step))
+        step = ds.attrs.get("step_m")
+        space = ActionSpace(str(ds.attrs["action_space"]), float(step or DEFAULT_STEP_M))
         return [
             (
                 np.asarray(ep.obs("ee_pos"), np.float64),
