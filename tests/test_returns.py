@@ -50,7 +50,8 @@ def _excursion(rng, home: np.ndarray, legs: int, along: np.ndarray | None, error
 
 
 def _demo(rng, where: str, *, n=30, legs=5, axis_aligned=False, along=False, error=0.002):
-    """A task path with one excursion at ``where`` (start, middle, end): (path, labels)."""
+    """A task path with one excursion at ``where`` (start, middle, end): (path, moves,
+    labels)."""
     task = _task(rng, n, axis_aligned)
     at = {"start": 0, "middle": n // 2, "end": n - 1}[where]
     heading = task[min(at + 1, n - 1)] - task[max(at - 1, 0)]
