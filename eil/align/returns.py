@@ -218,3 +218,11 @@ def dataset_returns(
         warning = warning and f"{warning} ({clean})"
     masks = [find_returns(p, m, config, closure) for p, m in gripper_paths(data)]
     return Returns(masks, closure, share, warning)
+
+
+def returns_for(options, data: Path, clean: Path | None = None) -> Returns | None:
+    """The returns of the dataset at ``data`` (``dataset_returns``) where any of ``options``
+    (UVA's) uses them, else None: nothing read."""
+    if all(o.returns == "off" for o in options):
+        return None
+    return dataset_returns(data, clean=clean)

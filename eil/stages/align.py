@@ -16,7 +16,7 @@ from eil.align.metrics import format_table, selection_metrics
 from eil.align.plot import plot_alignment
 from eil.align.quality import quality_line, selection_quality
 from eil.align.reference import dtw_alignment, nn_alignment
-from eil.align.returns import dataset_returns
+from eil.align.returns import returns_for
 from eil.align.uva import UVAConfig, few_demos_warning, made_by
 from eil.choices import AlignMethod
 from eil.data.dataset import Dataset
@@ -145,9 +145,7 @@ def _by_uva(data: Path, encodings, uva, candidates, labels, clean, clean_data) -
     set by the clean demos of ``clean_data``): (options, alignment, quality, chosen encoder,
     candidates' records, warnings, the returns' report or None)."""
     options = candidates or [uva or UVAConfig()]
-    returns = None
-    if any(o.returns != "off" for o in options):
-        returns = dataset_returns(data, clean=clean_data)
+    returns = returns_for(options, data, clean_data)
     warnings = [few_demos_warning(len(encodings[0])), returns and returns.warning]
     warnings = [w for w in warnings if w]
     for w in warnings:

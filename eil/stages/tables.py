@@ -37,7 +37,7 @@ from eil.align.choose import candidate_options, choose
 from eil.align.files import load_selection, save_selection
 from eil.align.metrics import selection_metrics
 from eil.align.reference import dtw_alignment, nn_alignment
-from eil.align.returns import dataset_returns
+from eil.align.returns import returns_for
 from eil.align.uva import Alignment
 from eil.data.dataset import Dataset
 from eil.embed.encode import encode
@@ -114,16 +114,14 @@ def run_tables(run: Path, say: Callable[[str], None] = print, with_policies: boo
     original = (int(sum(lab.sum() for lab in labels)), int(sum(len(lab) for lab in labels)))
     table5, table6, table6_task = {"original": original}, {"original": original}, {}
     selections = {}
+    options = candidate_options(profile.align, profile.align_candidates)
+    found = returns_for(options, data, heldout if heldout.is_file() else None)
+    returns = found and found.masks
     for inputs in INPUTS:
         encoder = _encoder(settings, inputs, say)
         say(f"[tables {inputs}] aligning ...")
         embeddings = encode(encoder, data)
         clean = [encode(encoder, heldout)] if heldout.is_file() else None
-        options = candidate_options(profile.align, profile.align_candidates)
-        returns = None
-        if any(o.returns != "off" for o in options):
-            found = dataset_returns(data, clean=heldout if heldout.is_file() else None)
-            returns = found.masks
         best, tried = choose([embeddings], options, clean=clean, returns=returns)
         alignment = tried[best].alignment
         table5[inputs] = paper_count(alignment, labels, "uva")
