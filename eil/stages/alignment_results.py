@@ -297,6 +297,44 @@ def _selection(report: dict) -> str:
     return chosen + ("" if share is None else f" ({100 * share:.1f} % of clean in returns)")
 
 
+def _recipe_table(title: str, runs: dict[tuple, Path], infos: dict[Path, dict]) -> str:
+    """One recipe's table (``recipe_tables``): its datasets by (task, action space, seed),
+    how many of issue 17's meet the bar, and the worst of them against the floor."""
+    rows, worst_left, worst_kept = [], 0.0, 1.0
+    meet, count = Counter(), Counter()  # by whether the seed is one of issue 17's
+    for (task, space, seed), f in sorted(runs.items()):
+        report = align_report(f)
+        m, q = report["metrics"]["overall"], (report.get("quality") or {}).get("overall")
+        left, kept = m["extraneous_share_after"], m["task_kept"]
+        meets = left <= BAR_LEFT and kept >= BAR_KEPT
+        ours = seed in ISSUE_SEEDS
+        meet[ours], count[ours] = meet[ours] + meets, count[ours] + 1
+        if ours:  # the floor is of the twelve
+            worst_left, worst_kept = max(worst_left, left), min(worst_kept, kept)
+        draw = " (older draw)" if older_draw(infos[f]) else ""
+        rows.append(
+            f"| {task} | {space} | {seed} | `{f.name}`{draw} | {_selection(report)} "
+            f"| {100 * left:.1f} % | {100 * kept:.1f} % | {'yes' if meets else 'no'} | "
+            + " | ".join(_estimates(q)[:2])
+            + " |"
+        )
+    floor = worst_left <= FLOOR_LEFT and worst_kept >= FLOOR_KEPT
+    more = f"; on seeds tuned on nothing, {meet[False]} of {count[False]}" if count[False] else ""
+    return (
+        f"### {title}\n\n"
+        f"{meet[True]} of {count[True]} datasets of seeds "
+        f"{' and '.join(map(str, ISSUE_SEEDS))} meet the bar (at most "
+        f"{100 * BAR_LEFT:.0f} % extraneous left, at least {100 * BAR_KEPT:.0f} % of the "
+        f"task kept){more}; on those two seeds the worst leaves "
+        f"{100 * worst_left:.1f} % and the worst keeps {100 * worst_kept:.1f} % "
+        f"({'within' if floor else 'beyond'} issue 17's floor of "
+        f"{100 * FLOOR_LEFT:.0f} % / {100 * FLOOR_KEPT:.0f} %).\n\n"
+        "| task | actions | seed | run | selection | extraneous after | task kept "
+        "| meets the bar | est. extraneous after | est. task kept |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n"
+    )
+
+
 def recipe_tables(folders: list[Path]) -> str:
     """Per recipe (the settings ``RECIPE`` of a profile, whatever its name) that aligned
     datasets of more than one task and action space, one table of its datasets (the last
@@ -320,41 +358,7 @@ def recipe_tables(folders: list[Path]) -> str:
     out = []
     for recipe, runs in groups.items():
         seen.update(names[recipe])
-        if len({k[:2] for k in runs}) < 2:
-            continue
-        rows, worst_left, worst_kept = [], 0.0, 1.0
-        meet, count = Counter(), Counter()  # by whether the seed is one of issue 17's
-        for (task, space, seed), f in sorted(runs.items()):
-            report = align_report(f)
-            m, q = report["metrics"]["overall"], (report.get("quality") or {}).get("overall")
-            left, kept = m["extraneous_share_after"], m["task_kept"]
-            meets = left <= BAR_LEFT and kept >= BAR_KEPT
-            ours = seed in ISSUE_SEEDS
-            meet[ours], count[ours] = meet[ours] + meets, count[ours] + 1
-            if ours:  # the floor is of the twelve
-                worst_left, worst_kept = max(worst_left, left), min(worst_kept, kept)
-            draw = " (older draw)" if older_draw(infos[f]) else ""
-            rows.append(
-                f"| {task} | {space} | {seed} | `{f.name}`{draw} | {_selection(report)} "
-                f"| {100 * left:.1f} % | {100 * kept:.1f} % | {'yes' if meets else 'no'} | "
-                + " | ".join(_estimates(q)[:2])
-                + " |"
-            )
-        floor = worst_left <= FLOOR_LEFT and worst_kept >= FLOOR_KEPT
-        more = (
-            f"; on seeds tuned on nothing, {meet[False]} of {count[False]}" if count[False] else ""
-        )
-        out.append(
-            f"### {_recipe_title(names[recipe], seen, variants)}\n\n"
-            f"{meet[True]} of {count[True]} datasets of seeds "
-            f"{' and '.join(map(str, ISSUE_SEEDS))} meet the bar (at most "
-            f"{100 * BAR_LEFT:.0f} % extraneous left, at least {100 * BAR_KEPT:.0f} % of the "
-            f"task kept){more}; on those two seeds the worst leaves "
-            f"{100 * worst_left:.1f} % and the worst keeps {100 * worst_kept:.1f} % "
-            f"({'within' if floor else 'beyond'} issue 17's floor of "
-            f"{100 * FLOOR_LEFT:.0f} % / {100 * FLOOR_KEPT:.0f} %).\n\n"
-            "| task | actions | seed | run | selection | extraneous after | task kept "
-            "| meets the bar | est. extraneous after | est. task kept |\n"
-            "|---|---|---|---|---|---|---|---|---|---|\n" + "\n".join(rows) + "\n"
-        )
+        if len({k[:2] for k in runs}) >= 2:
+            title = _recipe_title(names[recipe], seen, variants)
+            out.append(_recipe_table(title, runs, infos))
     return "\n".join(out)
