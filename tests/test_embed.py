@@ -400,6 +400,7 @@ def test_tcc_learns_progress_from_the_action_length_only_with_action_norm_step(t
     assert tau["step"] > 0.2 and abs(tau["unit"]) < 0.1, tau
 
 
+@pytest.mark.slow  # six trainings, 30-40 s: a measurement behind a default, not a check
 def test_tcc_orders_a_noisy_cue_better_in_the_default_8_x_32_batches_than_in_4_x_20(tmp_path):
     """eil's default TCC batches (8 videos x 32 frames) against the 4 x 20 of before, at the
     same number of updates: where each frame's cue to progress is noisy, the soft nearest

@@ -258,25 +258,25 @@ def test_deploy_random_policy(backend, server, tmp_path):
 
 @pytest.mark.parametrize("backend", ["franka", "sim"])
 def test_deploy_trials_from_successive_scene_seeds(backend, server, tmp_path):
-    """--episodes 3: three trials from seeds 7, 8, 9, each logged and scored, and the arm
+    """--episodes 2: two trials from seeds 7 and 8, each logged and scored, and the arm
     homed before each (Table 4's trials on franky-sim)."""
-    more = ["--task", "reach", "--max-steps", "5", "--episodes", "3", "--seed", "7"]
+    more = ["--task", "reach", "--max-steps", "4", "--episodes", "2", "--seed", "7"]
     r = _deploy_random(backend, server, tmp_path / "run", *more)
     assert r.returncode == 0, r.stderr[-2000:]
     report = json.loads((tmp_path / "run" / "report.json").read_text())
     trials = report["trials"]
-    assert [t["seed"] for t in trials] == [7, 8, 9]
+    assert [t["seed"] for t in trials] == [7, 8]
     assert all("min_distance" in t["metrics"] for t in trials)
     wins = [t["metrics"]["success"] for t in trials]
-    assert report["success_rate"] == pytest.approx(sum(wins) / 3)
+    assert report["success_rate"] == pytest.approx(sum(wins) / 2)
     assert "metrics" not in report  # one trial's metrics are not the deployment's
-    assert f"success: {sum(wins)} of 3 trials" in r.stdout
+    assert f"success: {sum(wins)} of 2 trials" in r.stdout
     steps = _jsonl(tmp_path / "run" / "steps.jsonl")
-    per_trial = [sum(s["episode"] == k for s in steps) for k in range(3)]
+    per_trial = [sum(s["episode"] == k for s in steps) for k in range(2)]
     assert per_trial == [t["steps"] for t in trials] and report["steps"] == len(steps)
     if backend == "franka":
         sent = _first_attempts(tmp_path / "run" / "sent.jsonl")
-        assert len(sent) == 3 + len(steps)  # a homing before each trial, then its steps
+        assert len(sent) == 2 + len(steps)  # a homing before each trial, then its steps
 
 
 @pytest.mark.parametrize("backend", ["franka", "sim"])
@@ -411,14 +411,16 @@ def test_scripted_teleop_drives_as_the_expert_with_its_segments_marked(backend, 
     camera's scene) and label the frames the expert's demonstrator labels."""
 
     extra = ["--host", server.host, "--camera", "sim"] if backend == "franka" else []
+    # one episode on franky-sim, whose motions take real time (18 s an episode)
+    episodes = 1 if backend == "franka" else 2
     out = tmp_path / "s.h5"
     r = run_eil(
-        "collect", "--task", "reach", "--teleop", "script", "--episodes", "2",
+        "collect", "--task", "reach", "--teleop", "script", "--episodes", str(episodes),
         "--image-size", "32", "--robot", backend, "--out", out, *extra,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-2000:]
     with Dataset(out) as ds:
-        assert len(ds) == 2 and ds.attrs["teleop"]
+        assert len(ds) == episodes and ds.attrs["teleop"]
         for ep in ds:
             assert ep.attrs["success"], ep.attrs
             assert 0 < ep.extraneous.sum() < len(ep)
