@@ -114,10 +114,19 @@ class PushExpert(Expert):
 
     Discrete axis moves cannot follow that field; they push along one base axis at a time,
     x until the cube is within ``discrete_stop_m`` of the goal along it, then y (then the
-    larger, while it is still that far from the goal overall), and go over the cube to get
-    behind it, one axis at a time (``_axis_move``). Every move depends on where the gripper,
-    cube and goal stand alone, so the same scene calls for the same move whatever came
-    before (the earlier expert pushed the larger offset first and kept to it).
+    larger, while it is still that far from the goal overall). To get behind the cube they
+    go at clearance height along the push axis first, then across onto the cube's line,
+    and come down once on it within half a move (the best the moves allow). Every move
+    depends on where the gripper, cube and goal stand alone, so the same scene calls for the
+    same move whatever came before (the earlier expert pushed the larger offset first and
+    kept to it). Across first and then along, the gripper flew along the cube's line over
+    it and pushed back along that same line, coming back to where it was (a return,
+    eil/align/returns.py) in 31-37 % of its clean frames, which a gripper-path rule cannot
+    tell from an excursion; and coming down within the line tolerance (2 cm, over half a
+    3 cm move) it pushed the cube off-centre, turned it off the line and had to start
+    again. The state clone of ``scripts/discrete_push_study.py`` (40 perfect demos, MLP on
+    privileged state) succeeds in 88.0 % of 150 scenes with this expert, 75.3 % with that
+    one (97.3 / 88.0 % with mirrored demos).
     """
 
     PRE_PUSH_M = 0.025  # the approach point: this far behind the cube's back face
@@ -191,7 +200,8 @@ class PushExpert(Expert):
         u = np.zeros(2)
         u[axis] = np.sign(delta[axis])
         along, lateral = float(rel @ u), abs(float(rel[1 - axis]))
-        if lateral < cfg.line_tolerance_m and along < -(half + 0.02) and not low:
+        on_line = lateral <= min(cfg.line_tolerance_m, step / 2)
+        if on_line and along < -(half + 0.02) and not low:
             return np.array([0.0, 0.0, -step])  # over the line, clear of the cube: come down
         if lateral < cfg.line_tolerance_m and along < -half and low:
             return np.array([*u, 0.0]) * step  # push
@@ -199,7 +209,7 @@ class PushExpert(Expert):
             return np.array([0.0, 0.0, step])  # clear the cube first
         behind = obj - u * (half + 0.05)  # past "near" even a half move off
         offset = np.array([*(behind - ee[:2]), safe_z - ee[2]])
-        move = _axis_move(offset, step, (2, 1 - axis, axis))
+        move = _axis_move(offset, step, (2, axis, 1 - axis))
         return np.array([0.0, 0.0, -step]) if move is None else move
 
 
