@@ -4,6 +4,7 @@ pictures, in a run folder. Used by ``eil align`` and ``eil run``."""
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import get_args
 
@@ -139,11 +140,26 @@ def clean_dataset(files: list[Path]) -> Path | None:
     return None
 
 
-def _by_uva(data: Path, encodings, uva, candidates, labels, clean, clean_data) -> tuple:
+@dataclass
+class _Aligned:
+    """What one method made of the demos: its alignment and label-free quality, the UVA
+    options it used (None for NN and DTW), which encoder's embeddings, the candidates' records
+    where eil chose between several, the warnings, and the returns' report where an option
+    asked for them."""
+
+    alignment: object
+    quality: object
+    options: UVAConfig | None = None
+    encoder: int = 0
+    tried: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
+    returns: dict | None = None
+
+
+def _by_uva(data: Path, encodings, uva, candidates, labels, clean, clean_data) -> _Aligned:
     """UVA's alignment of ``encodings`` (``_uva``), with the warning of a small demo set
     and, where an option asks for them, the demos' returns found in ``data`` (their closure
-    set by the clean demos of ``clean_data``): (options, alignment, quality, chosen encoder,
-    candidates' records, warnings, the returns' report or None)."""
+    set by the clean demos of ``clean_data``)."""
     options = candidates or [uva or UVAConfig()]
     returns = returns_for(options, data, clean_data)
     warnings = [few_demos_warning(len(encodings[0])), returns and returns.warning]
@@ -151,16 +167,24 @@ def _by_uva(data: Path, encodings, uva, candidates, labels, clean, clean_data) -
     for w in warnings:
         print(f"warning: {w}", file=sys.stderr)
     best, tried = _uva(encodings, options, labels, clean, returns and returns.masks)
-    tried = tried if candidates or len(encodings) > 1 else []
-    found = returns and returns.report()
-    return best.options, best.alignment, best.quality, best.encoder, tried, warnings, found
+    return _Aligned(
+        best.alignment,
+        best.quality,
+        best.options,
+        best.encoder,
+        tried if candidates or len(encodings) > 1 else [],
+        warnings,
+        returns and returns.report(),
+    )
 
 
-def _by_reference(method: str, embeddings, reference, clean) -> tuple:
+def _by_reference(method: str, embeddings, reference, clean) -> _Aligned:
     """NN's or DTW's alignment of ``embeddings`` to the reference demo's, and its label-free
     quality (``clean``: per encoder the clean demos' embeddings, or None)."""
     alignment = (nn_alignment if method == "nn" else dtw_alignment)(embeddings, reference)
-    return alignment, selection_quality(embeddings, alignment.keep, clean=clean and clean[0])
+    return _Aligned(
+        alignment, selection_quality(embeddings, alignment.keep, clean=clean and clean[0])
+    )
 
 
 def align(
@@ -196,25 +220,22 @@ def align(
     labels = labels if all(lab is not None for lab in labels) else None
     if method == "uva":
         clean_data = clean_data or clean_dataset(clean_files)
-        uva, alignment, quality, chosen, tried, warnings, returns = _by_uva(
-            data, encodings, uva, candidates, labels, clean_encodings, clean_data
-        )
+        made = _by_uva(data, encodings, uva, candidates, labels, clean_encodings, clean_data)
     else:
         ref = reference_embedding(reference, reference_episode, encoder)
-        alignment, quality = _by_reference(method, encodings[0], ref, clean_encodings)
-        chosen, tried, warnings, returns = 0, [], [], None
+        made = _by_reference(method, encodings[0], ref, clean_encodings)
     report = {
         "method": method,
-        "options": uva.model_dump() if method == "uva" else {},
+        "options": made.options.model_dump() if made.options else {},
         # keep_short_jumps' split: the jumps up to this many times their demo's pace kept
-        **({"short_jump_split": alignment.jump_split} if method == "uva" else {}),
+        **({"short_jump_split": made.alignment.jump_split} if made.options else {}),
         # the frames in returns (eil/align/returns.py), where an option asked for them
-        **({"returns": returns} if returns else {}),
+        **({"returns": made.returns} if made.returns else {}),
         "data": str(data),
         "robot": robot,
-        "embeddings": str(paths[chosen]) if paths[chosen] else None,
+        "embeddings": str(paths[made.encoder]) if paths[made.encoder] else None,
         **(
-            {"encoder_candidate": chosen, "encoder_embeddings": list(map(str, paths))}
+            {"encoder_candidate": made.encoder, "encoder_embeddings": list(map(str, paths))}
             if several
             else {}
         ),
@@ -222,12 +243,12 @@ def align(
         "reference": str(reference) if reference else None,
         "reference_episode": reference_episode if reference else None,
         "clean": [str(c) for c in clean_files] or None,
-        "warnings": warnings,
+        "warnings": made.warnings,
     }
-    if tried:
-        report["candidates"] = tried
+    if made.tried:
+        report["candidates"] = made.tried
     inputs = (data, *paths, encoder, reference, *clean_files)
-    return write_alignment(out, data, alignment, quality, labels, report, inputs, force)
+    return write_alignment(out, data, made.alignment, made.quality, labels, report, inputs, force)
 
 
 def write_alignment(out, data, alignment, quality, labels, report, inputs, force) -> dict:
