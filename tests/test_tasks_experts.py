@@ -205,8 +205,28 @@ def test_discrete_expert_moves_depend_on_the_scene_alone(task):
             if task == "reach":
                 ranks = [ReachExpert.AXIS_ORDER.index(int(m) // 2) for _, _, m in frames]
                 assert ranks == sorted(ranks), ranks
+            if task == "push":
+                _assert_along_before_across(frames, robot.task.config)
     finally:
         collector.close()
+
+
+def _assert_along_before_across(frames, cfg):
+    """Discrete Push gets behind the cube along the push axis first, then across onto its
+    line: in each stretch of level moves above the cube, no move along the push axis comes
+    after one across it (across first, it flew along the line over the cube and pushed
+    back along it, coming back to where it was). Moves below the cube's top push it."""
+    stretches, current = [], []
+    for ee, state, move in frames:
+        delta = state.goal[:2] - state.object_pos[:2]
+        axis = PushExpert.push_axis(delta, cfg.discrete_stop_m)
+        if int(move) // 2 == 2 or ee[2] < cfg.cube_size_m or axis is None:
+            stretches, current = stretches + [current], []
+        else:
+            current.append(0 if int(move) // 2 == axis else 1)
+    stretches.append(current)
+    assert any(1 in s for s in stretches), stretches  # it did get across at least once
+    assert all(s == sorted(s) for s in stretches), stretches
 
 
 @pytest.mark.slow
