@@ -12,10 +12,15 @@ judges (success within the time limit, the evaluation's scenes), printed as Mark
 - ``rollout POLICY``: a trained policy's own rollouts with the expert's move for the same
   frame beside each of its moves: which moves it gets wrong, and how many failed episodes
   loop (a move and its reverse, again and again).
+- ``returns``: for run seeds of ``eil run``, the demos it collects (held-out perfect and
+  extraneous ones): the share of the clean frames in returns at each closure
+  (``eil/align/returns.py``; any is a false one), and what dropping the returns leaves,
+  scored by the labels (extraneous share left, task frames kept).
 
     python scripts/discrete_push_study.py by-push EVAL/report.json [EVAL/report.json ...]
     python scripts/discrete_push_study.py state-clone [--demos 40] [--relative] [--mirror]
     python scripts/discrete_push_study.py rollout POLICY [--episodes 50]
+    python scripts/discrete_push_study.py returns [--seeds 0 1 2]
 
 The state clone sees privileged state, which no eil policy does: it is a yardstick for the
 expert, not a method.
@@ -25,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 from collections import Counter
 from pathlib import Path
 
@@ -32,7 +38,10 @@ import numpy as np
 import torch
 from torch import nn
 
+from eil.align.metrics import selection_metrics
+from eil.align.returns import ReturnsConfig, dataset_returns, gripper_paths, returns_share
 from eil.config import load_task_config
+from eil.data.dataset import Dataset
 from eil.policy.agent import PolicyAgent
 from eil.policy.augment import MIRRORED_MOVES
 from eil.robots.actions import DISCRETE_MOVES, ActionSpace
@@ -42,7 +51,9 @@ from eil.robots.task import TaskState
 from eil.robots.trace import TaskTrace
 from eil.seeding import episode_seeds
 from eil.sim.experts import Demonstrator, PushExpert, make_expert
+from eil.stages.collect import collect, make_config
 from eil.stages.evaluate import EVAL_SEED_BASE, EvalConfig
+from eil.stages.run import collection_seeds
 
 TASK = "push"
 COLLECT_SEED = 1000  # the perfect demos' collection seed of `eil run`
@@ -225,6 +236,39 @@ def policy_rollouts(path: Path, episodes: int) -> list[str]:
     return [f"- policy {path}", *summary(success, moves)]
 
 
+def returns(seeds: list[int]) -> list[str]:
+    """Per run seed: the clean demos' share of frames in returns at each closure, and the
+    extraneous demos' returns at the closure eil calibrates, against their labels."""
+    config, rows = ReturnsConfig(), []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in seeds:
+            at = collection_seeds(seed, EVAL.seeds)
+            sets = {"heldout": (16, True), "extraneous": (40, False)}
+            files = {}
+            for name, (episodes, perfect) in sets.items():
+                cfg = make_config(
+                    TASK, episodes=episodes, perfect=perfect, action_space="discrete", seed=at[name]
+                )
+                files[name] = collect(cfg, Path(tmp) / f"{name}-{seed}.h5", workers=2)
+            clean = gripper_paths(files["heldout"])
+            shares = ", ".join(
+                f"{c}: {100 * returns_share(clean, config, c):.1f} %" for c in config.closures
+            )
+            found = dataset_returns(files["extraneous"], config, files["heldout"])
+            with Dataset(files["extraneous"]) as ds:
+                labels = [ep.extraneous for ep in ds]
+                wins = sum(bool(ep.attrs["success"]) for ep in ds)
+            m = selection_metrics([~r for r in found.masks], labels)["overall"]
+            rows += [
+                f"- run seed {seed}: clean frames in returns (closure: share) {shares}",
+                f"  - returns dropped at closure {found.closure}: extraneous left "
+                f"{100 * m['extraneous_share_after']:.1f} %, task frames kept "
+                f"{100 * m['task_kept']:.1f} % (extraneous before "
+                f"{100 * m['extraneous_share_before']:.1f} %; {wins} of 40 demos succeed)",
+            ]
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="study", required=True)
@@ -237,11 +281,14 @@ def main() -> None:
     roll = sub.add_parser("rollout")
     roll.add_argument("policy", type=Path)
     roll.add_argument("--episodes", type=int, default=50)
+    sub.add_parser("returns").add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = parser.parse_args()
     if args.study == "by-push":
         rows = by_push(args.reports)
     elif args.study == "state-clone":
         rows = state_clone(args.demos, args.relative, args.mirror, args.episodes)
+    elif args.study == "returns":
+        rows = returns(args.seeds)
     else:
         rows = policy_rollouts(args.policy, args.episodes)
     print("\n".join(rows))
