@@ -122,9 +122,10 @@ tasks:
       # mirrored frames (eil train --mirror; the scene, its camera and both experts are
       # symmetric about the robot's xz plane, so a mirrored demo is another demo) lift the
       # discrete Oracle from 40 perfect demos to 64.6 % (73.3 / 61.3 / 59.3, three training
-      # seeds) from 38.0 % (56.0 / 32.7 / 25.3); the continuous one 90.0 / 90.0 % with them
-      # (two seeds), 84.7-92.7 % (four) without, and with lr 3e-4 80.7 % (crop 0.8) and
-      # 86.0 % (crop 0.95) with them (docs/results.md,
+      # seeds) from 38.0 % (56.0 / 32.7 / 25.3), with the across-first expert before (with
+      # today's along-first one, 74.0 / 71.3 % on run seeds 0 / 1); the continuous one
+      # 90.0 / 90.0 % with them (two seeds), 84.7-92.7 % (four) without, and with lr 3e-4
+      # 80.7 % (crop 0.8) and 86.0 % (crop 0.95) with them (docs/results.md,
       # docs/measured/discrete-push-study.md). Where the demos allow it, as for discrete
       # actions above
       mirror: true
