@@ -123,10 +123,11 @@ class PushExpert(Expert):
     it and pushed back along that same line, coming back to where it was (a return,
     eil/align/returns.py) in 31-37 % of its clean frames, which a gripper-path rule cannot
     tell from an excursion; and coming down within the line tolerance (2 cm, over half a
-    3 cm move) it pushed the cube off-centre, turned it off the line and had to start
-    again. The state clone of ``scripts/discrete_push_study.py`` (40 perfect demos, MLP on
+    3 cm move) it pushed the cube off-centre, turned it off the line and had to rise and
+    start again (as this one still does where the arm drifts off the line while pushing).
+    The state clone of ``scripts/discrete_push_study.py`` (40 perfect demos, MLP on
     privileged state) succeeds in 88.0 % of 150 scenes with this expert, 75.3 % with that
-    one (97.3 / 88.0 % with mirrored demos).
+    one (97.3 / 88.0 % with mirrored demos; docs/measured/discrete-push-study.md).
     """
 
     PRE_PUSH_M = 0.025  # the approach point: this far behind the cube's back face
