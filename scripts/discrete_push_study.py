@@ -53,6 +53,7 @@ from eil.seeding import episode_seeds
 from eil.sim.experts import Demonstrator, PushExpert, make_expert
 from eil.stages.collect import collect, make_config
 from eil.stages.evaluate import EVAL_SEED_BASE, EvalConfig
+from eil.stages.profile import load_profile
 from eil.stages.run import collection_seeds
 
 TASK = "push"
@@ -237,13 +238,17 @@ def policy_rollouts(path: Path, episodes: int) -> list[str]:
 
 
 def returns(seeds: list[int]) -> list[str]:
-    """Per run seed: the clean demos' share of frames in returns at each closure, and the
-    extraneous demos' returns at the closure eil calibrates, against their labels."""
-    config, rows = ReturnsConfig(), []
+    """Per run seed, as ``eil run --profile quick`` collects: the clean demos' share of
+    frames in returns at each closure, and the extraneous demos' returns at the closure eil
+    calibrates, against their labels."""
+    config, rows, quick = ReturnsConfig(), [], load_profile("quick").collect
     with tempfile.TemporaryDirectory() as tmp:
         for seed in seeds:
             at = collection_seeds(seed, EVAL.seeds)
-            sets = {"heldout": (16, True), "extraneous": (40, False)}
+            sets = {
+                "heldout": (quick.heldout_episodes, True),
+                "extraneous": (quick.episodes, False),
+            }
             files = {}
             for name, (episodes, perfect) in sets.items():
                 cfg = make_config(
@@ -264,7 +269,8 @@ def returns(seeds: list[int]) -> list[str]:
                 f"  - returns dropped at closure {found.closure}: extraneous left "
                 f"{100 * m['extraneous_share_after']:.1f} %, task frames kept "
                 f"{100 * m['task_kept']:.1f} % (extraneous before "
-                f"{100 * m['extraneous_share_before']:.1f} %; {wins} of 40 demos succeed)",
+                f"{100 * m['extraneous_share_before']:.1f} %; "
+                f"{wins} of {quick.episodes} demos succeed)",
             ]
     return rows
 
