@@ -214,8 +214,8 @@ def test_discrete_expert_moves_depend_on_the_scene_alone(task):
 def _assert_along_before_across(frames, cfg):
     """Discrete Push gets behind the cube along the push axis first, then across onto its
     line: in each stretch of level moves above the cube, no move along the push axis comes
-    after one across it (across first, it flew along the line over the cube and pushed
-    back along it, coming back to where it was). Moves below the cube's top push it."""
+    after one across it, so its path does not come back on itself over the cube. Moves
+    below the cube's top push it."""
     stretches, current = [], []
     for ee, state, move in frames:
         delta = state.goal[:2] - state.object_pos[:2]

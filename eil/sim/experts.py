@@ -115,19 +115,18 @@ class PushExpert(Expert):
     Discrete axis moves cannot follow that field; they push along one base axis at a time,
     x until the cube is within ``discrete_stop_m`` of the goal along it, then y (then the
     larger, while it is still that far from the goal overall). To get behind the cube they
-    go at clearance height along the push axis first, then across onto the cube's line,
-    and come down once on it within half a move (the best the moves allow). Every move
-    depends on where the gripper, cube and goal stand alone, so the same scene calls for the
-    same move whatever came before (the earlier expert pushed the larger offset first and
-    kept to it). Across first and then along, the gripper flew along the cube's line over
-    it and pushed back along that same line, coming back to where it was (a return,
-    eil/align/returns.py) in 31-37 % of its clean frames, which a gripper-path rule cannot
-    tell from an excursion; and coming down within the line tolerance (2 cm, over half a
-    3 cm move) it pushed the cube off-centre, turned it off the line and had to rise and
-    start again (as this one still does where the arm drifts off the line while pushing).
-    The state clone of ``scripts/discrete_push_study.py`` (40 perfect demos, MLP on
-    privileged state) succeeds in 88.0 % of 150 scenes with this expert, 75.3 % with that
-    one (97.3 / 88.0 % with mirrored demos; docs/measured/discrete-push-study.md).
+    go at clearance height along the push axis first, then across onto the cube's line, and
+    come down once within half a move of it (the best the moves allow). Every move depends
+    on where the gripper, cube and goal stand alone, so the same scene calls for the same
+    move whatever came before. Along first, because across first the gripper flies along the
+    line over the cube and pushes back along it, coming back to where it was: a return
+    (eil/align/returns.py), which no rule on the gripper's path tells from an excursion.
+    Down within half a move, not the 2 cm line tolerance, so that it pushes the cube near
+    its centre and does not turn it off the line (it still rises and starts again where the
+    arm drifts off the line while pushing). The state clone of
+    ``scripts/discrete_push_study.py`` (40 perfect demos, MLP on privileged state) succeeds
+    in 88.0 % of 150 scenes, 97.3 % with mirrored demos (75.3 / 88.0 % across first;
+    docs/measured/discrete-push-study.md).
     """
 
     PRE_PUSH_M = 0.025  # the approach point: this far behind the cube's back face
