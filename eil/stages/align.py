@@ -155,6 +155,20 @@ class _Aligned:
     warnings: list = field(default_factory=list)
     returns: dict | None = None
 
+    def report(self) -> dict:
+        """Its part of report.json: the options, UVA's jump split, the returns, the warnings
+        and the candidates."""
+        uva = self.options is not None
+        return {
+            "options": self.options.model_dump() if uva else {},
+            # keep_short_jumps' split: the jumps up to this many times their demo's pace kept
+            **({"short_jump_split": self.alignment.jump_split} if uva else {}),
+            # the frames in returns (eil/align/returns.py), where an option asked for them
+            **({"returns": self.returns} if self.returns else {}),
+            "warnings": self.warnings,
+            **({"candidates": self.tried} if self.tried else {}),
+        }
+
 
 def _by_uva(data: Path, encodings, uva, candidates, labels, clean, clean_data) -> _Aligned:
     """UVA's alignment of ``encodings`` (``_uva``), with the warning of a small demo set
@@ -226,11 +240,7 @@ def align(
         made = _by_reference(method, encodings[0], ref, clean_encodings)
     report = {
         "method": method,
-        "options": made.options.model_dump() if made.options else {},
-        # keep_short_jumps' split: the jumps up to this many times their demo's pace kept
-        **({"short_jump_split": made.alignment.jump_split} if made.options else {}),
-        # the frames in returns (eil/align/returns.py), where an option asked for them
-        **({"returns": made.returns} if made.returns else {}),
+        **made.report(),
         "data": str(data),
         "robot": robot,
         "embeddings": str(paths[made.encoder]) if paths[made.encoder] else None,
@@ -243,10 +253,7 @@ def align(
         "reference": str(reference) if reference else None,
         "reference_episode": reference_episode if reference else None,
         "clean": [str(c) for c in clean_files] or None,
-        "warnings": made.warnings,
     }
-    if made.tried:
-        report["candidates"] = made.tried
     inputs = (data, *paths, encoder, reference, *clean_files)
     return write_alignment(out, data, made.alignment, made.quality, labels, report, inputs, force)
 
